@@ -1,0 +1,232 @@
+//! One robot's whole controller: the outer law (leader or follower) giving `(v_d, w_d)`, the
+//! saturation of section 11, and the inner loop for the level (a rate filter at the kinematic
+//! level, the adaptive torque law at the dynamic level).
+
+use crate::follower::{Follower, FollowerGains, Scheme, Slot, mode};
+use crate::leader::KanayamaGains;
+use crate::reference::{Path, PathError, Sampler};
+use crate::torque::{MracParams, Mrac, RateFilter};
+use ipc_types::agents_to_plant::Command;
+use ipc_types::plant_to_agents::RobotState;
+use ipc_types::{Level, Step};
+use serde::{Deserialize, Serialize};
+
+/// Bounds on the commanded velocities (section 11); `None` means unbounded.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Saturation {
+    /// |v_d| <= v_max [px/s].
+    pub v_max: Option<f64>,
+    /// |w_d| <= w_max [rad/s].
+    pub w_max: Option<f64>,
+}
+
+impl Saturation {
+    /// `(v, w)` clamped to the bounds.
+    #[inline]
+    pub fn apply(&self, v: f64, w: f64) -> (f64, f64) {
+        let v = self.v_max.map_or(v, |m| v.clamp(-m, m));
+        let w = self.w_max.map_or(w, |m| w.clamp(-m, m));
+        (v, w)
+    }
+}
+
+/// What a robot's controller does.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Role {
+    /// Track a reference path with the Kanayama law.
+    Leader {
+        /// The reference path.
+        path: Path,
+        /// Kanayama gains.
+        gains: KanayamaGains,
+    },
+    /// Hold a slot relative to a parent robot.
+    Follower {
+        /// The parent robot's index.
+        parent: u32,
+        /// Desired separation l_d [px].
+        l_d: f64,
+        /// Desired bearing phi_d [rad].
+        phi_d: f64,
+        /// Follower scheme.
+        scheme: Scheme,
+        /// Gains of every follower law.
+        gains: FollowerGains,
+    },
+}
+
+/// Everything one robot's controller needs, fixed for the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentConfig {
+    /// Robot index (0 is the leader).
+    pub robot: u32,
+    /// Control period = integration step [s].
+    pub dt: f64,
+    /// Motion model the controller is built for.
+    pub level: Level,
+    /// Leader or follower.
+    pub role: Role,
+    /// Velocity bounds.
+    pub saturation: Saturation,
+    /// Adaptive torque loop parameters (and tau_f, also used at the kinematic level).
+    pub mrac: MracParams,
+    /// Initial mass estimate m^0 [kg].
+    pub m_hat0: f64,
+    /// Initial inertia estimate I^0 [kg px^2].
+    pub i_hat0: f64,
+}
+
+/// Errors of [`Agent::new`].
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum AgentError {
+    /// The reference path is invalid.
+    #[error("robot {robot}: reference path: {source}")]
+    Path {
+        /// Robot index.
+        robot: u32,
+        /// What is wrong.
+        source: PathError,
+    },
+}
+
+#[derive(Debug, Clone)]
+enum Outer {
+    Leader { path: Sampler, gains: KanayamaGains },
+    Follower { parent: u32, law: Follower },
+}
+
+#[derive(Debug, Clone)]
+enum Inner {
+    Kinematic(RateFilter),
+    Dynamic(Mrac),
+}
+
+/// One robot's controller. `command` is the whole per-step computation; it allocates nothing.
+#[derive(Debug, Clone)]
+pub struct Agent {
+    robot: u32,
+    dt: f64,
+    outer: Outer,
+    saturation: Saturation,
+    inner: Inner,
+    tau_f: f64,
+}
+
+impl Agent {
+    /// Builds the controller in its initial state.
+    pub fn new(cfg: &AgentConfig) -> Result<Self, AgentError> {
+        let outer = match &cfg.role {
+            Role::Leader { path, gains } => Outer::Leader {
+                path: path.sampler().map_err(|source| AgentError::Path {
+                    robot: cfg.robot,
+                    source,
+                })?,
+                gains: *gains,
+            },
+            Role::Follower {
+                parent,
+                l_d,
+                phi_d,
+                scheme,
+                gains,
+            } => Outer::Follower {
+                parent: *parent,
+                law: Follower::new(
+                    Slot {
+                        l_d: *l_d,
+                        phi_d: *phi_d,
+                    },
+                    *scheme,
+                    *gains,
+                    cfg.dt,
+                ),
+            },
+        };
+        let inner = match cfg.level {
+            Level::Kinematic => Inner::Kinematic(RateFilter::default()),
+            Level::Dynamic => Inner::Dynamic(Mrac::new(cfg.mrac, cfg.m_hat0, cfg.i_hat0)),
+        };
+        Ok(Self {
+            robot: cfg.robot,
+            dt: cfg.dt,
+            outer,
+            saturation: cfg.saturation,
+            inner,
+            tau_f: cfg.mrac.tau_f,
+        })
+    }
+
+    /// Robot index.
+    pub fn robot(&self) -> u32 {
+        self.robot
+    }
+
+    /// The parent's index, `None` for the leader.
+    pub fn parent(&self) -> Option<u32> {
+        match self.outer {
+            Outer::Leader { .. } => None,
+            Outer::Follower { parent, .. } => Some(parent),
+        }
+    }
+
+    /// The command of step `k` from the robot's own state at step `k` and, for a follower, the
+    /// parent state it holds (with its age in steps, 0 when fresh).
+    ///
+    /// # Panics
+    /// If a follower is given no parent state: the caller always has one (the last received, or
+    /// the parent's state at step 0).
+    #[inline]
+    pub fn command(&mut self, k: Step, own: &RobotState, parent: Option<(&RobotState, u64)>) -> Command {
+        let t = k as f64 * self.dt;
+        let (v, w, mode, age) = match &mut self.outer {
+            Outer::Leader { path, gains } => {
+                let r = path.at(t);
+                let (v, w) = gains.command(&r, own.x, own.y, own.theta);
+                (v, w, mode::LEADER, 0)
+            }
+            Outer::Follower { law, .. } => {
+                let (p, age) = parent.expect("a follower needs its parent's state");
+                let (v, w, m) = law.command(k, own, p);
+                (v, w, m, age)
+            }
+        };
+        let (v_d, w_d) = self.saturation.apply(v, w);
+        let mut cmd = Command {
+            step: k,
+            robot: self.robot,
+            mode,
+            v_d,
+            w_d,
+            parent_age: age,
+            ..Command::default()
+        };
+        match &mut self.inner {
+            Inner::Kinematic(f) => {
+                (cmd.r_v, cmd.r_w) = f.step(v_d, w_d, self.tau_f, self.dt);
+            }
+            Inner::Dynamic(c) => {
+                (cmd.tau_l, cmd.tau_a, cmd.r_v, cmd.r_w) = c.step(v_d, w_d, own.v, own.w, self.dt);
+                cmd.m_hat = c.lin.theta1;
+                cmd.i_hat = c.ang.theta1;
+            }
+        }
+        cmd
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn saturation_clamps_both_signs() {
+        let s = Saturation {
+            v_max: Some(30.0),
+            w_max: Some(1.5),
+        };
+        assert_eq!(s.apply(50.0, -3.0), (30.0, -1.5));
+        assert_eq!(s.apply(-50.0, 0.5), (-30.0, 0.5));
+        assert_eq!(Saturation::default().apply(1e9, -1e9), (1e9, -1e9));
+    }
+}

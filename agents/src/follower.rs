@@ -1,0 +1,733 @@
+//! Follower laws in l-phi coordinates (control-laws.md sections 2-8).
+//!
+//! Relative coordinates of the follower F in its parent L's body frame (eq 1-4, corrected):
+//! ```text
+//! [L_x; L_y] = R(theta_L)^T [X_F - X_L; Y_F - Y_L],  l = hypot(L_x, L_y),  phi = atan2(L_y, L_x)
+//! L_xd = l_d cos(phi_d),  L_yd = l_d sin(phi_d)
+//! x_e = L_xd - L_x,  y_e = L_yd - L_y,  theta_e = wrap(theta_F - theta_L)
+//! f1 = v_L - w_L L_yd,  f2 = w_L L_xd,  f1' = a_vL - a_wL L_yd,  f2' = a_wL L_xd
+//! ```
+//! Three selectable schemes ([`Scheme`]): `paper` (eq 12 and eq 14-16 as printed, regularised as
+//! section 6 says), `corrected` (corrected eq 12 + law C2 with hysteresis switching and bumpless
+//! transfer, section 7) and `unified` (law U, section 8, the default).
+
+use crate::wrap;
+use ipc_types::plant_to_agents::RobotState;
+use serde::{Deserialize, Serialize};
+
+/// Which follower law a follower runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Scheme {
+    /// Eq 12 and eq 14-16 exactly as printed (eq 14 regularised as section 6 says). Kept to show
+    /// how they fail: the straight case never corrects a lateral offset.
+    Paper,
+    /// Corrected eq 12 (turning case) and law C2 (straight case), hysteresis switching and
+    /// bumpless transfer.
+    Corrected,
+    /// Law U for any w_L, no switching.
+    #[default]
+    Unified,
+}
+
+impl Scheme {
+    /// The names accepted in scenario files and on the command line.
+    pub const NAMES: &'static str = "paper, corrected, unified";
+}
+
+/// The formation slot: where the follower should sit relative to its parent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Slot {
+    /// Desired separation l_d [px].
+    pub l_d: f64,
+    /// Desired bearing phi_d [rad], from the parent's heading, counter-clockwise.
+    pub phi_d: f64,
+}
+
+/// Error coordinates and slot velocity of one follower at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Errors {
+    /// x_e = L_xd - L_x [px].
+    pub xe: f64,
+    /// y_e = L_yd - L_y [px].
+    pub ye: f64,
+    /// theta_e = wrap(theta_F - theta_L) [rad].
+    pub the: f64,
+    /// Actual separation l [px].
+    pub l: f64,
+    /// Actual bearing phi [rad].
+    pub phi: f64,
+    /// L_xd [px].
+    pub lxd: f64,
+    /// L_yd [px].
+    pub lyd: f64,
+    /// f1 = v_L - w_L L_yd [px/s].
+    pub f1: f64,
+    /// f2 = w_L L_xd [px/s].
+    pub f2: f64,
+    /// f1' = a_vL - a_wL L_yd [px/s^2].
+    pub df1: f64,
+    /// f2' = a_wL L_xd [px/s^2].
+    pub df2: f64,
+    /// Parent's w_L [rad/s].
+    pub w_l: f64,
+    /// Parent's a_wL [rad/s^2].
+    pub a_wl: f64,
+}
+
+/// Relative position `(l, phi)` of `own` in `parent`'s body frame (eq 1).
+#[inline]
+pub fn separation_bearing(own: &RobotState, parent: &RobotState) -> (f64, f64) {
+    let (s, c) = parent.theta.sin_cos();
+    let (dx, dy) = (own.x - parent.x, own.y - parent.y);
+    let (lx, ly) = (dx * c + dy * s, -dx * s + dy * c);
+    (lx.hypot(ly), ly.atan2(lx))
+}
+
+impl Slot {
+    /// Error coordinates of `own` with respect to this slot of `parent`.
+    #[inline]
+    pub fn errors(&self, own: &RobotState, parent: &RobotState) -> Errors {
+        let (s, c) = parent.theta.sin_cos();
+        let (dx, dy) = (own.x - parent.x, own.y - parent.y);
+        let (lx, ly) = (dx * c + dy * s, -dx * s + dy * c);
+        let (sd, cd) = self.phi_d.sin_cos();
+        let (lxd, lyd) = (self.l_d * cd, self.l_d * sd);
+        Errors {
+            xe: lxd - lx,
+            ye: lyd - ly,
+            the: wrap(own.theta - parent.theta),
+            l: lx.hypot(ly),
+            phi: ly.atan2(lx),
+            lxd,
+            lyd,
+            f1: parent.v - parent.w * lyd,
+            f2: parent.w * lxd,
+            df1: parent.a_v - parent.a_w * lyd,
+            df2: parent.a_w * lxd,
+            w_l: parent.w,
+            a_wl: parent.a_w,
+        }
+    }
+}
+
+/// Gains of the turning-case law (eq 12).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case1Gains {
+    /// k1 [1/s].
+    pub k1: f64,
+    /// k2 [1/s].
+    pub k2: f64,
+    /// k3 [1/s].
+    pub k3: f64,
+}
+
+impl Default for Case1Gains {
+    /// k1 = 0.05, k2 = 0.5, k3 = 1.0 (/s).
+    fn default() -> Self {
+        Self {
+            k1: 0.05,
+            k2: 0.5,
+            k3: 1.0,
+        }
+    }
+}
+
+/// Corrected eq 12 (Li, Xiao, Cai 2005), for |w_L| >= w_lo:
+/// ```text
+/// alpha = (k1 y_e + f2)/w_L,  z = x_e - alpha
+/// v_F = f1 + (k1+k2) z + k1^2 y_e/w_L + (k1 y_e + f2) a_wL/w_L^2 - f2'/w_L
+/// w_F = w_L - k3 theta_e
+/// ```
+#[inline]
+pub fn case1_corrected(g: &Case1Gains, e: &Errors) -> (f64, f64) {
+    let w = e.w_l;
+    let z = e.xe - (g.k1 * e.ye + e.f2) / w;
+    let v = e.f1 + (g.k1 + g.k2) * z + g.k1 * g.k1 * e.ye / w + (g.k1 * e.ye + e.f2) * e.a_wl / (w * w)
+        - e.df2 / w;
+    (v, w - g.k3 * e.the)
+}
+
+/// Eq 12 exactly as printed, with `(w_L^-1)' = -a_wL/w_L^2`:
+/// ```text
+/// v_F = k2 x_e + y_e [k1^2/w_L - k1 (1/w_L)'] - k1 k2/w_L + f1 - (1/w_L)' f2 - k2 f2/w_L - f2'/w_L
+/// w_F = w_L - k3 theta_e
+/// ```
+#[inline]
+pub fn case1_printed(g: &Case1Gains, e: &Errors) -> (f64, f64) {
+    let w = e.w_l;
+    let dinv = -e.a_wl / (w * w);
+    let v = g.k2 * e.xe + e.ye * (g.k1 * g.k1 / w - g.k1 * dinv) - g.k1 * g.k2 / w + e.f1
+        - dinv * e.f2
+        - g.k2 * e.f2 / w
+        - e.df2 / w;
+    (v, w - g.k3 * e.the)
+}
+
+/// Gains of eq 14 as printed, regularised.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperTanhGains {
+    /// c1 [px/s].
+    pub c1: f64,
+    /// c2 [1/s].
+    pub c2: f64,
+    /// c3 [1/s] (c3 >= c1 is needed for V' <= 0).
+    pub c3: f64,
+    /// tanh scale rho [px].
+    pub rho: f64,
+    /// Regularisation epsilon of zeta.
+    pub eps: f64,
+}
+
+impl Default for PaperTanhGains {
+    /// c1 = 5, c2 = 1, c3 = 5, rho = 1 px, eps = 0.05.
+    fn default() -> Self {
+        Self {
+            c1: 5.0,
+            c2: 1.0,
+            c3: 5.0,
+            rho: 1.0,
+            eps: 0.05,
+        }
+    }
+}
+
+/// Eq 14-16 as printed, regularised as section 6 says:
+/// ```text
+/// a = tanh(x_e/rho), b = tanh(y_e/rho), S = a cos(theta_e) + b sin(theta_e), N = f1 a + f2 b
+/// v_F = c1 (a cos(theta_e) - b sin(theta_e)) + N S/(S^2 + eps^2)
+/// w_F = w_L - c2 theta_e - c3 theta_e b^2
+/// ```
+#[inline]
+pub fn case2_printed(g: &PaperTanhGains, e: &Errors) -> (f64, f64) {
+    let a = (e.xe / g.rho).tanh();
+    let b = (e.ye / g.rho).tanh();
+    let (s, c) = e.the.sin_cos();
+    let big_s = a * c + b * s;
+    let n = e.f1 * a + e.f2 * b;
+    let v = g.c1 * (a * c - b * s) + n * big_s / (big_s * big_s + g.eps * g.eps);
+    let w = e.w_l - g.c2 * e.the - g.c3 * e.the * b * b;
+    (v, w)
+}
+
+/// Gains of the corrected straight-case law C2.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct C2Gains {
+    /// c1 [px/s].
+    pub c1: f64,
+    /// c2 [1/px].
+    pub c2: f64,
+    /// c3 [1/s].
+    pub c3: f64,
+    /// tanh scale rho [px].
+    pub rho: f64,
+}
+
+impl Default for C2Gains {
+    /// c1 = 20 px/s, c2 = 0.8 /px, c3 = 2 /s, rho = 20 px.
+    fn default() -> Self {
+        Self {
+            c1: 20.0,
+            c2: 0.8,
+            c3: 2.0,
+            rho: 20.0,
+        }
+    }
+}
+
+impl C2Gains {
+    /// Law C2:
+    /// ```text
+    /// a = tanh(x_e/rho), b = tanh(y_e/rho), S = a cos(theta_e) + b sin(theta_e),
+    /// Q = b cos(theta_e) - a sin(theta_e)
+    /// v_F = f1 cos(theta_e) + c1 S,   w_F = w_L + c2 f1 Q - c3 sin(theta_e)
+    /// ```
+    #[inline]
+    pub fn command(&self, e: &Errors) -> (f64, f64) {
+        let a = (e.xe / self.rho).tanh();
+        let b = (e.ye / self.rho).tanh();
+        let (s, c) = e.the.sin_cos();
+        let big_s = a * c + b * s;
+        let q = b * c - a * s;
+        (
+            e.f1 * c + self.c1 * big_s,
+            e.w_l + self.c2 * e.f1 * q - self.c3 * s,
+        )
+    }
+
+    /// `V = rho ln cosh(x_e/rho) + rho ln cosh(y_e/rho) + (1 - cos(theta_e))/c2`.
+    pub fn lyapunov(&self, xe: f64, ye: f64, the: f64) -> f64 {
+        self.rho * (xe / self.rho).cosh().ln()
+            + self.rho * (ye / self.rho).cosh().ln()
+            + (1.0 - the.cos()) / self.c2
+    }
+}
+
+/// Gains of the unified law U.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnifiedGains {
+    /// c1 [1/s].
+    pub c1: f64,
+    /// c2 [1/px^2].
+    pub c2: f64,
+    /// c3 [1/s].
+    pub c3: f64,
+    /// Pseudo-Huber scale rho [px].
+    pub rho: f64,
+    /// Below this slot speed v_r [px/s], beta is held.
+    pub v_rmin: f64,
+    /// Add beta' to w_r (needs the parent's acceleration; off by default).
+    pub use_dbeta: bool,
+}
+
+impl Default for UnifiedGains {
+    /// c1 = 1 /s, c2 = 0.04 /px^2, c3 = 2 /s, rho = 20 px, v_rmin = 0.5, use_dbeta = false.
+    fn default() -> Self {
+        Self {
+            c1: 1.0,
+            c2: 0.04,
+            c3: 2.0,
+            rho: 20.0,
+            v_rmin: 0.5,
+            use_dbeta: false,
+        }
+    }
+}
+
+impl UnifiedGains {
+    /// Law U:
+    /// ```text
+    /// v_r = hypot(f1, f2), beta = atan2(f2, f1), psi = wrap(theta_e - beta)
+    /// p = x_e cos(theta_e) + y_e sin(theta_e),  q = -x_e sin(theta_e) + y_e cos(theta_e)
+    /// g = 1/sqrt(1 + (x_e^2 + y_e^2)/rho^2)
+    /// v_F = v_r cos(psi) + c1 g p,   w_F = w_r + c2 v_r g q - c3 sin(psi)
+    /// w_r = w_L [+ beta', beta' = (f1 f2' - f2 f1')/max(v_r^2, v_rmin^2)]
+    /// ```
+    /// `beta_hold` is the last beta used; it is kept when `v_r < v_rmin` and updated otherwise.
+    #[inline]
+    pub fn command(&self, e: &Errors, beta_hold: &mut f64) -> (f64, f64) {
+        let vr = e.f1.hypot(e.f2);
+        if vr >= self.v_rmin {
+            *beta_hold = e.f2.atan2(e.f1);
+        }
+        let beta = *beta_hold;
+        let psi = wrap(e.the - beta);
+        let (s, c) = e.the.sin_cos();
+        let p = e.xe * c + e.ye * s;
+        let q = -e.xe * s + e.ye * c;
+        let g = 1.0 / (1.0 + (e.xe * e.xe + e.ye * e.ye) / (self.rho * self.rho)).sqrt();
+        let mut wr = e.w_l;
+        if self.use_dbeta {
+            wr += (e.f1 * e.df2 - e.f2 * e.df1) / (vr * vr).max(self.v_rmin * self.v_rmin);
+        }
+        (
+            vr * psi.cos() + self.c1 * g * p,
+            wr + self.c2 * vr * g * q - self.c3 * psi.sin(),
+        )
+    }
+
+    /// `V = rho (sqrt(rho^2 + x_e^2 + y_e^2) - rho) + (1 - cos(psi))/c2`.
+    pub fn lyapunov(&self, xe: f64, ye: f64, psi: f64) -> f64 {
+        self.rho * ((self.rho * self.rho + xe * xe + ye * ye).sqrt() - self.rho)
+            + (1.0 - psi.cos()) / self.c2
+    }
+}
+
+/// Mode switching of section 7.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SwitchParams {
+    /// Enter case 1 above this |w_L| [rad/s].
+    pub w_hi: f64,
+    /// Leave case 1 below this |w_L| [rad/s].
+    pub w_lo: f64,
+    /// Steady-turn bound on |a_wL| [rad/s^2]; case 1 is left above twice this.
+    pub dw_max: f64,
+    /// How long the entry condition must hold [s].
+    pub t_dwell: f64,
+    /// Time constant of the bumpless transfer [s].
+    pub t_b: f64,
+}
+
+impl Default for SwitchParams {
+    /// w_hi = 0.02, w_lo = 0.01 rad/s, dw_max = 0.005 rad/s^2, T_dwell = 2 s, T_b = 1 s.
+    fn default() -> Self {
+        Self {
+            w_hi: 0.02,
+            w_lo: 0.01,
+            dw_max: 0.005,
+            t_dwell: 2.0,
+            t_b: 1.0,
+        }
+    }
+}
+
+/// All follower gains; only those of the chosen scheme are used.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct FollowerGains {
+    /// Turning case, eq 12 (paper and corrected schemes).
+    pub case1: Case1Gains,
+    /// Eq 14 as printed (paper scheme).
+    pub paper: PaperTanhGains,
+    /// Law C2 (corrected scheme).
+    pub c2: C2Gains,
+    /// Law U (unified scheme).
+    pub unified: UnifiedGains,
+    /// Mode switching (paper and corrected schemes).
+    pub switching: SwitchParams,
+}
+
+/// Mode numbers reported in [`ipc_types::agents_to_plant::Command::mode`].
+pub mod mode {
+    /// The robot is the leader.
+    pub const LEADER: u32 = 0;
+    /// Turning case (eq 12).
+    pub const TURNING: u32 = 1;
+    /// Straight case (eq 14 or C2).
+    pub const STRAIGHT: u32 = 2;
+    /// Law U.
+    pub const UNIFIED: u32 = 3;
+}
+
+/// A follower's law with its state: mode, dwell timer, bumpless-transfer offset, held beta.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Follower {
+    slot: Slot,
+    scheme: Scheme,
+    gains: FollowerGains,
+    dt: f64,
+    mode: u32,
+    /// First step of the current uninterrupted run of the 2 -> 1 entry condition.
+    dwell_since: Option<u64>,
+    /// Bumpless transfer: offset (dv, dw) at the switch and the step it was taken.
+    bump: Option<(f64, f64, u64)>,
+    beta: f64,
+    started: bool,
+}
+
+impl Follower {
+    /// A follower holding `slot` with `scheme`; `dt` [s] is the control period.
+    pub fn new(slot: Slot, scheme: Scheme, gains: FollowerGains, dt: f64) -> Self {
+        Self {
+            slot,
+            scheme,
+            gains,
+            dt,
+            mode: if scheme == Scheme::Unified {
+                mode::UNIFIED
+            } else {
+                mode::STRAIGHT
+            },
+            dwell_since: None,
+            bump: None,
+            beta: 0.0,
+            started: false,
+        }
+    }
+
+    /// The slot this follower holds.
+    pub fn slot(&self) -> Slot {
+        self.slot
+    }
+
+    fn case1(&self, e: &Errors) -> (f64, f64) {
+        match self.scheme {
+            Scheme::Paper => case1_printed(&self.gains.case1, e),
+            _ => case1_corrected(&self.gains.case1, e),
+        }
+    }
+
+    fn case2(&self, e: &Errors) -> (f64, f64) {
+        match self.scheme {
+            Scheme::Paper => case2_printed(&self.gains.paper, e),
+            _ => self.gains.c2.command(e),
+        }
+    }
+
+    fn law(&self, m: u32, e: &Errors) -> (f64, f64) {
+        if m == mode::TURNING {
+            self.case1(e)
+        } else {
+            self.case2(e)
+        }
+    }
+
+    /// The commanded `(v_F, w_F)` and the mode, at step `k`, from the follower's own state and the
+    /// parent state it holds. Mode logic (section 7) runs once per call.
+    pub fn command(&mut self, k: u64, own: &RobotState, parent: &RobotState) -> (f64, f64, u32) {
+        let e = self.slot.errors(own, parent);
+        if self.scheme == Scheme::Unified {
+            if !self.started {
+                self.started = true;
+                self.beta = e.f2.atan2(e.f1);
+            }
+            let (v, w) = self.gains.unified.command(&e, &mut self.beta);
+            return (v, w, mode::UNIFIED);
+        }
+        let sw = self.gains.switching;
+        let (w_abs, a_abs) = (e.w_l.abs(), e.a_wl.abs());
+        if !self.started {
+            self.started = true;
+            self.mode = if w_abs >= sw.w_hi {
+                mode::TURNING
+            } else {
+                mode::STRAIGHT
+            };
+        } else {
+            let next = if self.mode == mode::STRAIGHT {
+                if w_abs > sw.w_hi && a_abs < sw.dw_max {
+                    let since = *self.dwell_since.get_or_insert(k);
+                    if (k - since) as f64 * self.dt >= sw.t_dwell {
+                        mode::TURNING
+                    } else {
+                        mode::STRAIGHT
+                    }
+                } else {
+                    self.dwell_since = None;
+                    mode::STRAIGHT
+                }
+            } else if w_abs < sw.w_lo || a_abs > 2.0 * sw.dw_max {
+                mode::STRAIGHT
+            } else {
+                mode::TURNING
+            };
+            if next != self.mode {
+                let old = self.law(self.mode, &e);
+                let (dv0, dw0) = self.bump_offset(k);
+                let new = self.law(next, &e);
+                // Bumpless transfer (corrected scheme only): the command stays continuous.
+                if self.scheme == Scheme::Corrected {
+                    self.bump = Some((old.0 + dv0 - new.0, old.1 + dw0 - new.1, k));
+                }
+                self.mode = next;
+                self.dwell_since = None;
+            }
+        }
+        let (v, w) = self.law(self.mode, &e);
+        let (dv, dw) = self.bump_offset(k);
+        (v + dv, w + dw, self.mode)
+    }
+
+    /// `Delta exp(-(t - t_s)/T_b)` of the bumpless transfer at step `k`.
+    fn bump_offset(&self, k: u64) -> (f64, f64) {
+        match self.bump {
+            Some((dv, dw, ks)) => {
+                let decay = (-((k - ks) as f64 * self.dt) / self.gains.switching.t_b).exp();
+                (dv * decay, dw * decay)
+            }
+            None => (0.0, 0.0),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use proptest::prelude::*;
+    use std::f64::consts::PI;
+
+    fn state(x: f64, y: f64, theta: f64, v: f64, w: f64) -> RobotState {
+        RobotState {
+            x,
+            y,
+            theta,
+            v,
+            w,
+            ..RobotState::default()
+        }
+    }
+
+    /// Error dynamics (eq 6, sign-corrected) for a parent with constant (v_L, w_L):
+    /// x_e' = w_L y_e - v_F cos(theta_e) + f1, y_e' = -w_L x_e - v_F sin(theta_e) + f2,
+    /// theta_e' = w_F - w_L.
+    fn error_rates(e: &Errors, v: f64, w: f64) -> (f64, f64, f64) {
+        (
+            e.w_l * e.ye - v * e.the.cos() + e.f1,
+            -e.w_l * e.xe - v * e.the.sin() + e.f2,
+            w - e.w_l,
+        )
+    }
+
+    fn errors_at(xe: f64, ye: f64, the: f64, vl: f64, wl: f64, slot: Slot) -> Errors {
+        // Parent at the origin heading 0; follower placed so that the errors are (xe, ye, the).
+        let parent = state(0.0, 0.0, 0.0, vl, wl);
+        let (lxd, lyd) = (slot.l_d * slot.phi_d.cos(), slot.l_d * slot.phi_d.sin());
+        let own = state(lxd - xe, lyd - ye, the, 0.0, 0.0);
+        slot.errors(&own, &parent)
+    }
+
+    #[test]
+    fn errors_follow_equation_one() {
+        // Parent at (100, 100) heading +y; follower at (0, 100): it is 100 px to the parent's
+        // left, so L_x = 0, L_y = 100, l = 100, phi = pi/2.
+        let parent = state(100.0, 100.0, PI / 2.0, 5.0, 0.0);
+        let own = state(0.0, 100.0, PI / 2.0, 0.0, 0.0);
+        let e = Slot {
+            l_d: 100.0,
+            phi_d: PI / 2.0,
+        }
+        .errors(&own, &parent);
+        assert_relative_eq!(e.l, 100.0, epsilon = 1e-12);
+        assert_relative_eq!(e.phi, PI / 2.0, epsilon = 1e-12);
+        assert_relative_eq!(e.xe, 0.0, epsilon = 1e-12);
+        assert_relative_eq!(e.ye, 0.0, epsilon = 1e-12);
+        assert_relative_eq!(e.f1, 5.0, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn c2_matches_hand_computed_values() {
+        // x_e = 20, y_e = 0, theta_e = 0, f1 = 5: a = tanh 1, S = a, Q = 0.
+        let slot = Slot {
+            l_d: 100.0,
+            phi_d: PI / 2.0,
+        };
+        let e = errors_at(20.0, 0.0, 0.0, 5.0, 0.0, slot);
+        let (v, w) = C2Gains::default().command(&e);
+        assert_relative_eq!(v, 5.0 + 20.0 * 1f64.tanh(), epsilon = 1e-12);
+        assert_relative_eq!(w, 0.0, epsilon = 1e-12);
+        // Lateral error only: y_e = 20 gives Q = tanh 1 and a left turn of c2 f1 tanh 1.
+        let e = errors_at(0.0, 20.0, 0.0, 5.0, 0.0, slot);
+        let (v, w) = C2Gains::default().command(&e);
+        assert_relative_eq!(v, 5.0, epsilon = 1e-12);
+        assert_relative_eq!(w, 0.8 * 5.0 * 1f64.tanh(), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn unified_matches_hand_computed_values() {
+        // Straight parent at v = 5, slot behind (phi_d = pi): f1 = 5, f2 = 0, beta = 0.
+        // x_e = 20, y_e = 0, theta_e = 0: p = 20, q = 0, g = 1/sqrt 2.
+        let slot = Slot { l_d: 60.0, phi_d: PI };
+        let e = errors_at(20.0, 0.0, 0.0, 5.0, 0.0, slot);
+        let mut beta = 0.0;
+        let (v, w) = UnifiedGains::default().command(&e, &mut beta);
+        assert_relative_eq!(v, 5.0 + 20.0 / 2f64.sqrt(), epsilon = 1e-12);
+        assert_relative_eq!(w, 0.0, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn corrected_case1_matches_hand_computed_values() {
+        // w_L = 0.1, a_wL = 0, f1 = v_L - w_L L_yd, f2 = w_L L_xd with slot (0, 100):
+        // f1 = 5 - 10 = -5, f2 = 0. Errors x_e = 10, y_e = 4: alpha = 0.05*4/0.1 = 2, z = 8.
+        // v = -5 + 0.55*8 + 0.0025*4/0.1 = -5 + 4.4 + 0.1 = -0.5; w = 0.1 - 1.0*theta_e.
+        let slot = Slot {
+            l_d: 100.0,
+            phi_d: PI / 2.0,
+        };
+        let e = errors_at(10.0, 4.0, 0.2, 5.0, 0.1, slot);
+        let (v, w) = case1_corrected(&Case1Gains::default(), &e);
+        assert_relative_eq!(v, -0.5, epsilon = 1e-12);
+        assert_relative_eq!(w, 0.1 - 0.2, epsilon = 1e-12);
+        // The printed law: 0.5*10 + 4*(0.0025/0.1) - 0.025/0.1 - 5 = 5 + 0.1 - 0.25 - 5 = -0.15.
+        let (v, _) = case1_printed(&Case1Gains::default(), &e);
+        assert_relative_eq!(v, -0.15, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn paper_straight_law_never_turns_to_fix_a_lateral_offset() {
+        // Paper Fig. 2 start: heading error 0 and 200 px lateral error: w_F stays w_L = 0.
+        let slot = Slot {
+            l_d: 100.0,
+            phi_d: PI / 2.0,
+        };
+        let e = errors_at(0.0, 200.0, 0.0, 5.0, 0.0, slot);
+        let (_, w) = case2_printed(&PaperTanhGains::default(), &e);
+        assert_eq!(w, 0.0);
+    }
+
+    #[test]
+    fn mode_switches_to_turning_after_dwell_and_back_at_once() {
+        let slot = Slot {
+            l_d: 100.0,
+            phi_d: PI / 2.0,
+        };
+        let dt = 0.01;
+        let mut f = Follower::new(slot, Scheme::Corrected, FollowerGains::default(), dt);
+        let own = state(-100.0, 0.0, 0.0, 0.0, 0.0);
+        let straight = state(0.0, 0.0, 0.0, 5.0, 0.0);
+        let turning = state(0.0, 0.0, 0.0, 5.0, 0.05);
+        assert_eq!(f.command(0, &own, &straight).2, mode::STRAIGHT);
+        // 2 s of steady turning at dt = 0.01 is 200 steps: still straight at step 200.
+        for k in 1..=200 {
+            assert_eq!(f.command(k, &own, &turning).2, mode::STRAIGHT, "step {k}");
+        }
+        let before = f.command(201, &own, &turning);
+        assert_eq!(before.2, mode::TURNING);
+        // Bumpless: the command right after the switch equals what the old law gave.
+        let mut g = Follower::new(slot, Scheme::Corrected, FollowerGains::default(), dt);
+        g.command(0, &own, &straight);
+        let old = g.gains.c2.command(&slot.errors(&own, &turning));
+        assert_relative_eq!(before.0, old.0, epsilon = 1e-9);
+        assert_relative_eq!(before.1, old.1, epsilon = 1e-9);
+        // Back to straight immediately when the parent stops turning.
+        assert_eq!(f.command(202, &own, &straight).2, mode::STRAIGHT);
+    }
+
+    proptest! {
+        /// C2: V' = -c1 S^2 - (c3/c2) sin^2(theta_e) <= 0 for a straight-moving parent.
+        #[test]
+        fn c2_lyapunov_never_increases(
+            xe in -400.0f64..400.0, ye in -400.0f64..400.0, the in -3.1f64..3.1,
+            vl in 0.5f64..20.0, phi_d in -3.1f64..3.1,
+        ) {
+            let g = C2Gains::default();
+            let slot = Slot { l_d: 100.0, phi_d };
+            let e = errors_at(xe, ye, the, vl, 0.0, slot);
+            let (v, w) = g.command(&e);
+            let (dx, dy, dth) = error_rates(&e, v, w);
+            let a = (xe / g.rho).tanh();
+            let b = (ye / g.rho).tanh();
+            let vdot = a * dx + b * dy + the.sin() * dth / g.c2;
+            prop_assert!(vdot <= 1e-9, "V' = {vdot}");
+        }
+
+        /// U: V' = -c1 g^2 p^2 - (c3/c2) sin^2(psi) <= 0 for a parent at any constant (v_L, w_L).
+        #[test]
+        fn unified_lyapunov_never_increases(
+            xe in -400.0f64..400.0, ye in -400.0f64..400.0, the in -3.1f64..3.1,
+            vl in 0.5f64..20.0, wl in -0.05f64..0.05, phi_d in -3.1f64..3.1,
+        ) {
+            let g = UnifiedGains::default();
+            let slot = Slot { l_d: 100.0, phi_d };
+            let e = errors_at(xe, ye, the, vl, wl, slot);
+            prop_assume!(e.f1.hypot(e.f2) > g.v_rmin);
+            let mut beta = 0.0;
+            let (v, w) = g.command(&e, &mut beta);
+            let (dx, dy, dth) = error_rates(&e, v, w);
+            let gg = 1.0 / (1.0 + (xe * xe + ye * ye) / (g.rho * g.rho)).sqrt();
+            let psi = wrap(the - beta);
+            // beta is constant for a parent at constant (v_L, w_L), so psi' = theta_e'.
+            let vdot = gg * (xe * dx + ye * dy) + psi.sin() * dth / g.c2;
+            let (s, c) = the.sin_cos();
+            let p = xe * c + ye * s;
+            let expect = -g.c1 * gg * gg * p * p - g.c3 / g.c2 * psi.sin().powi(2);
+            prop_assert!(vdot <= 1e-9, "V' = {vdot}");
+            prop_assert!((vdot - expect).abs() <= 1e-7 * (1.0 + expect.abs()));
+        }
+
+        /// Corrected eq 12 on the reduced system (theta_e = 0): V = (y_e^2 + z^2)/2 has
+        /// V' = -k1 y_e^2 - k2 z^2 for a parent in a steady turn.
+        #[test]
+        fn case1_lyapunov_never_increases(
+            xe in -200.0f64..200.0, ye in -200.0f64..200.0,
+            vl in 1.0f64..20.0, wl in 0.02f64..0.2,
+        ) {
+            let g = Case1Gains::default();
+            let slot = Slot { l_d: 100.0, phi_d: PI / 2.0 };
+            let e = errors_at(xe, ye, 0.0, vl, wl, slot);
+            let (v, w) = case1_corrected(&g, &e);
+            let (dx, dy, _) = error_rates(&e, v, w);
+            let z = e.xe - (g.k1 * e.ye + e.f2) / e.w_l;
+            // alpha' = 0 for constant w_L and f2, so z' = x_e' - k1 y_e'/w_L.
+            let dz = dx - g.k1 * dy / e.w_l;
+            let vdot = e.ye * dy + z * dz;
+            let expect = -g.k1 * e.ye * e.ye - g.k2 * z * z;
+            prop_assert!((vdot - expect).abs() <= 1e-6 * (1.0 + expect.abs()), "{vdot} vs {expect}");
+        }
+    }
+}

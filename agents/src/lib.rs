@@ -1,0 +1,30 @@
+//! The controllers of a leader-follower formation, as plain library code.
+//!
+//! * [`reference`]: reference paths (line, circle, figure-eight, polyline);
+//! * [`leader`]: the Kanayama tracking law (control-laws.md section 4);
+//! * [`follower`]: the l-phi follower laws: `paper`, `corrected` and `unified` (sections 5-8);
+//! * [`torque`]: the adaptive velocity-tracking torque law, MRAC with projection (section 10);
+//! * [`agent`]: one robot's whole controller, [`Agent::command`] per step.
+//!
+//! Nothing here reads a clock, a file or a global random number generator; the agent process
+//! (`src/main.rs`) only moves data between iceoryx2 and [`Agent`].
+
+pub mod agent;
+pub mod follower;
+pub mod leader;
+pub mod reference;
+pub mod torque;
+
+pub use agent::{Agent, AgentConfig, AgentError, Role, Saturation};
+pub use follower::{Scheme, Slot, separation_bearing};
+
+/// Wrap an angle to (-pi, pi]: `wrap(a) = atan2(sin a, cos a)`.
+#[inline]
+pub fn wrap(a: f64) -> f64 {
+    let w = a.sin().atan2(a.cos());
+    if w == -std::f64::consts::PI {
+        std::f64::consts::PI
+    } else {
+        w
+    }
+}

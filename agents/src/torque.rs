@@ -1,0 +1,241 @@
+//! Velocity-tracking torque law with model-reference adaptive control (MRAC) and projection,
+//! control-laws.md section 10 (eq 21-24, corrected).
+//!
+//! ```text
+//! r_v = (v_d - v~)/tau_f,  v~' = r_v                      (derivative filter, v~(0) = v_d(0))
+//! tau_l = m^ r_v + k_l (v_d - v)                           (eq 22)
+//! v_m' = r_v + T_v (v_d - v_m),  e_v = v - v_m             (reference model)
+//! m^' = -gamma1 e_v r_v,  k_l' = -gamma2 e_v (v_d - v)     (eq 23)
+//! ```
+//! and the same for the angular channel with `(w, I^, k_a, T_w, gamma3, gamma4)` (eq 24).
+//! With `V = e_v^2/2 + (m^ - m)^2/(2 gamma1 m) + (k_l - T_v m)^2/(2 gamma2 m)`, `V' = -T_v e_v^2`.
+//!
+//! The controller is discrete: it computes the torque from the measured state at step k, holds it
+//! over the step, and advances its own states by one explicit Euler step with the very `r_v` it
+//! used, so the plant law and the reference model always see the same signal.
+
+use serde::{Deserialize, Serialize};
+
+/// Adaptation gains and filter constants.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MracParams {
+    /// Reference model bandwidth T_v [1/s].
+    pub t_v: f64,
+    /// Reference model bandwidth T_w [1/s].
+    pub t_w: f64,
+    /// Derivative filter time constant tau_f [s].
+    pub tau_f: f64,
+    /// Adaptation gain of m^ (gamma1).
+    pub gamma1: f64,
+    /// Adaptation gain of k_l (gamma2).
+    pub gamma2: f64,
+    /// Adaptation gain of I^ (gamma3).
+    pub gamma3: f64,
+    /// Adaptation gain of k_a (gamma4).
+    pub gamma4: f64,
+    /// Projection: a parameter is kept above this fraction of its initial value.
+    pub proj_lo: f64,
+    /// Projection: a parameter is kept below this multiple of its initial value.
+    pub proj_hi: f64,
+}
+
+impl Default for MracParams {
+    /// T_v = T_w = 10 /s, tau_f = 0.05 s, gamma = (0.5, 5, 2e3, 2e4), projection [0.1, 10]x.
+    fn default() -> Self {
+        Self {
+            t_v: 10.0,
+            t_w: 10.0,
+            tau_f: 0.05,
+            gamma1: 0.5,
+            gamma2: 5.0,
+            gamma3: 2e3,
+            gamma4: 2e4,
+            proj_lo: 0.1,
+            proj_hi: 10.0,
+        }
+    }
+}
+
+/// One channel (linear or angular) of the adaptive velocity loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Channel {
+    /// Filter state v~ (or w~).
+    pub filt: f64,
+    /// Reference model output v_m (or w_m).
+    pub model: f64,
+    /// Feed-forward gain estimate m^ (or I^).
+    pub theta1: f64,
+    /// Feedback gain k_l (or k_a).
+    pub theta2: f64,
+    /// Initial values of (theta1, theta2), for the projection bounds.
+    init: (f64, f64),
+}
+
+/// Projection of section 10: hold a parameter at its bound when its derivative points outward.
+#[inline]
+fn project(p: f64, dp: f64, p0: f64, lo: f64, hi: f64) -> f64 {
+    if (p <= lo * p0 && dp < 0.0) || (p >= hi * p0 && dp > 0.0) {
+        0.0
+    } else {
+        dp
+    }
+}
+
+impl Channel {
+    /// A channel with feed-forward estimate `theta1_0` and `k(0) = t theta1_0`, at rest.
+    pub fn new(theta1_0: f64, t: f64) -> Self {
+        Self {
+            filt: 0.0,
+            model: 0.0,
+            theta1: theta1_0,
+            theta2: t * theta1_0,
+            init: (theta1_0, t * theta1_0),
+        }
+    }
+
+    /// The torque for demand `d` and measurement `x`, then one Euler step of the channel states.
+    /// Returns `(torque, r)`. `gains = (T, gamma_a, gamma_b)`.
+    #[inline]
+    pub fn step(&mut self, d: f64, x: f64, p: &MracParams, gains: (f64, f64, f64), dt: f64) -> (f64, f64) {
+        let (t, ga, gb) = gains;
+        let r = (d - self.filt) / p.tau_f;
+        let torque = self.theta1 * r + self.theta2 * (d - x);
+        let e = x - self.model;
+        let d1 = project(self.theta1, -ga * e * r, self.init.0, p.proj_lo, p.proj_hi);
+        let d2 = project(self.theta2, -gb * e * (d - x), self.init.1, p.proj_lo, p.proj_hi);
+        self.model += dt * (r + t * (d - self.model));
+        self.filt += dt * r;
+        self.theta1 += dt * d1;
+        self.theta2 += dt * d2;
+        (torque, r)
+    }
+}
+
+/// The adaptive velocity-tracking controller of one robot (both channels).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mrac {
+    params: MracParams,
+    /// Linear channel (v, m^, k_l).
+    pub lin: Channel,
+    /// Angular channel (w, I^, k_a).
+    pub ang: Channel,
+    started: bool,
+}
+
+impl Mrac {
+    /// A controller with initial estimates `m_hat0` [kg] and `i_hat0` [kg px^2].
+    pub fn new(params: MracParams, m_hat0: f64, i_hat0: f64) -> Self {
+        Self {
+            params,
+            lin: Channel::new(m_hat0, params.t_v),
+            ang: Channel::new(i_hat0, params.t_w),
+            started: false,
+        }
+    }
+
+    /// Torques `(tau_l, tau_a)` and filter rates `(r_v, r_w)` for demands `(v_d, w_d)` and measured
+    /// `(v, w)`, and the controller advanced by `dt` [s].
+    ///
+    /// On the first call the filters start at the demands (`v~(0) = v_d(0)`) and the reference
+    /// models at the measured velocities (`v_m(0) = v(0)`).
+    #[inline]
+    pub fn step(&mut self, v_d: f64, w_d: f64, v: f64, w: f64, dt: f64) -> (f64, f64, f64, f64) {
+        let p = self.params;
+        if !self.started {
+            self.started = true;
+            self.lin.filt = v_d;
+            self.ang.filt = w_d;
+            self.lin.model = v;
+            self.ang.model = w;
+        }
+        let (tau_l, r_v) = self.lin.step(v_d, v, &p, (p.t_v, p.gamma1, p.gamma2), dt);
+        let (tau_a, r_w) = self.ang.step(w_d, w, &p, (p.t_w, p.gamma3, p.gamma4), dt);
+        (tau_l, tau_a, r_v, r_w)
+    }
+}
+
+/// The derivative filter alone, for the kinematic level: `r = (d - d~)/tau_f`, `d~' = r`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RateFilter {
+    v: f64,
+    w: f64,
+    started: bool,
+}
+
+impl RateFilter {
+    /// Rates `(r_v, r_w)` of the demands and the filter advanced by `dt` [s].
+    #[inline]
+    pub fn step(&mut self, v_d: f64, w_d: f64, tau_f: f64, dt: f64) -> (f64, f64) {
+        if !self.started {
+            self.started = true;
+            self.v = v_d;
+            self.w = w_d;
+        }
+        let (rv, rw) = ((v_d - self.v) / tau_f, (w_d - self.w) / tau_f);
+        self.v += dt * rv;
+        self.w += dt * rw;
+        (rv, rw)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use proptest::prelude::*;
+
+    #[test]
+    fn torque_law_matches_hand_computed_values() {
+        // m^ = 15, k_l = 150, v~ = 0, v_d = 1, v = 0.5: r = 20, tau = 15*20 + 150*0.5 = 375.
+        let p = MracParams::default();
+        let mut c = Channel::new(15.0, 10.0);
+        let (tau, r) = c.step(1.0, 0.5, &p, (10.0, 0.5, 5.0), 0.0005);
+        assert_relative_eq!(r, 20.0, epsilon = 1e-12);
+        assert_relative_eq!(tau, 375.0, epsilon = 1e-12);
+    }
+
+    proptest! {
+        /// With the continuous-time law, V' = -T e_v^2 exactly (no projection active):
+        /// V = e^2/2 + (m^ - m)^2/(2 g1 m) + (k - T m)^2/(2 g2 m).
+        #[test]
+        fn mrac_lyapunov_never_increases(
+            m in 1.0f64..50.0, mh in 1.0f64..50.0, k in 10.0f64..500.0,
+            v in -10.0f64..10.0, vm in -10.0f64..10.0, vd in -10.0f64..10.0, r in -50.0f64..50.0,
+        ) {
+            let p = MracParams::default();
+            let t = p.t_v;
+            let tau = mh * r + k * (vd - v);
+            let dv = tau / m;
+            let dvm = r + t * (vd - vm);
+            let e = v - vm;
+            let dmh = -p.gamma1 * e * r;
+            let dk = -p.gamma2 * e * (vd - v);
+            let vdot = e * (dv - dvm) + (mh - m) * dmh / (p.gamma1 * m) + (k - t * m) * dk / (p.gamma2 * m);
+            let expect = -t * e * e;
+            prop_assert!(vdot <= 1e-9 * (1.0 + expect.abs()));
+            prop_assert!((vdot - expect).abs() <= 1e-7 * (1.0 + expect.abs()));
+        }
+    }
+
+    #[test]
+    fn mrac_tracks_a_velocity_step_with_fifty_percent_wrong_mass() {
+        // Simulate m v' = tau with m = 10 and m^0 = 5 (50 % low): v follows v_d = 5 px/s.
+        for m_hat0 in [5.0, 15.0] {
+            let mut c = Mrac::new(MracParams::default(), m_hat0, 2000.0);
+            let (m, dt) = (10.0, 0.0005);
+            let (mut v, mut w) = (0.0, 0.0);
+            let mut vm_err_late: f64 = 0.0;
+            for k in 0..40_000 {
+                let (tl, ta, _, _) = c.step(5.0, 0.1, v, w, dt);
+                v += dt * tl / m;
+                w += dt * ta / 2000.0;
+                if k > 20_000 {
+                    vm_err_late = vm_err_late.max((v - 5.0).abs());
+                }
+            }
+            assert!(vm_err_late < 1e-3, "m^0 {m_hat0}: late error {vm_err_late}");
+            assert_relative_eq!(w, 0.1, epsilon = 1e-3);
+        }
+    }
+}

@@ -1,0 +1,317 @@
+//! The plant: every robot's motion model, integrated with fixed-step classical RK4.
+//!
+//! Two levels (control-laws.md sections 1, 9, 11):
+//! * **kinematic**: the unicycle `x' = v cos(theta)`, `y' = v sin(theta)`, `theta' = w`, driven
+//!   directly by the commanded `(v_d, w_d)`;
+//! * **dynamic**: the same kinematics plus `m v' = tau_l`, `I w' = tau_a`, driven by the wheel
+//!   torques `tau_1` (right) and `tau_2` (left), `tau_l = (tau_1 + tau_2)/R`,
+//!   `tau_a = L (tau_1 - tau_2)/R` with `L` the half track.
+//!
+//! Step semantics: [`Plant::step`] takes the commands computed from the states of step k, holds
+//! them constant (zero-order hold) and integrates every robot from `k dt` to `(k+1) dt`.
+//! Nothing here reads a clock, a file or a random number generator.
+
+pub mod dynamics;
+pub mod rk4;
+
+pub use dynamics::{BodyParams, WheelTorques, body_forces, wheel_torques};
+use ipc_types::agents_to_plant::Command;
+use ipc_types::plant_to_agents::RobotState;
+use serde::{Deserialize, Serialize};
+
+pub use ipc_types::Level;
+
+/// A robot's pose: position [px] and heading [rad].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose {
+    /// x [px].
+    pub x: f64,
+    /// y [px].
+    pub y: f64,
+    /// Heading [rad], counter-clockwise from +x.
+    pub theta: f64,
+}
+
+/// Everything the plant needs to know, fixed for the whole run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlantConfig {
+    /// Integration step [s].
+    pub dt: f64,
+    /// Motion model.
+    pub level: Level,
+    /// True physical parameters of each robot (index = robot id).
+    pub bodies: Vec<BodyParams>,
+    /// Initial pose of each robot; every robot starts at rest (`v = w = 0`).
+    pub initial: Vec<Pose>,
+}
+
+/// Errors of [`Plant::new`].
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PlantError {
+    /// `bodies` and `initial` do not have one entry per robot.
+    #[error("{bodies} body parameter sets for {poses} initial poses")]
+    CountMismatch {
+        /// Number of body parameter sets.
+        bodies: usize,
+        /// Number of initial poses.
+        poses: usize,
+    },
+    /// The step is not a positive finite number.
+    #[error("dt must be a positive finite number of seconds, got {0}")]
+    BadDt(f64),
+    /// A body parameter is not positive and finite.
+    #[error("robot {robot}: {field} must be positive and finite, got {value}")]
+    BadBody {
+        /// Robot index.
+        robot: usize,
+        /// Name of the parameter.
+        field: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// The number of commands does not match the number of robots.
+    #[error("{got} commands for {robots} robots")]
+    CommandCount {
+        /// Commands given.
+        got: usize,
+        /// Robots in the plant.
+        robots: usize,
+    },
+}
+
+/// Wrap an angle to (-pi, pi]: `wrap(a) = atan2(sin a, cos a)`.
+#[inline]
+pub fn wrap(a: f64) -> f64 {
+    let w = a.sin().atan2(a.cos());
+    // atan2 returns -pi for (sin = -0, cos < 0); map it to +pi so the range is (-pi, pi].
+    if w == -std::f64::consts::PI {
+        std::f64::consts::PI
+    } else {
+        w
+    }
+}
+
+/// All robots of a run and their integration.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    dt: f64,
+    level: Level,
+    bodies: Vec<BodyParams>,
+    states: Vec<RobotState>,
+}
+
+impl Plant {
+    /// Builds the plant at step 0: every robot at its initial pose and at rest.
+    pub fn new(cfg: &PlantConfig) -> Result<Self, PlantError> {
+        if cfg.bodies.len() != cfg.initial.len() {
+            return Err(PlantError::CountMismatch {
+                bodies: cfg.bodies.len(),
+                poses: cfg.initial.len(),
+            });
+        }
+        if !(cfg.dt.is_finite() && cfg.dt > 0.0) {
+            return Err(PlantError::BadDt(cfg.dt));
+        }
+        for (robot, b) in cfg.bodies.iter().enumerate() {
+            b.validate().map_err(|(field, value)| PlantError::BadBody {
+                robot,
+                field,
+                value,
+            })?;
+        }
+        let states = cfg
+            .initial
+            .iter()
+            .map(|p| RobotState {
+                x: p.x,
+                y: p.y,
+                theta: wrap(p.theta),
+                ..RobotState::default()
+            })
+            .collect();
+        Ok(Self {
+            dt: cfg.dt,
+            level: cfg.level,
+            bodies: cfg.bodies.clone(),
+            states,
+        })
+    }
+
+    /// The states of the current step, one per robot.
+    pub fn states(&self) -> &[RobotState] {
+        &self.states
+    }
+
+    /// Number of robots.
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+
+    /// True when the plant has no robot.
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+
+    /// Integrates every robot from step k to k+1 with its command held constant.
+    ///
+    /// `cmds[i]` is robot i's command. At the kinematic level `(v_d, w_d)` moves the robot and
+    /// `(r_v, r_w)` is reported as its acceleration; at the dynamic level `(tau_l, tau_a)` is turned
+    /// into wheel torques and back (the actuators are the wheels) and drives `m v' = tau_l`,
+    /// `I w' = tau_a`.
+    pub fn step(&mut self, cmds: &[Command]) -> Result<(), PlantError> {
+        if cmds.len() != self.states.len() {
+            return Err(PlantError::CommandCount {
+                got: cmds.len(),
+                robots: self.states.len(),
+            });
+        }
+        for ((s, c), b) in self.states.iter_mut().zip(cmds).zip(&self.bodies) {
+            *s = step_robot(self.level, b, s, c, self.dt);
+        }
+        Ok(())
+    }
+}
+
+/// One robot from step k to k+1 under a held command (see [`Plant::step`]).
+#[inline]
+pub fn step_robot(
+    level: Level,
+    body: &BodyParams,
+    s: &RobotState,
+    c: &Command,
+    dt: f64,
+) -> RobotState {
+    match level {
+        Level::Kinematic => {
+            let (v, w) = (c.v_d, c.w_d);
+            let q = rk4::step(
+                nalgebra::Vector3::new(s.x, s.y, s.theta),
+                dt,
+                |q: &nalgebra::Vector3<f64>| nalgebra::Vector3::new(v * q.z.cos(), v * q.z.sin(), w),
+            );
+            RobotState {
+                x: q.x,
+                y: q.y,
+                theta: wrap(q.z),
+                v,
+                w,
+                a_v: c.r_v,
+                a_w: c.r_w,
+            }
+        }
+        Level::Dynamic => {
+            let wheels = wheel_torques(body, c.tau_l, c.tau_a);
+            let (tau_l, tau_a) = body_forces(body, wheels);
+            let (a_v, a_w) = (tau_l / body.mass, tau_a / body.inertia);
+            let q = rk4::step(
+                nalgebra::Vector5::new(s.x, s.y, s.theta, s.v, s.w),
+                dt,
+                |q: &nalgebra::Vector5<f64>| {
+                    nalgebra::Vector5::new(q[3] * q[2].cos(), q[3] * q[2].sin(), q[4], a_v, a_w)
+                },
+            );
+            RobotState {
+                x: q[0],
+                y: q[1],
+                theta: wrap(q[2]),
+                v: q[3],
+                w: q[4],
+                a_v,
+                a_w,
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use std::f64::consts::PI;
+
+    fn one_robot(level: Level) -> Plant {
+        Plant::new(&PlantConfig {
+            dt: 0.0005,
+            level,
+            bodies: vec![BodyParams::default()],
+            initial: vec![Pose {
+                x: 400.0,
+                y: 300.0,
+                theta: PI / 2.0,
+            }],
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn wrap_stays_in_half_open_interval() {
+        for a in [-10.0, -PI, -3.0, 0.0, 3.0, PI, 10.0, 3.0 * PI] {
+            let w = wrap(a);
+            assert!(w > -PI && w <= PI, "{a} -> {w}");
+            assert_relative_eq!(w.sin(), a.sin(), epsilon = 1e-12);
+        }
+        assert_eq!(wrap(-PI), PI);
+    }
+
+    #[test]
+    fn kinematic_robot_drives_a_circle_of_radius_v_over_w() {
+        let mut p = one_robot(Level::Kinematic);
+        let cmd = Command {
+            v_d: 5.0,
+            w_d: 0.025,
+            ..Command::default()
+        };
+        // Half a turn: pi / w seconds.
+        let steps = (PI / 0.025 / 0.0005).round() as usize;
+        for _ in 0..steps {
+            p.step(&[cmd]).unwrap();
+        }
+        let s = p.states()[0];
+        // Start (400, 300) heading +y, turning left about the centre (200, 300), radius 200 px.
+        let th = PI / 2.0 + 0.025 * steps as f64 * 0.0005;
+        assert_relative_eq!(s.x, 200.0 + 200.0 * th.sin(), epsilon = 1e-6);
+        assert_relative_eq!(s.y, 300.0 - 200.0 * th.cos(), epsilon = 1e-6);
+        assert_relative_eq!(s.theta, wrap(th), epsilon = 1e-9);
+    }
+
+    #[test]
+    fn dynamic_robot_accelerates_at_force_over_mass() {
+        let mut p = one_robot(Level::Dynamic);
+        let cmd = Command {
+            tau_l: 20.0,
+            tau_a: 400.0,
+            ..Command::default()
+        };
+        for _ in 0..2000 {
+            p.step(&[cmd]).unwrap();
+        }
+        let s = p.states()[0];
+        // One second at a_v = 20/10 = 2 px/s^2 and a_w = 400/2000 = 0.2 rad/s^2.
+        assert_relative_eq!(s.v, 2.0, epsilon = 1e-9);
+        assert_relative_eq!(s.w, 0.2, epsilon = 1e-9);
+        assert_relative_eq!(s.a_v, 2.0, epsilon = 1e-12);
+        assert_relative_eq!(s.theta, wrap(PI / 2.0 + 0.1), epsilon = 1e-9);
+    }
+
+    #[test]
+    fn bad_configuration_is_rejected() {
+        let mut cfg = PlantConfig {
+            dt: 0.0,
+            level: Level::Dynamic,
+            bodies: vec![BodyParams::default()],
+            initial: vec![Pose::default()],
+        };
+        assert_eq!(Plant::new(&cfg).unwrap_err(), PlantError::BadDt(0.0));
+        cfg.dt = 0.001;
+        cfg.bodies[0].mass = -1.0;
+        assert!(matches!(
+            Plant::new(&cfg),
+            Err(PlantError::BadBody { field: "mass", .. })
+        ));
+        cfg.bodies.clear();
+        assert!(matches!(
+            Plant::new(&cfg),
+            Err(PlantError::CountMismatch { .. })
+        ));
+    }
+}
