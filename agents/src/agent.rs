@@ -170,6 +170,17 @@ impl Agent {
         }
     }
 
+    /// The command of step `k` from the states of step `k` as the plant published them.
+    ///
+    /// This is the whole per-step path of a controller in both the in-process and the
+    /// multi-process run: it reads only the robot's own entry and its parent's.
+    #[inline]
+    pub fn step(&mut self, k: Step, states: &[RobotState]) -> Command {
+        let own = states[self.robot as usize];
+        let parent = self.parent().map(|p| (&states[p as usize], 0));
+        self.command(k, &own, parent)
+    }
+
     /// The command of step `k` from the robot's own state at step `k` and, for a follower, the
     /// parent state it holds (with its age in steps, 0 when fresh).
     ///

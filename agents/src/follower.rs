@@ -35,6 +35,18 @@ impl Scheme {
     pub const NAMES: &'static str = "paper, corrected, unified";
 }
 
+impl std::str::FromStr for Scheme {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "corrected" => Ok(Self::Corrected),
+            "unified" => Ok(Self::Unified),
+            _ => Err(format!("unknown scheme {s:?}; allowed: {}", Self::NAMES)),
+        }
+    }
+}
+
 /// The formation slot: where the follower should sit relative to its parent.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Slot {

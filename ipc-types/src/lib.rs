@@ -109,6 +109,17 @@ pub mod agents_to_plant {
         /// Age in steps of the parent state this command was computed from (0 = fresh).
         pub parent_age: u64,
     }
+
+    impl Command {
+        /// The all-zero command logged with the final step, which has no command.
+        pub fn idle(step: Step, robot: u32) -> Self {
+            Self {
+                step,
+                robot,
+                ..Self::default()
+            }
+        }
+    }
 }
 
 /// Messages the plant publishes for the orchestrator.
@@ -151,6 +162,8 @@ pub struct LogEntry {
     pub cmd: agents_to_plant::Command,
 }
 
+pub mod iox;
+
 /// Names of the iceoryx2 services of one run. All live under the run's own prefix, so two runs
 /// at once never see each other.
 pub mod services {
@@ -162,4 +175,15 @@ pub mod services {
     pub const LOG: &str = "formation/log";
     /// Stall reports: plant to orchestrator.
     pub const STALL: &str = "formation/stall";
+}
+
+impl std::str::FromStr for Level {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "kinematic" => Ok(Self::Kinematic),
+            "dynamic" => Ok(Self::Dynamic),
+            _ => Err(format!("unknown level {s:?}; allowed: kinematic, dynamic")),
+        }
+    }
 }

@@ -2,9 +2,14 @@
 //! supervision, logging, metrics and plots. `main.rs` only parses the arguments and calls
 //! [`cli::main`].
 
+pub mod bench;
+pub mod cli;
 pub mod export;
 pub mod log;
+pub mod multi;
 pub mod metrics;
 pub mod plots;
+pub mod run;
 pub mod scenario;
+pub mod sink;
 pub mod spec;

@@ -1,1 +1,4 @@
-fn main() {}
+//! `formation`: see `formation --help`.
+fn main() -> std::process::ExitCode {
+    orchestrator::cli::main()
+}

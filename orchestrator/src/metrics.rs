@@ -1,1 +1,542 @@
-//! (being written)
+//! Run metrics, accumulated online from every step (not only the logged ones).
+//!
+//! For a follower with slot `(l_d, phi_d)` and parent P, at every step (control-laws.md eq 1):
+//! ```text
+//! (l, phi) = separation_bearing(follower, P)
+//! err_l    = l - l_d                [px]
+//! err_phi  = wrap(phi - phi_d)      [rad]
+//! settled  <=> |err_l| < settle_l_frac l_d  and  |err_phi| < settle_phi
+//! ```
+//! The leader's tracking error is the distance from its position to the reference point
+//! `Sampler::at(step dt)` of its path [px].
+//!
+//! [`Metrics::push`] allocates nothing; [`Metrics::finish`] gives the [`Summary`] that is written
+//! as `summary.json` and printed by [`summary_table`].
+
+use agents::reference::Sampler;
+use agents::{Role, separation_bearing, wrap};
+use ipc_types::LogEntry;
+use plant::Pose;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+
+/// The metrics of a finished (or stopped) run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Step [s].
+    pub dt: f64,
+    /// The last step pushed: the run's number of steps when it completed [steps].
+    pub steps: u64,
+    /// Every robot, index = robot id.
+    pub robots: Vec<RobotSummary>,
+    /// Every follower, in robot id order.
+    pub followers: Vec<FollowerSummary>,
+    /// The leader's tracking of its reference path.
+    pub leader: LeaderSummary,
+}
+
+/// One robot at the end of the run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RobotSummary {
+    /// Robot id (0 is the leader).
+    pub id: u32,
+    /// Parent robot id, `None` for the leader.
+    pub parent: Option<u32>,
+    /// Pose at the last step: x, y [px], theta [rad].
+    pub final_pose: Pose,
+}
+
+/// How well one follower held its slot.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct FollowerSummary {
+    /// Robot id.
+    pub id: u32,
+    /// Parent robot id.
+    pub parent: u32,
+    /// Separation error l - l_d at the last step [px].
+    pub final_err_l: f64,
+    /// Bearing error wrap(phi - phi_d) at the last step [rad].
+    pub final_err_phi: f64,
+    /// Largest |l - l_d| over the run [px].
+    pub peak_err_l: f64,
+    /// Root mean square of l - l_d over every step [px].
+    pub rms_err_l: f64,
+    /// Root mean square of wrap(phi - phi_d) over every step [rad].
+    pub rms_err_phi: f64,
+    /// Largest |wrap(phi - phi_d)| over the run [rad].
+    pub max_err_phi: f64,
+    /// Time from which the follower stays inside the settling band to the end [s]: 0 if it never
+    /// left it, `None` (JSON `null`) if it was outside at the last step.
+    pub settling_time_s: Option<f64>,
+}
+
+/// How well the leader tracked its reference path.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct LeaderSummary {
+    /// Distance to the reference point at the last step [px].
+    pub final_tracking_err: f64,
+    /// Largest distance to the reference point over the run [px].
+    pub max_tracking_err: f64,
+}
+
+/// Running sums of one follower.
+#[derive(Debug, Clone)]
+struct FollowerAcc {
+    id: u32,
+    parent: usize,
+    l_d: f64,
+    phi_d: f64,
+    /// Settling band on |err_l| [px].
+    band_l: f64,
+    /// Settling band on |err_phi| [rad].
+    band_phi: f64,
+    final_err_l: f64,
+    final_err_phi: f64,
+    peak_err_l: f64,
+    max_err_phi: f64,
+    sum_sq_l: f64,
+    sum_sq_phi: f64,
+    violated: bool,
+    /// First step of the current uninterrupted stretch inside the band.
+    in_band_since: Option<u64>,
+}
+
+/// The largest of `m` and `x`, where a NaN `x` sticks: a run that blew up must not report a
+/// finite peak.
+#[inline]
+fn max_nan(m: f64, x: f64) -> f64 {
+    if x.is_nan() || x > m { x } else { m }
+}
+
+impl FollowerAcc {
+    #[inline]
+    fn push(&mut self, step: u64, own: &LogEntry, parent: &LogEntry) {
+        let (l, phi) = separation_bearing(&own.state, &parent.state);
+        let e_l = l - self.l_d;
+        let e_phi = wrap(phi - self.phi_d);
+        self.final_err_l = e_l;
+        self.final_err_phi = e_phi;
+        self.peak_err_l = max_nan(self.peak_err_l, e_l.abs());
+        self.max_err_phi = max_nan(self.max_err_phi, e_phi.abs());
+        self.sum_sq_l += e_l * e_l;
+        self.sum_sq_phi += e_phi * e_phi;
+        // Written so that a NaN error counts as outside the band.
+        if e_l.abs() < self.band_l && e_phi.abs() < self.band_phi {
+            self.in_band_since.get_or_insert(step);
+        } else {
+            self.violated = true;
+            self.in_band_since = None;
+        }
+    }
+
+    fn finish(&self, n: u64, dt: f64) -> FollowerSummary {
+        let rms = |s: f64| if n == 0 { 0.0 } else { (s / n as f64).sqrt() };
+        FollowerSummary {
+            id: self.id,
+            parent: self.parent as u32,
+            final_err_l: self.final_err_l,
+            final_err_phi: self.final_err_phi,
+            peak_err_l: self.peak_err_l,
+            rms_err_l: rms(self.sum_sq_l),
+            rms_err_phi: rms(self.sum_sq_phi),
+            max_err_phi: self.max_err_phi,
+            settling_time_s: if n == 0 {
+                None
+            } else if self.violated {
+                self.in_band_since.map(|k| k as f64 * dt)
+            } else {
+                Some(0.0)
+            },
+        }
+    }
+}
+
+/// Online accumulator of a run's metrics: feed it every step with [`Metrics::push`].
+#[derive(Debug, Clone)]
+pub struct Metrics {
+    scenario: String,
+    dt: f64,
+    parents: Vec<Option<u32>>,
+    followers: Vec<FollowerAcc>,
+    /// The leader's robot index and its reference path.
+    leader: Option<(usize, Sampler)>,
+    final_track: f64,
+    max_track: f64,
+    final_poses: Vec<Pose>,
+    last_step: u64,
+    pushed: u64,
+}
+
+impl Metrics {
+    /// An accumulator for a run of `spec`, before its first step.
+    ///
+    /// # Panics
+    /// If the leader's reference path is invalid; a validated [`RunSpec`](crate::spec::RunSpec)
+    /// never holds one.
+    pub fn new(spec: &crate::spec::RunSpec) -> Self {
+        let mut followers = Vec::new();
+        let mut leader = None;
+        for (i, a) in spec.agents.iter().enumerate() {
+            match &a.role {
+                Role::Leader { path, .. } => {
+                    if leader.is_none() {
+                        let sampler = path.sampler().expect("a validated RunSpec has a valid leader path");
+                        leader = Some((i, sampler));
+                    }
+                }
+                Role::Follower { parent, l_d, phi_d, .. } => followers.push(FollowerAcc {
+                    id: i as u32,
+                    parent: *parent as usize,
+                    l_d: *l_d,
+                    phi_d: *phi_d,
+                    band_l: spec.settle_l_frac * l_d,
+                    band_phi: spec.settle_phi,
+                    final_err_l: 0.0,
+                    final_err_phi: 0.0,
+                    peak_err_l: 0.0,
+                    max_err_phi: 0.0,
+                    sum_sq_l: 0.0,
+                    sum_sq_phi: 0.0,
+                    violated: false,
+                    in_band_since: None,
+                }),
+            }
+        }
+        Self {
+            scenario: spec.name.clone(),
+            dt: spec.dt,
+            parents: spec.parents(),
+            followers,
+            leader,
+            final_track: 0.0,
+            max_track: 0.0,
+            final_poses: spec.plant.initial.clone(),
+            last_step: 0,
+            pushed: 0,
+        }
+    }
+
+    /// Adds step `step`; `entries[i]` is robot i at that step. Allocates nothing.
+    ///
+    /// # Panics
+    /// If `entries` does not hold one entry per robot of the spec.
+    #[inline]
+    pub fn push(&mut self, step: u64, entries: &[LogEntry]) {
+        assert_eq!(entries.len(), self.parents.len(), "one log entry per robot");
+        for f in &mut self.followers {
+            f.push(step, &entries[f.id as usize], &entries[f.parent]);
+        }
+        if let Some((i, path)) = &self.leader {
+            let r = path.at(step as f64 * self.dt);
+            let s = &entries[*i].state;
+            let d = (s.x - r.x).hypot(s.y - r.y);
+            self.final_track = d;
+            self.max_track = max_nan(self.max_track, d);
+        }
+        self.final_poses.resize(entries.len(), Pose::default()); // no-op after the first step
+        for (p, e) in self.final_poses.iter_mut().zip(entries) {
+            *p = Pose {
+                x: e.state.x,
+                y: e.state.y,
+                theta: e.state.theta,
+            };
+        }
+        self.last_step = step;
+        self.pushed += 1;
+    }
+
+    /// The summary of everything pushed so far.
+    pub fn finish(self) -> Summary {
+        let n = self.pushed;
+        Summary {
+            scenario: self.scenario,
+            dt: self.dt,
+            steps: self.last_step,
+            robots: self
+                .parents
+                .iter()
+                .zip(&self.final_poses)
+                .enumerate()
+                .map(|(i, (&parent, &final_pose))| RobotSummary {
+                    id: i as u32,
+                    parent,
+                    final_pose,
+                })
+                .collect(),
+            followers: self.followers.iter().map(|f| f.finish(n, self.dt)).collect(),
+            leader: LeaderSummary {
+                final_tracking_err: self.final_track,
+                max_tracking_err: self.max_track,
+            },
+        }
+    }
+}
+
+/// A short aligned table of `s` for the terminal, one row per follower.
+pub fn summary_table(s: &Summary) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{}: {} robots, {} steps of {} s ({:.3} s)",
+        s.scenario,
+        s.robots.len(),
+        s.steps,
+        s.dt,
+        s.steps as f64 * s.dt
+    );
+    let _ = writeln!(
+        out,
+        "leader tracking error [px]: final {:.3}, max {:.3}",
+        s.leader.final_tracking_err, s.leader.max_tracking_err
+    );
+    if s.followers.is_empty() {
+        return out;
+    }
+    let _ = writeln!(
+        out,
+        "{:<6} {:>6} {:>11} {:>10} {:>10} {:>13} {:>12} {:>12} {:>10}",
+        "robot",
+        "parent",
+        "final e_l",
+        "peak |e_l|",
+        "rms e_l",
+        "final e_phi",
+        "max |e_phi|",
+        "rms e_phi",
+        "settled"
+    );
+    let _ = writeln!(
+        out,
+        "{:<6} {:>6} {:>11} {:>10} {:>10} {:>13} {:>12} {:>12} {:>10}",
+        "", "", "[px]", "[px]", "[px]", "[rad]", "[rad]", "[rad]", "[s]"
+    );
+    for f in &s.followers {
+        let settled = f.settling_time_s.map_or_else(|| "never".to_owned(), |t| format!("{t:.2}"));
+        let _ = writeln!(
+            out,
+            "{:<6} {:>6} {:>11.3} {:>10.3} {:>10.3} {:>13.4} {:>12.4} {:>12.4} {:>10}",
+            format!("F{}", f.id),
+            f.parent,
+            f.final_err_l,
+            f.peak_err_l,
+            f.rms_err_l,
+            f.final_err_phi,
+            f.max_err_phi,
+            f.rms_err_phi,
+            settled
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::spec::RunSpec;
+    use agents::AgentConfig;
+    use agents::follower::FollowerGains;
+    use agents::leader::KanayamaGains;
+    use agents::reference::Path;
+    use agents::torque::MracParams;
+    use approx::assert_relative_eq;
+    use ipc_types::Level;
+    use plant::{BodyParams, PlantConfig};
+    use std::f64::consts::FRAC_PI_2;
+
+    /// A two-robot spec: the leader on the straight line x = 400 upwards at 5 px/s from y = 300,
+    /// F1 at l_d = 100 px, phi_d = pi/2 (to its left), band 5 % of l_d and 0.05 rad.
+    pub(crate) fn two_robot_spec(steps: u64, level: Level) -> RunSpec {
+        let dt = 0.1;
+        let path = Path::Line {
+            x0: 400.0,
+            y0: 300.0,
+            theta0: FRAC_PI_2,
+            v: 5.0,
+        };
+        let agent = |robot: u32, role: Role| AgentConfig {
+            robot,
+            dt,
+            level,
+            role,
+            saturation: agents::Saturation::default(),
+            mrac: MracParams::default(),
+            m_hat0: 15.0,
+            i_hat0: 1000.0,
+        };
+        RunSpec {
+            name: "unit".into(),
+            dt,
+            steps,
+            seed: 1,
+            plant: PlantConfig {
+                dt,
+                level,
+                bodies: vec![BodyParams::default(); 2],
+                initial: vec![
+                    Pose {
+                        x: 400.0,
+                        y: 300.0,
+                        theta: FRAC_PI_2,
+                    },
+                    Pose {
+                        x: 300.0,
+                        y: 300.0,
+                        theta: FRAC_PI_2,
+                    },
+                ],
+            },
+            agents: vec![
+                agent(
+                    0,
+                    Role::Leader {
+                        path,
+                        gains: KanayamaGains::default(),
+                    },
+                ),
+                agent(
+                    1,
+                    Role::Follower {
+                        parent: 0,
+                        l_d: 100.0,
+                        phi_d: FRAC_PI_2,
+                        scheme: agents::Scheme::Unified,
+                        gains: FollowerGains::default(),
+                    },
+                ),
+            ],
+            settle_l_frac: 0.05,
+            settle_phi: 0.05,
+        }
+    }
+
+    /// The leader exactly on its reference at step k, F1 `offset_x` px right of its slot.
+    pub(crate) fn entries(k: u64, dt: f64, offset_x: f64) -> Vec<LogEntry> {
+        let y = 300.0 + 5.0 * k as f64 * dt;
+        let mut e = vec![LogEntry::default(); 2];
+        e[0].state.x = 400.0;
+        e[0].state.y = y;
+        e[0].state.theta = FRAC_PI_2;
+        e[1].state.x = 300.0 + offset_x;
+        e[1].state.y = y;
+        e[1].state.theta = FRAC_PI_2;
+        e[1].cmd.m_hat = 15.0 - k as f64 * 0.01;
+        e[1].cmd.i_hat = 1000.0 + k as f64;
+        e
+    }
+
+    #[test]
+    fn a_follower_sitting_in_its_slot_has_no_error_and_is_settled_at_zero() {
+        let spec = two_robot_spec(10, Level::Kinematic);
+        let mut m = Metrics::new(&spec);
+        for k in 0..=10 {
+            m.push(k, &entries(k, spec.dt, 0.0));
+        }
+        let s = m.finish();
+        assert_eq!(s.steps, 10);
+        assert_eq!(s.robots.len(), 2);
+        assert_eq!(s.robots[1].parent, Some(0));
+        assert_relative_eq!(s.robots[0].final_pose.y, 305.0, epsilon = 1e-12);
+        let f = &s.followers[0];
+        assert_eq!((f.id, f.parent), (1, 0));
+        for v in [f.final_err_l, f.final_err_phi, f.peak_err_l, f.rms_err_l, f.rms_err_phi, f.max_err_phi] {
+            assert_relative_eq!(v, 0.0, epsilon = 1e-12);
+        }
+        assert_eq!(f.settling_time_s, Some(0.0));
+        assert_relative_eq!(s.leader.max_tracking_err, 0.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn a_follower_that_leaves_the_band_and_comes_back_settles_when_it_re_enters() {
+        let spec = two_robot_spec(10, Level::Kinematic);
+        let mut m = Metrics::new(&spec);
+        for k in 0..=10 {
+            // 10 px closer to the leader at steps 5 and 6: err_l = -10 px, outside 5 px.
+            let off = if (5..7).contains(&k) { 10.0 } else { 0.0 };
+            m.push(k, &entries(k, spec.dt, off));
+        }
+        let f = &m.finish().followers[0];
+        assert_eq!(f.settling_time_s, Some(7.0 * spec.dt));
+        assert_relative_eq!(f.peak_err_l, 10.0, epsilon = 1e-9);
+        assert_relative_eq!(f.rms_err_l, (200.0_f64 / 11.0).sqrt(), epsilon = 1e-9);
+        assert_relative_eq!(f.final_err_l, 0.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn a_follower_outside_the_band_at_the_last_step_never_settles() {
+        let spec = two_robot_spec(10, Level::Kinematic);
+        let mut m = Metrics::new(&spec);
+        for k in 0..=10 {
+            m.push(k, &entries(k, spec.dt, if k == 10 { 10.0 } else { 0.0 }));
+        }
+        let s = m.finish();
+        assert_eq!(s.followers[0].settling_time_s, None);
+        assert_relative_eq!(s.followers[0].final_err_l, -10.0, epsilon = 1e-9);
+        let json = serde_json::to_string(&s).unwrap();
+        assert!(json.contains("\"settling_time_s\":null"), "{json}");
+        assert_eq!(serde_json::from_str::<Summary>(&json).unwrap(), s);
+    }
+
+    #[test]
+    fn a_bearing_error_is_wrapped_and_counts_against_settling() {
+        let spec = two_robot_spec(4, Level::Kinematic);
+        let mut m = Metrics::new(&spec);
+        for k in 0..=4 {
+            let mut e = entries(k, spec.dt, 0.0);
+            // F1 directly behind the leader at 100 px: phi = pi (or -pi), phi_d = pi/2.
+            e[1].state.x = 400.0;
+            e[1].state.y = e[0].state.y - 100.0;
+            m.push(k, &e);
+        }
+        let f = &m.finish().followers[0];
+        assert_relative_eq!(f.final_err_l, 0.0, epsilon = 1e-9);
+        assert_relative_eq!(f.max_err_phi, FRAC_PI_2, epsilon = 1e-9);
+        assert_eq!(f.settling_time_s, None);
+    }
+
+    #[test]
+    fn leader_tracking_error_is_the_distance_to_the_reference() {
+        let spec = two_robot_spec(3, Level::Kinematic);
+        let mut m = Metrics::new(&spec);
+        for k in 0..=3 {
+            let mut e = entries(k, spec.dt, 0.0);
+            e[0].state.x += 3.0;
+            e[0].state.y += if k == 1 { 4.0 } else { 0.0 };
+            m.push(k, &e);
+        }
+        let s = m.finish();
+        assert_relative_eq!(s.leader.max_tracking_err, 5.0, epsilon = 1e-9);
+        assert_relative_eq!(s.leader.final_tracking_err, 3.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn a_run_that_blew_up_reports_nan_not_a_finite_peak() {
+        let spec = two_robot_spec(3, Level::Kinematic);
+        let mut m = Metrics::new(&spec);
+        for k in 0..=3 {
+            let mut e = entries(k, spec.dt, 0.0);
+            if k == 1 {
+                e[1].state.x = f64::NAN;
+            }
+            m.push(k, &e);
+        }
+        let f = &m.finish().followers[0];
+        assert!(f.peak_err_l.is_nan());
+        assert_eq!(f.settling_time_s, Some(2.0 * spec.dt));
+    }
+
+    #[test]
+    fn the_table_has_a_row_per_follower() {
+        let spec = two_robot_spec(10, Level::Kinematic);
+        let mut m = Metrics::new(&spec);
+        for k in 0..=10 {
+            m.push(k, &entries(k, spec.dt, if k == 10 { 10.0 } else { 0.0 }));
+        }
+        let t = summary_table(&m.finish());
+        assert!(t.starts_with("unit: 2 robots, 10 steps"), "{t}");
+        let row = t.lines().find(|l| l.starts_with("F1")).expect(&t);
+        assert!(row.ends_with("never"), "{t}");
+        assert!(row.contains("-10.000"), "{t}");
+    }
+}

@@ -1,1 +1,2215 @@
-//! (being written)
+//! Scenario files: the TOML format, its validation, and its resolution into a [`RunSpec`].
+//!
+//! A scenario goes through three stages, so that every later stage holds only valid values:
+//! 1. **parse**: `toml` and serde into raw structs, every table `deny_unknown_fields` and every
+//!    value [`Spanned`], so that an error can point at it;
+//! 2. **validate and resolve**: defaults, command-line [`Overrides`], range checks, the parent
+//!    graph (exactly one leader, no cycles) and the reference path ([`Path::sampler`]);
+//! 3. **build**: the [`RunSpec`] and the *resolved* TOML, the same scenario with every default
+//!    filled in and every expression evaluated, which loads back to a bit-identical [`RunSpec`].
+//!
+//! Every error names the file, line and column, the field path and what is allowed:
+//! `scenarios/x.toml:12:5: followers[1].mass: must be positive and finite, got -3`
+//! (`followers[k]` counts from 0 in file order, so `followers[1]` is robot 2).
+//!
+//! # Format
+//! ```toml
+//! name = "paper-line"            # default: the file stem
+//! duration = 100                 # s; the run has round(duration / dt) steps
+//! dt = 0.0005                    # s
+//! level = "dynamic"              # "kinematic" | "dynamic"
+//! scheme = "unified"             # "paper" | "corrected" | "unified"
+//!
+//! [leader]                       # robot 0
+//! pose = [400, 300, "pi/2"]      # x [px], y [px], theta [rad]
+//! path = { kind = "line", v = 5 }    # starts at the leader's pose unless x0, y0, theta0 say otherwise
+//!
+//! [[followers]]                  # robot 1
+//! parent = 0
+//! l_d = "300*sqrt(2)"
+//! phi_d = "3*pi/4"
+//! pose = [100, 0, "pi/2"]
+//!
+//! [saturation]
+//! v_max = 30
+//! ```
+//! Instead of `[[followers]]`, a `[formation]` table describes a chain or a star of `followers`
+//! robots in one go. `[robot]` holds the bodies, `[gains]` the control gains (defaults from
+//! control-laws.md section 12), `[metrics]` the settling band. The fields, their units and their
+//! defaults are documented on the raw structs of this module.
+//!
+//! **Numbers.** Wherever a number is expected, a string holding an expression may stand instead:
+//! numbers, `pi`, `sqrt(..)`, `+ - * /` and parentheses, e.g. `"3*pi/4"` or `"300*sqrt(2)"`.
+//! Evaluation follows Rust's order of operations, so `"pi/2"` is `PI / 2.0` bit for bit. Every
+//! number must be finite.
+
+use std::f64::consts::PI;
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path as FsPath, PathBuf};
+
+use agents::follower::{
+    C2Gains, Case1Gains, FollowerGains, PaperTanhGains, SwitchParams, UnifiedGains,
+};
+use agents::leader::KanayamaGains;
+use agents::reference::{Path, PathError};
+use agents::torque::MracParams;
+use agents::{AgentConfig, Role, Saturation, Scheme};
+use ipc_types::Level;
+use ipc_types::plant_to_agents::RobotState;
+use plant::{BodyParams, PlantConfig, Pose};
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use serde::{Deserialize, Serialize};
+use toml::Spanned;
+
+use crate::spec::RunSpec;
+
+/// Largest number of robots, the leader included, that a scenario may describe.
+pub const MAX_ROBOTS: usize = 10_000;
+
+const DEFAULT_DURATION: f64 = 100.0;
+const DEFAULT_DT: f64 = 0.0005;
+const DEFAULT_SPEED: f64 = 5.0;
+const DEFAULT_FACTORS: [f64; 2] = [1.5, 0.5];
+const DEFAULT_SETTLE: f64 = 0.01;
+
+// ---------------------------------------------------------------------------------------------
+// Public API
+// ---------------------------------------------------------------------------------------------
+
+/// Command-line overrides of common fields. Each replaces the file's value (or its default) and
+/// is checked like it.
+#[derive(Debug, Clone, Default)]
+pub struct Overrides {
+    /// `--duration`: simulated time [s], positive.
+    pub duration: Option<f64>,
+    /// `--dt`: integration and control step [s], positive.
+    pub dt: Option<f64>,
+    /// `--scheme`: the law of **every** follower, including those that choose their own.
+    pub scheme: Option<Scheme>,
+    /// `--level`: the motion model.
+    pub level: Option<Level>,
+    /// `--seed`: seed of the run's random draws, at most `i64::MAX` (TOML integers are signed).
+    pub seed: Option<u64>,
+    /// `--followers`: number of followers of a `[formation]` scenario (an error for a scenario
+    /// that lists its followers).
+    pub followers: Option<usize>,
+}
+
+/// A scenario ready to run.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    /// The validated run description.
+    pub spec: RunSpec,
+    /// The scenario with every default filled in and the overrides applied; [`load_str`] on it
+    /// (without overrides) gives the same `spec`, bit for bit.
+    pub resolved_toml: String,
+}
+
+/// Why a scenario cannot be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The scenario file cannot be read.
+    #[error("cannot read scenario file {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// Neither a builtin scenario nor an existing file has this name.
+    #[error("no scenario `{name}`: it is neither a builtin ({builtins}) nor an existing file")]
+    NotFound {
+        /// The name or path given.
+        name: String,
+        /// The names of the builtin scenarios, comma separated.
+        builtins: String,
+    },
+    /// The text is not valid TOML.
+    #[error("{file}:{line}:{col}: {what}")]
+    Syntax {
+        /// File label.
+        file: String,
+        /// Line, from 1.
+        line: usize,
+        /// Column in characters, from 1.
+        col: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// A value or a table of the file is not allowed.
+    #[error("{file}:{line}:{col}: {field}: {what}")]
+    Invalid {
+        /// File label.
+        file: String,
+        /// Line, from 1.
+        line: usize,
+        /// Column in characters, from 1.
+        col: usize,
+        /// Field path, e.g. `followers[1].mass`.
+        field: String,
+        /// What is allowed and what was found.
+        what: String,
+    },
+    /// Something the file must say is absent, or a default does not fit the rest of the file.
+    #[error("{file}: {field}: {what}")]
+    Missing {
+        /// File label.
+        file: String,
+        /// Field path.
+        field: String,
+        /// What is needed.
+        what: String,
+    },
+    /// The TOML parser reported an error without a position.
+    #[error("{file}: {what}")]
+    Toml {
+        /// File label.
+        file: String,
+        /// The parser's message.
+        what: String,
+    },
+    /// A command-line override is not allowed.
+    #[error("command line: --{flag}: {what}")]
+    Override {
+        /// The option, without its dashes.
+        flag: &'static str,
+        /// What is allowed and what was found.
+        what: String,
+    },
+}
+
+/// Loads a scenario from its text. `file_label` names it in errors and gives the default name
+/// (its file stem).
+pub fn load_str(file_label: &str, text: &str, ov: &Overrides) -> Result<Loaded, ScenarioError> {
+    let cx = Cx {
+        file: file_label,
+        text,
+    };
+    let raw: RawScenario = toml::from_str(text).map_err(|e| cx.toml_error(&e))?;
+    build(&cx, &raw, ov)
+}
+
+/// Loads a scenario file.
+pub fn load_file(path: &FsPath, ov: &Overrides) -> Result<Loaded, ScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    load_str(&path.display().to_string(), &text, ov)
+}
+
+/// The shipped scenarios, embedded in the binary: `(name, one-line description, TOML text)`.
+pub fn builtin() -> &'static [(&'static str, &'static str, &'static str)] {
+    BUILTIN
+}
+
+const BUILTIN: &[(&str, &str, &str)] = &[
+    (
+        "paper-line",
+        "Paper figure 1: leader on a straight line, two followers abeam it at 100 px.",
+        include_str!("../../scenarios/paper-line.toml"),
+    ),
+    (
+        "paper-triangle",
+        "Paper figure 2: straight line, followers 300*sqrt(2) px behind left and right.",
+        include_str!("../../scenarios/paper-triangle.toml"),
+    ),
+    (
+        "triangle-h0",
+        "paper-triangle with both followers starting at heading 0 instead of pi/2.",
+        include_str!("../../scenarios/triangle-h0.toml"),
+    ),
+    (
+        "circle-line",
+        "Leader on a circle of radius 200 px, followers abeam it at 100 px, all off their slots.",
+        include_str!("../../scenarios/circle-line.toml"),
+    ),
+    (
+        "circle-triangle",
+        "Leader on a circle of radius 200 px, followers 100*sqrt(2) px behind left and right.",
+        include_str!("../../scenarios/circle-triangle.toml"),
+    ),
+    (
+        "chain-10",
+        "A chain of 10 robots, each 60 px behind the one before, starting 40 px aside; saturated.",
+        include_str!("../../scenarios/chain-10.toml"),
+    ),
+    (
+        "chain-100",
+        "The chain-10 start pattern for 100 robots, written with the [formation] shorthand.",
+        include_str!("../../scenarios/chain-100.toml"),
+    ),
+    (
+        "figure-eight",
+        "Leader on a figure-eight, two followers in a triangle behind it (unified law).",
+        include_str!("../../scenarios/figure-eight.toml"),
+    ),
+    (
+        "polyline",
+        "Leader on a polyline with rounded corners, two followers in a triangle behind it.",
+        include_str!("../../scenarios/polyline.toml"),
+    ),
+];
+
+/// A builtin scenario by name (`"paper-line"`), otherwise the file at that path.
+pub fn resolve(name_or_path: &str, ov: &Overrides) -> Result<Loaded, ScenarioError> {
+    if let Some((name, _, text)) = BUILTIN.iter().find(|(n, ..)| *n == name_or_path) {
+        return load_str(&format!("scenarios/{name}.toml"), text, ov);
+    }
+    let path = FsPath::new(name_or_path);
+    if path.exists() {
+        load_file(path, ov)
+    } else {
+        Err(ScenarioError::NotFound {
+            name: name_or_path.to_owned(),
+            builtins: BUILTIN.iter().map(|b| b.0).collect::<Vec<_>>().join(", "),
+        })
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Numbers and expressions
+// ---------------------------------------------------------------------------------------------
+
+/// A finite number, written as a TOML integer, a TOML float or a string holding an expression.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Num(f64);
+
+const NUM_EXPECTED: &str = "a number or a string expression such as \"pi/2\" or \"300*sqrt(2)\"";
+
+fn finite<E: de::Error>(v: f64, written: impl fmt::Display) -> Result<Num, E> {
+    if v.is_finite() {
+        Ok(Num(v))
+    } else {
+        Err(E::custom(format!("must be a finite number, got {written}")))
+    }
+}
+
+struct NumVisitor;
+
+impl Visitor<'_> for NumVisitor {
+    type Value = Num;
+
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str(NUM_EXPECTED)
+    }
+
+    fn visit_i64<E: de::Error>(self, v: i64) -> Result<Num, E> {
+        Ok(Num(v as f64))
+    }
+
+    fn visit_u64<E: de::Error>(self, v: u64) -> Result<Num, E> {
+        Ok(Num(v as f64))
+    }
+
+    fn visit_f64<E: de::Error>(self, v: f64) -> Result<Num, E> {
+        finite(v, v)
+    }
+
+    fn visit_str<E: de::Error>(self, s: &str) -> Result<Num, E> {
+        let v = eval(s).map_err(E::custom)?;
+        finite(v, format_args!("{v} (from {s:?})"))
+    }
+}
+
+impl<'de> Deserialize<'de> for Num {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(NumVisitor)
+    }
+}
+
+/// One [`Num`] or a list of them (a bare number reads as a list of one).
+#[derive(Debug, Clone, PartialEq)]
+struct NumList(Vec<f64>);
+
+impl<'de> Deserialize<'de> for NumList {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = NumList;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                write!(f, "{NUM_EXPECTED}, or a list of them")
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<NumList, E> {
+                NumVisitor.visit_i64(v).map(|n| NumList(vec![n.0]))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<NumList, E> {
+                NumVisitor.visit_u64(v).map(|n| NumList(vec![n.0]))
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<NumList, E> {
+                NumVisitor.visit_f64(v).map(|n| NumList(vec![n.0]))
+            }
+            fn visit_str<E: de::Error>(self, s: &str) -> Result<NumList, E> {
+                NumVisitor.visit_str(s).map(|n| NumList(vec![n.0]))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<NumList, A::Error> {
+                let mut out = Vec::new();
+                while let Some(n) = seq.next_element::<Num>()? {
+                    out.push(n.0);
+                }
+                Ok(NumList(out))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// Evaluates a tiny arithmetic expression:
+/// ```text
+/// sum     := product (("+" | "-") product)*
+/// product := unary (("*" | "/") unary)*
+/// unary   := ("+" | "-") unary | atom
+/// atom    := number | "pi" | "sqrt" "(" sum ")" | "(" sum ")"
+/// ```
+/// Operators associate to the left, as in Rust, so `"3*pi/4"` is `3.0 * PI / 4.0` exactly.
+fn eval(text: &str) -> Result<f64, String> {
+    let mut p = Expr {
+        text,
+        bytes: text.as_bytes(),
+        pos: 0,
+        depth: 0,
+    };
+    let v = p.sum()?;
+    if p.peek().is_some() {
+        return Err(p.expected("an operator (+ - * /) or the end"));
+    }
+    Ok(v)
+}
+
+/// Recursive-descent state of [`eval`]. `pos` only ever steps over ASCII, so it always lies on a
+/// character boundary.
+struct Expr<'a> {
+    text: &'a str,
+    bytes: &'a [u8],
+    pos: usize,
+    depth: usize,
+}
+
+impl Expr<'_> {
+    /// Bounds the recursion, so that `"(((((..."` cannot overflow the stack.
+    const MAX_DEPTH: usize = 64;
+
+    fn peek(&mut self) -> Option<u8> {
+        while self
+            .bytes
+            .get(self.pos)
+            .is_some_and(u8::is_ascii_whitespace)
+        {
+            self.pos += 1;
+        }
+        self.bytes.get(self.pos).copied()
+    }
+
+    fn expected(&self, what: &str) -> String {
+        let at = self.text[..self.pos].chars().count() + 1;
+        format!(
+            "cannot evaluate {:?}: expected {what} at character {at}",
+            self.text
+        )
+    }
+
+    fn nested(&mut self, f: impl FnOnce(&mut Self) -> Result<f64, String>) -> Result<f64, String> {
+        if self.depth == Self::MAX_DEPTH {
+            return Err(format!(
+                "cannot evaluate {:?}: nested too deeply",
+                self.text
+            ));
+        }
+        self.depth += 1;
+        let v = f(self);
+        self.depth -= 1;
+        v
+    }
+
+    fn sum(&mut self) -> Result<f64, String> {
+        let mut v = self.product()?;
+        loop {
+            match self.peek() {
+                Some(b'+') => {
+                    self.pos += 1;
+                    v += self.product()?;
+                }
+                Some(b'-') => {
+                    self.pos += 1;
+                    v -= self.product()?;
+                }
+                _ => return Ok(v),
+            }
+        }
+    }
+
+    fn product(&mut self) -> Result<f64, String> {
+        let mut v = self.unary()?;
+        loop {
+            match self.peek() {
+                Some(b'*') => {
+                    self.pos += 1;
+                    v *= self.unary()?;
+                }
+                Some(b'/') => {
+                    self.pos += 1;
+                    v /= self.unary()?;
+                }
+                _ => return Ok(v),
+            }
+        }
+    }
+
+    fn unary(&mut self) -> Result<f64, String> {
+        match self.peek() {
+            Some(b'-') => {
+                self.pos += 1;
+                self.nested(Self::unary).map(|v| -v)
+            }
+            Some(b'+') => {
+                self.pos += 1;
+                self.nested(Self::unary)
+            }
+            _ => self.atom(),
+        }
+    }
+
+    fn atom(&mut self) -> Result<f64, String> {
+        match self.peek() {
+            Some(b'(') => {
+                self.pos += 1;
+                let v = self.nested(Self::sum)?;
+                self.close()?;
+                Ok(v)
+            }
+            Some(c) if c.is_ascii_digit() || c == b'.' => self.number(),
+            Some(c) if c.is_ascii_alphabetic() => {
+                let start = self.pos;
+                while self
+                    .bytes
+                    .get(self.pos)
+                    .is_some_and(|c| c.is_ascii_alphanumeric() || *c == b'_')
+                {
+                    self.pos += 1;
+                }
+                match &self.text[start..self.pos] {
+                    "pi" => Ok(PI),
+                    "sqrt" => {
+                        if self.peek() != Some(b'(') {
+                            return Err(self.expected("`(` after `sqrt`"));
+                        }
+                        self.pos += 1;
+                        let v = self.nested(Self::sum)?;
+                        self.close()?;
+                        Ok(v.sqrt())
+                    }
+                    name => {
+                        let name = name.to_owned();
+                        self.pos = start;
+                        Err(self.expected(&format!(
+                            "a number, `pi`, `sqrt(..)` or `(`, not the unknown name `{name}`,"
+                        )))
+                    }
+                }
+            }
+            _ => Err(self.expected("a number, `pi`, `sqrt(..)` or `(`")),
+        }
+    }
+
+    fn close(&mut self) -> Result<(), String> {
+        if self.peek() == Some(b')') {
+            self.pos += 1;
+            Ok(())
+        } else {
+            Err(self.expected("`)`"))
+        }
+    }
+
+    fn skip_digits(&mut self) {
+        while self.bytes.get(self.pos).is_some_and(u8::is_ascii_digit) {
+            self.pos += 1;
+        }
+    }
+
+    fn number(&mut self) -> Result<f64, String> {
+        let start = self.pos;
+        self.skip_digits();
+        if self.bytes.get(self.pos) == Some(&b'.') {
+            self.pos += 1;
+            self.skip_digits();
+        }
+        if matches!(self.bytes.get(self.pos), Some(b'e' | b'E')) {
+            let mark = self.pos;
+            self.pos += 1;
+            if matches!(self.bytes.get(self.pos), Some(b'+' | b'-')) {
+                self.pos += 1;
+            }
+            if self.bytes.get(self.pos).is_some_and(u8::is_ascii_digit) {
+                self.skip_digits();
+            } else {
+                self.pos = mark;
+            }
+        }
+        self.text[start..self.pos].parse::<f64>().map_err(|_| {
+            self.pos = start;
+            self.expected("a number")
+        })
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The raw file, as written
+// ---------------------------------------------------------------------------------------------
+
+/// A scenario file. Every field is optional unless it says *required*.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "scenario")]
+struct RawScenario {
+    /// Scenario name, used in reports and for the run folder; no `/` or `\`.
+    /// Default: the file stem (`paper-line` for `scenarios/paper-line.toml`).
+    name: Option<Spanned<String>>,
+    /// One line saying what the scenario shows. Default: none.
+    description: Option<String>,
+    /// Simulated duration [s], positive; the run has `round(duration / dt)` steps. Default: 100.
+    duration: Option<Spanned<Num>>,
+    /// Integration and control step [s], positive. Default: 0.0005.
+    dt: Option<Spanned<Num>>,
+    /// Motion model: `"kinematic"` or `"dynamic"`. Default: `"dynamic"`.
+    level: Option<Spanned<String>>,
+    /// Law of every follower that does not choose its own: `"paper"`, `"corrected"` or
+    /// `"unified"`. Default: `"unified"`.
+    scheme: Option<Spanned<String>>,
+    /// Seed of every random draw of the run (link models), an integer >= 0. Default: 0.
+    seed: Option<Spanned<i64>>,
+    /// The leader, robot 0, and its reference path. Default: at the origin, heading +x, on a
+    /// line at 5 px/s.
+    leader: Option<Spanned<RawLeader>>,
+    /// The followers, robots 1, 2, ... in file order. Exactly one of `[[followers]]` and
+    /// `[formation]` is required (`followers = []` for a leader alone).
+    followers: Option<Spanned<Vec<Spanned<RawFollower>>>>,
+    /// Shorthand for a regular formation, instead of `[[followers]]`.
+    formation: Option<Spanned<RawFormation>>,
+    /// The robots' bodies and the initial errors of their estimates.
+    #[serde(default)]
+    robot: RawRobot,
+    /// Control gains; every one defaults to control-laws.md section 12.
+    #[serde(default)]
+    gains: RawGains,
+    /// Bounds on every robot's commanded velocities. Default: unbounded.
+    #[serde(default)]
+    saturation: RawSaturation,
+    /// The band within which a follower counts as settled.
+    #[serde(default)]
+    metrics: RawMetrics,
+}
+
+/// `[leader]`: robot 0.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "leader")]
+struct RawLeader {
+    /// Initial pose `[x [px], y [px], theta [rad]]`. Default: the path's reference pose at t = 0.
+    pose: Option<[Num; 3]>,
+    /// Reference path, an inline table or `[leader.path]`. Default: `{ kind = "line" }`, a line
+    /// from the leader's pose at 5 px/s.
+    path: Option<Spanned<RawPath>>,
+    /// True mass m [kg], positive. Default: `robot.mass`.
+    mass: Option<Spanned<Num>>,
+    /// True inertia I [kg px^2], positive. Default: `robot.inertia`.
+    inertia: Option<Spanned<Num>>,
+    /// Initial mass estimate m^0 [kg], positive. Default: `f_0 * mass` (see
+    /// `robot.estimate_factors`).
+    mass_estimate: Option<Spanned<Num>>,
+    /// Initial inertia estimate I^0 [kg px^2], positive. Default: `f_0 * inertia`.
+    inertia_estimate: Option<Spanned<Num>>,
+}
+
+/// `leader.path`: the reference path. `kind` selects the shape, and each kind takes only its own
+/// fields (see `agents::reference::Path`).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "path")]
+struct RawPath {
+    /// `"line"`, `"circle"`, `"figure-eight"` or `"polyline"`. Default: `"line"`.
+    kind: Option<Spanned<String>>,
+    /// line, circle: start x [px]. Default: the leader's pose (0 without a pose).
+    x0: Option<Spanned<Num>>,
+    /// line, circle: start y [px]. Default: the leader's pose (0 without a pose).
+    y0: Option<Spanned<Num>>,
+    /// line, circle: start heading [rad]. Default: the leader's pose (0 without a pose).
+    theta0: Option<Spanned<Num>>,
+    /// line, circle, polyline: speed v_R [px/s], positive. Default: 5.
+    v: Option<Spanned<Num>>,
+    /// circle: turn rate w_R [rad/s], non-zero; the radius is v/w, a left turn for w > 0.
+    /// *Required* for a circle.
+    w: Option<Spanned<Num>>,
+    /// figure-eight: centre x [px]; the path passes the centre at t = 0 heading pi/4.
+    /// Default: the leader's pose (0 without a pose).
+    cx: Option<Spanned<Num>>,
+    /// figure-eight: centre y [px]. Default: the leader's pose (0 without a pose).
+    cy: Option<Spanned<Num>>,
+    /// figure-eight: half width a [px], positive (`x = cx + a sin(W t)`,
+    /// `y = cy + (a/2) sin(2 W t)`). *Required* for a figure-eight.
+    a: Option<Spanned<Num>>,
+    /// figure-eight: time for one figure [s], positive (`W = 2 pi / period`). *Required* for a
+    /// figure-eight.
+    period: Option<Spanned<Num>>,
+    /// polyline: waypoints `[[x, y], ...]` [px], at least two, each distinct from the one before;
+    /// straight on after the last. *Required* for a polyline.
+    points: Option<Spanned<Vec<[Num; 2]>>>,
+    /// polyline: radius of the arcs that round the corners [px], zero or positive (shrunk where a
+    /// segment is too short). Default: 0 (sharp corners).
+    corner_radius: Option<Spanned<Num>>,
+}
+
+/// `[[followers]]`: one follower; the k-th entry (from 1) is robot k.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "follower")]
+struct RawFollower {
+    /// The robot it follows: 0 (the leader) or another follower's id. *Required*: a scenario has
+    /// exactly one leader, the `[leader]` table, so a follower cannot go without a parent (and
+    /// `"none"` is refused). Parents may come later in the file, as long as every chain of
+    /// parents ends at the leader.
+    parent: Option<Spanned<toml::Value>>,
+    /// Desired separation l_d [px], positive. Default: the distance to the parent at the start
+    /// (needs `pose`).
+    l_d: Option<Spanned<Num>>,
+    /// Desired bearing phi_d [rad], counter-clockwise from the parent's heading (pi/2: to its
+    /// left, pi: behind it). Default: the bearing from the parent at the start (needs `pose`).
+    phi_d: Option<Spanned<Num>>,
+    /// Initial pose `[x [px], y [px], theta [rad]]`. Default: exactly in the slot, with the
+    /// parent's heading (needs `l_d` and `phi_d`).
+    pose: Option<[Num; 3]>,
+    /// Follower law: `"paper"`, `"corrected"` or `"unified"`. Default: the top-level `scheme`.
+    scheme: Option<Spanned<String>>,
+    /// True mass m [kg], positive. Default: `robot.mass`.
+    mass: Option<Spanned<Num>>,
+    /// True inertia I [kg px^2], positive. Default: `robot.inertia`.
+    inertia: Option<Spanned<Num>>,
+    /// Initial mass estimate m^0 [kg], positive. Default: `f_i * mass`.
+    mass_estimate: Option<Spanned<Num>>,
+    /// Initial inertia estimate I^0 [kg px^2], positive. Default: `f_i * inertia`.
+    inertia_estimate: Option<Spanned<Num>>,
+}
+
+/// `[formation]`: a regular formation in one table, instead of `[[followers]]`.
+///
+/// Robot i (1 ..= `followers`) has the slot `(l_d, phi_d[(i - 1) % len])`. Its nominal start is
+/// exactly in that slot with its parent's heading, computed outwards from the leader's pose; it
+/// starts at the nominal pose plus `(s dx, dy, s dtheta)`, s = +1 for odd i and -1 for even i.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "formation")]
+struct RawFormation {
+    /// `"chain"` (robot i follows robot i - 1) or `"star"` (every follower follows the leader).
+    /// *Required*.
+    kind: Option<Spanned<String>>,
+    /// Number of followers, 1 ..= 9999; `--followers` replaces it. *Required*.
+    followers: Option<Spanned<i64>>,
+    /// Desired separation l_d [px] of every follower, positive. *Required*.
+    l_d: Option<Spanned<Num>>,
+    /// Desired bearing phi_d [rad]: one value for every follower, or a list cycled over
+    /// followers 1, 2, .... *Required*.
+    phi_d: Option<Spanned<NumList>>,
+    /// Start offset `[dx [px], dy [px], dtheta [rad]]` from the nominal pose, in the world frame,
+    /// dx and dtheta with alternating sign. Default: `[0, 0, 0]`.
+    offset: Option<[Num; 3]>,
+}
+
+/// `[robot]`: the body of every robot (the leader and followers may override mass and inertia).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "robot")]
+struct RawRobot {
+    /// True mass m [kg], positive. Default: 10.
+    mass: Option<Spanned<Num>>,
+    /// True inertia I about the vertical axis [kg px^2], positive. Default: 2000.
+    inertia: Option<Spanned<Num>>,
+    /// Wheel radius R [px], positive. Default: 5.
+    wheel_radius: Option<Spanned<Num>>,
+    /// Half the track width L [px] (axle centre to wheel), positive. Default: 20.
+    half_track: Option<Spanned<Num>>,
+    /// Robot i starts its adaptive loop with `m^0 = f_i m` and `I^0 = f_i I`,
+    /// `f_i = estimate_factors[i % len]`; each positive, at least one. Default: `[1.5, 0.5]`
+    /// (+-50 % wrong, alternating, control-laws.md section 11).
+    estimate_factors: Option<Spanned<Vec<Spanned<Num>>>>,
+}
+
+/// `[saturation]`: `|v_d| <= v_max`, `|w_d| <= w_max` for every robot (section 11).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "saturation")]
+struct RawSaturation {
+    /// Bound on the commanded linear velocity [px/s], positive. Default: none.
+    v_max: Option<Spanned<Num>>,
+    /// Bound on the commanded angular velocity [rad/s], positive. Default: none.
+    w_max: Option<Spanned<Num>>,
+}
+
+/// `[metrics]`: a follower is settled while `|l - l_d| < settle_l_frac l_d` and
+/// `|phi - phi_d| < settle_phi`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "metrics")]
+struct RawMetrics {
+    /// Separation band, a fraction of l_d, positive. Default: 0.01.
+    settle_l_frac: Option<Spanned<Num>>,
+    /// Bearing band [rad], positive. Default: 0.01.
+    settle_phi: Option<Spanned<Num>>,
+}
+
+/// `[gains]`: the gains of every law. Each table and field is optional; a missing one keeps the
+/// default of control-laws.md section 12.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "gains")]
+struct RawGains {
+    /// `[gains.leader]`: the leader's Kanayama law (eq 8).
+    #[serde(default)]
+    leader: RawKanayama,
+    /// `[gains.case1]`: the turning case, eq 12 (paper and corrected schemes).
+    #[serde(default)]
+    case1: RawCase1,
+    /// `[gains.paper]`: eq 14 as printed, regularised (paper scheme).
+    #[serde(default)]
+    paper: RawPaperTanh,
+    /// `[gains.c2]`: law C2 (corrected scheme).
+    #[serde(default)]
+    c2: RawC2,
+    /// `[gains.unified]`: law U (unified scheme).
+    #[serde(default)]
+    unified: RawUnified,
+    /// `[gains.switching]`: mode switching of section 7 (paper and corrected schemes).
+    #[serde(default)]
+    switching: RawSwitching,
+    /// `[gains.mrac]`: the adaptive torque loop of section 10 (`tau_f` also at the kinematic
+    /// level).
+    #[serde(default)]
+    mrac: RawMrac,
+}
+
+/// A raw table of optional numbers laid over the `Default` of a gain struct of the agents crate.
+macro_rules! gain_table {
+    (
+        $(#[$doc:meta])*
+        $raw:ident => $out:ty {
+            $( $(#[$fdoc:meta])* $field:ident: $rule:ident ),* $(,)?
+        }
+    ) => {
+        $(#[$doc])*
+        #[derive(Debug, Default, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct $raw {
+            $( $(#[$fdoc])* $field: Option<Spanned<Num>>, )*
+        }
+
+        impl $raw {
+            /// The defaults with every given field checked and laid over them.
+            fn resolve(&self, cx: &Cx, at: &str) -> Result<$out, ScenarioError> {
+                #[allow(unused_mut)]
+                let mut out = <$out>::default();
+                $(
+                    if let Some(v) = &self.$field {
+                        out.$field = cx.num(v, &join(at, stringify!($field)), Rule::$rule)?;
+                    }
+                )*
+                Ok(out)
+            }
+        }
+    };
+}
+
+gain_table! {
+    /// `[gains.leader]`: `v_L = v_R cos(theta_Le) + k1 x_Le`,
+    /// `w_L = w_R + k2 v_R y_Le + k3 v_R sin(theta_Le)`.
+    RawKanayama => KanayamaGains {
+        /// Along-track gain k1 [1/s], zero or positive. Default: 0.5.
+        k1: NonNegative,
+        /// Cross-track gain k2 [1/px^2], zero or positive. Default: 0.0025.
+        k2: NonNegative,
+        /// Heading gain k3 [1/px], zero or positive. Default: 0.1.
+        k3: NonNegative,
+    }
+}
+
+gain_table! {
+    /// `[gains.case1]`: the corrected (or printed) eq 12.
+    RawCase1 => Case1Gains {
+        /// k1 [1/s], zero or positive. Default: 0.05.
+        k1: NonNegative,
+        /// k2 [1/s], zero or positive. Default: 0.5.
+        k2: NonNegative,
+        /// k3 [1/s], zero or positive. Default: 1.
+        k3: NonNegative,
+    }
+}
+
+gain_table! {
+    /// `[gains.paper]`: eq 14 as printed, regularised.
+    RawPaperTanh => PaperTanhGains {
+        /// c1 [px/s], zero or positive. Default: 5.
+        c1: NonNegative,
+        /// c2 [1/s], zero or positive. Default: 1.
+        c2: NonNegative,
+        /// c3 [1/s], zero or positive (c3 >= c1 is needed for V' <= 0). Default: 5.
+        c3: NonNegative,
+        /// tanh scale rho [px], positive. Default: 1.
+        rho: Positive,
+        /// Regularisation epsilon of zeta, positive. Default: 0.05.
+        eps: Positive,
+    }
+}
+
+gain_table! {
+    /// `[gains.c2]`: law C2.
+    RawC2 => C2Gains {
+        /// c1 [px/s], zero or positive. Default: 20.
+        c1: NonNegative,
+        /// c2 [1/px], zero or positive. Default: 0.8.
+        c2: NonNegative,
+        /// c3 [1/s], zero or positive. Default: 2.
+        c3: NonNegative,
+        /// tanh scale rho [px], positive. Default: 20.
+        rho: Positive,
+    }
+}
+
+gain_table! {
+    /// `[gains.switching]`: hysteresis between the turning and the straight case.
+    RawSwitching => SwitchParams {
+        /// Enter case 1 above this |w_L| [rad/s], positive, >= w_lo. Default: 0.02.
+        w_hi: Positive,
+        /// Leave case 1 below this |w_L| [rad/s], positive. Default: 0.01.
+        w_lo: Positive,
+        /// Steady-turn bound on |a_wL| [rad/s^2], positive. Default: 0.005.
+        dw_max: Positive,
+        /// How long the entry condition must hold [s], zero or positive. Default: 2.
+        t_dwell: NonNegative,
+        /// Time constant of the bumpless transfer [s], positive. Default: 1.
+        t_b: Positive,
+    }
+}
+
+gain_table! {
+    /// `[gains.mrac]`: reference models, derivative filter, adaptation gains and projection.
+    RawMrac => MracParams {
+        /// Reference model bandwidth T_v [1/s], positive. Default: 10.
+        t_v: Positive,
+        /// Reference model bandwidth T_w [1/s], positive. Default: 10.
+        t_w: Positive,
+        /// Derivative filter time constant tau_f [s], positive. Default: 0.05.
+        tau_f: Positive,
+        /// Adaptation gain of m^ (gamma1), zero or positive. Default: 0.5.
+        gamma1: NonNegative,
+        /// Adaptation gain of k_l (gamma2), zero or positive. Default: 5.
+        gamma2: NonNegative,
+        /// Adaptation gain of I^ (gamma3), zero or positive. Default: 2000.
+        gamma3: NonNegative,
+        /// Adaptation gain of k_a (gamma4), zero or positive. Default: 20000.
+        gamma4: NonNegative,
+        /// Projection floor, a fraction of each parameter's initial value, in (0, 1]. Default: 0.1.
+        proj_lo: Positive,
+        /// Projection ceiling, a multiple of each parameter's initial value, >= 1. Default: 10.
+        proj_hi: Positive,
+    }
+}
+
+/// `[gains.unified]`: law U.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "unified")]
+struct RawUnified {
+    /// c1 [1/s], zero or positive. Default: 1.
+    c1: Option<Spanned<Num>>,
+    /// c2 [1/px^2], zero or positive. Default: 0.04.
+    c2: Option<Spanned<Num>>,
+    /// c3 [1/s], zero or positive. Default: 2.
+    c3: Option<Spanned<Num>>,
+    /// Pseudo-Huber scale rho [px], positive. Default: 20.
+    rho: Option<Spanned<Num>>,
+    /// Below this slot speed v_r [px/s] beta is held, positive. Default: 0.5.
+    v_rmin: Option<Spanned<Num>>,
+    /// Add beta' to w_r; needs the parent's acceleration, which nests one numerical derivative
+    /// per robot in a chain. Default: false.
+    use_dbeta: Option<bool>,
+}
+
+impl RawUnified {
+    fn resolve(&self, cx: &Cx, at: &str) -> Result<UnifiedGains, ScenarioError> {
+        let d = UnifiedGains::default();
+        let f = |v: Option<&Spanned<Num>>, name: &str, rule: Rule, default: f64| {
+            cx.opt(v, &join(at, name), rule, default)
+        };
+        Ok(UnifiedGains {
+            c1: f(self.c1.as_ref(), "c1", Rule::NonNegative, d.c1)?,
+            c2: f(self.c2.as_ref(), "c2", Rule::NonNegative, d.c2)?,
+            c3: f(self.c3.as_ref(), "c3", Rule::NonNegative, d.c3)?,
+            rho: f(self.rho.as_ref(), "rho", Rule::Positive, d.rho)?,
+            v_rmin: f(self.v_rmin.as_ref(), "v_rmin", Rule::Positive, d.v_rmin)?,
+            use_dbeta: self.use_dbeta.unwrap_or(d.use_dbeta),
+        })
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The resolved file, as written back
+// ---------------------------------------------------------------------------------------------
+
+/// The scenario with every default filled in; the same field names as the raw file.
+#[derive(Debug, Serialize)]
+struct Resolved {
+    name: String,
+    #[serde(skip_serializing_if = "String::is_empty")]
+    description: String,
+    duration: f64,
+    dt: f64,
+    level: Level,
+    scheme: Scheme,
+    seed: u64,
+    leader: ResolvedLeader,
+    followers: Vec<ResolvedFollower>,
+    robot: ResolvedRobot,
+    gains: ResolvedGains,
+    saturation: Saturation,
+    metrics: ResolvedMetrics,
+}
+
+#[derive(Debug, Serialize)]
+struct ResolvedLeader {
+    pose: [f64; 3],
+    mass: f64,
+    inertia: f64,
+    mass_estimate: f64,
+    inertia_estimate: f64,
+    path: Path,
+}
+
+#[derive(Debug, Serialize)]
+struct ResolvedFollower {
+    parent: u32,
+    l_d: f64,
+    phi_d: f64,
+    pose: [f64; 3],
+    scheme: Scheme,
+    mass: f64,
+    inertia: f64,
+    mass_estimate: f64,
+    inertia_estimate: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct ResolvedRobot {
+    mass: f64,
+    inertia: f64,
+    wheel_radius: f64,
+    half_track: f64,
+    estimate_factors: Vec<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct ResolvedGains {
+    leader: KanayamaGains,
+    case1: Case1Gains,
+    paper: PaperTanhGains,
+    c2: C2Gains,
+    unified: UnifiedGains,
+    switching: SwitchParams,
+    mrac: MracParams,
+}
+
+#[derive(Debug, Serialize)]
+struct ResolvedMetrics {
+    settle_l_frac: f64,
+    settle_phi: f64,
+}
+
+// ---------------------------------------------------------------------------------------------
+// Validation helpers
+// ---------------------------------------------------------------------------------------------
+
+/// What a number must satisfy.
+#[derive(Debug, Clone, Copy)]
+enum Rule {
+    /// Strictly greater than zero.
+    Positive,
+    /// Zero or greater.
+    NonNegative,
+}
+
+impl Rule {
+    fn check(self, v: f64) -> Result<f64, String> {
+        let (ok, what) = match self {
+            Rule::Positive => (v > 0.0, "must be positive and finite"),
+            Rule::NonNegative => (v >= 0.0, "must be zero or positive"),
+        };
+        if ok && v.is_finite() {
+            Ok(v)
+        } else {
+            Err(format!("{what}, got {v}"))
+        }
+    }
+}
+
+/// `a.b`, or `b` at the top level.
+fn join(prefix: &str, name: &str) -> String {
+    if prefix.is_empty() {
+        name.to_owned()
+    } else {
+        format!("{prefix}.{name}")
+    }
+}
+
+/// The file being loaded: its label for messages and its text for line and column numbers.
+struct Cx<'a> {
+    file: &'a str,
+    text: &'a str,
+}
+
+impl Cx<'_> {
+    /// Line and column (in characters), both from 1, of a byte offset.
+    fn line_col(&self, offset: usize) -> (usize, usize) {
+        let mut offset = offset.min(self.text.len());
+        while !self.text.is_char_boundary(offset) {
+            offset -= 1;
+        }
+        let before = &self.text[..offset];
+        let line = before.matches('\n').count() + 1;
+        let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+        (line, before[line_start..].chars().count() + 1)
+    }
+
+    fn at(
+        &self,
+        span: Range<usize>,
+        field: impl Into<String>,
+        what: impl Into<String>,
+    ) -> ScenarioError {
+        let (line, col) = self.line_col(span.start);
+        ScenarioError::Invalid {
+            file: self.file.to_owned(),
+            line,
+            col,
+            field: field.into(),
+            what: what.into(),
+        }
+    }
+
+    fn missing(&self, field: impl Into<String>, what: impl Into<String>) -> ScenarioError {
+        ScenarioError::Missing {
+            file: self.file.to_owned(),
+            field: field.into(),
+            what: what.into(),
+        }
+    }
+
+    fn num(&self, v: &Spanned<Num>, field: &str, rule: Rule) -> Result<f64, ScenarioError> {
+        rule.check(v.get_ref().0)
+            .map_err(|what| self.at(v.span(), field, what))
+    }
+
+    fn opt(
+        &self,
+        v: Option<&Spanned<Num>>,
+        field: &str,
+        rule: Rule,
+        default: f64,
+    ) -> Result<f64, ScenarioError> {
+        v.map_or(Ok(default), |v| self.num(v, field, rule))
+    }
+
+    /// A parser error with its position and, when it can be found, the field path at it.
+    fn toml_error(&self, e: &toml::de::Error) -> ScenarioError {
+        let what = e.message().trim_end().to_owned();
+        let Some(span) = e.span() else {
+            return ScenarioError::Toml {
+                file: self.file.to_owned(),
+                what,
+            };
+        };
+        let (line, col) = self.line_col(span.start);
+        match field_at(self.text, &span) {
+            Some(field) => ScenarioError::Invalid {
+                file: self.file.to_owned(),
+                line,
+                col,
+                field,
+                what,
+            },
+            None => ScenarioError::Syntax {
+                file: self.file.to_owned(),
+                line,
+                col,
+                what,
+            },
+        }
+    }
+}
+
+/// The path (`followers[1].mass`) of the innermost key or value whose span holds `target`;
+/// `None` if the text is not valid TOML.
+fn field_at(text: &str, target: &Range<usize>) -> Option<String> {
+    use toml::de::{DeTable, DeValue};
+
+    fn table(t: &DeTable, prefix: &str, target: &Range<usize>, best: &mut Option<(usize, String)>) {
+        for (k, v) in t {
+            let path = join(prefix, k.get_ref());
+            consider(&k.span(), &path, target, best);
+            value(v, &path, target, best);
+        }
+    }
+    fn value(
+        v: &Spanned<DeValue>,
+        path: &str,
+        target: &Range<usize>,
+        best: &mut Option<(usize, String)>,
+    ) {
+        consider(&v.span(), path, target, best);
+        match v.get_ref() {
+            DeValue::Table(t) => table(t, path, target, best),
+            DeValue::Array(a) => {
+                for (i, e) in a.iter().enumerate() {
+                    value(e, &format!("{path}[{i}]"), target, best);
+                }
+            }
+            _ => {}
+        }
+    }
+    // Children are visited after their parent, so on equal spans (an array of tables and its
+    // first element share the header) the deeper path wins.
+    fn consider(
+        span: &Range<usize>,
+        path: &str,
+        target: &Range<usize>,
+        best: &mut Option<(usize, String)>,
+    ) {
+        if span.start <= target.start
+            && target.end <= span.end
+            && best.as_ref().is_none_or(|b| span.len() <= b.0)
+        {
+            *best = Some((span.len(), path.to_owned()));
+        }
+    }
+
+    let doc = DeTable::parse(text).ok()?;
+    let mut best = None;
+    table(doc.get_ref(), "", target, &mut best);
+    best.map(|b| b.1)
+}
+
+fn pose_of(p: &[Num; 3]) -> Pose {
+    Pose {
+        x: p[0].0,
+        y: p[1].0,
+        theta: p[2].0,
+    }
+}
+
+fn pose_array(p: Pose) -> [f64; 3] {
+    [p.x, p.y, p.theta]
+}
+
+/// The pose exactly in the slot `(l_d, phi_d)` of `parent`, with the parent's heading:
+/// `p = p_L + R(theta_L) [l_d cos(phi_d); l_d sin(phi_d)]`.
+fn slot_pose(parent: Pose, l_d: f64, phi_d: f64) -> Pose {
+    let (s, c) = parent.theta.sin_cos();
+    let (lx, ly) = (l_d * phi_d.cos(), l_d * phi_d.sin());
+    Pose {
+        x: parent.x + c * lx - s * ly,
+        y: parent.y + s * lx + c * ly,
+        theta: parent.theta,
+    }
+}
+
+/// The separation and bearing `(l, phi)` of `own` from `parent` (eq 1).
+fn measure(own: Pose, parent: Pose) -> (f64, f64) {
+    let state = |p: Pose| RobotState {
+        x: p.x,
+        y: p.y,
+        theta: p.theta,
+        ..RobotState::default()
+    };
+    agents::separation_bearing(&state(own), &state(parent))
+}
+
+fn parse_level(cx: &Cx, s: &Spanned<String>) -> Result<Level, ScenarioError> {
+    match s.get_ref().as_str() {
+        "kinematic" => Ok(Level::Kinematic),
+        "dynamic" => Ok(Level::Dynamic),
+        other => Err(cx.at(
+            s.span(),
+            "level",
+            format!("must be one of kinematic, dynamic; got {other:?}"),
+        )),
+    }
+}
+
+fn parse_scheme(cx: &Cx, s: &Spanned<String>, field: &str) -> Result<Scheme, ScenarioError> {
+    match s.get_ref().as_str() {
+        "paper" => Ok(Scheme::Paper),
+        "corrected" => Ok(Scheme::Corrected),
+        "unified" => Ok(Scheme::Unified),
+        other => Err(cx.at(
+            s.span(),
+            field,
+            format!("must be one of {}; got {other:?}", Scheme::NAMES),
+        )),
+    }
+}
+
+/// A robot's parents form a cycle: the robots on it, starting from the smallest id, each
+/// followed by its parent.
+fn find_cycle(parents: &[usize]) -> Option<Vec<usize>> {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Mark {
+        New,
+        Walking,
+        ReachesLeader,
+    }
+    let mut mark = vec![Mark::New; parents.len()];
+    mark[0] = Mark::ReachesLeader;
+    for start in 1..parents.len() {
+        let mut walk = Vec::new();
+        let mut cur = start;
+        while mark[cur] == Mark::New {
+            mark[cur] = Mark::Walking;
+            walk.push(cur);
+            cur = parents[cur];
+        }
+        if mark[cur] == Mark::Walking {
+            let at = walk
+                .iter()
+                .position(|&r| r == cur)
+                .expect("cur is on the walk");
+            let mut cycle = walk.split_off(at);
+            let min = cycle
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, r)| **r)
+                .map_or(0, |m| m.0);
+            cycle.rotate_left(min);
+            return Some(cycle);
+        }
+        for r in walk {
+            mark[r] = Mark::ReachesLeader;
+        }
+    }
+    None
+}
+
+/// Robot ids in an order where every parent comes before its followers (breadth first from the
+/// leader). `parents` must be free of cycles.
+fn parents_first(parents: &[usize]) -> Vec<usize> {
+    let mut children = vec![Vec::new(); parents.len()];
+    for (id, &p) in parents.iter().enumerate().skip(1) {
+        children[p].push(id);
+    }
+    let mut order = vec![0];
+    let mut i = 0;
+    while i < order.len() {
+        let r = order[i];
+        order.extend_from_slice(&children[r]);
+        i += 1;
+    }
+    order
+}
+
+// ---------------------------------------------------------------------------------------------
+// Resolution
+// ---------------------------------------------------------------------------------------------
+
+/// One robot, resolved.
+#[derive(Debug, Clone)]
+struct Robot {
+    pose: Pose,
+    body: BodyParams,
+    m_hat0: f64,
+    i_hat0: f64,
+    /// `None` for the leader.
+    follow: Option<Follow>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Follow {
+    parent: usize,
+    l_d: f64,
+    phi_d: f64,
+    scheme: Scheme,
+}
+
+/// A robot's own body fields, each overriding `[robot]`.
+#[derive(Clone, Copy)]
+struct BodyFields<'a> {
+    mass: Option<&'a Spanned<Num>>,
+    inertia: Option<&'a Spanned<Num>>,
+    mass_estimate: Option<&'a Spanned<Num>>,
+    inertia_estimate: Option<&'a Spanned<Num>>,
+}
+
+impl BodyFields<'_> {
+    const NONE: BodyFields<'static> = BodyFields {
+        mass: None,
+        inertia: None,
+        mass_estimate: None,
+        inertia_estimate: None,
+    };
+}
+
+/// `[robot]`, resolved.
+struct RobotDefaults {
+    body: BodyParams,
+    factors: Vec<f64>,
+}
+
+impl RobotDefaults {
+    fn resolve(cx: &Cx, r: &RawRobot) -> Result<Self, ScenarioError> {
+        let d = BodyParams::default();
+        let body = BodyParams {
+            mass: cx.opt(r.mass.as_ref(), "robot.mass", Rule::Positive, d.mass)?,
+            inertia: cx.opt(
+                r.inertia.as_ref(),
+                "robot.inertia",
+                Rule::Positive,
+                d.inertia,
+            )?,
+            wheel_radius: cx.opt(
+                r.wheel_radius.as_ref(),
+                "robot.wheel_radius",
+                Rule::Positive,
+                d.wheel_radius,
+            )?,
+            half_track: cx.opt(
+                r.half_track.as_ref(),
+                "robot.half_track",
+                Rule::Positive,
+                d.half_track,
+            )?,
+        };
+        let factors = match &r.estimate_factors {
+            None => DEFAULT_FACTORS.to_vec(),
+            Some(list) if list.get_ref().is_empty() => {
+                return Err(cx.at(
+                    list.span(),
+                    "robot.estimate_factors",
+                    "must hold at least one factor, got an empty list",
+                ));
+            }
+            Some(list) => list
+                .get_ref()
+                .iter()
+                .enumerate()
+                .map(|(i, f)| cx.num(f, &format!("robot.estimate_factors[{i}]"), Rule::Positive))
+                .collect::<Result<_, _>>()?,
+        };
+        Ok(Self { body, factors })
+    }
+
+    /// Robot `i`'s body and initial estimates `(m^0, I^0)`.
+    fn robot(
+        &self,
+        cx: &Cx,
+        i: usize,
+        at: &str,
+        own: BodyFields,
+    ) -> Result<(BodyParams, f64, f64), ScenarioError> {
+        let mass = cx.opt(own.mass, &join(at, "mass"), Rule::Positive, self.body.mass)?;
+        let inertia = cx.opt(
+            own.inertia,
+            &join(at, "inertia"),
+            Rule::Positive,
+            self.body.inertia,
+        )?;
+        let f = self.factors[i % self.factors.len()];
+        let m_hat0 = cx.opt(
+            own.mass_estimate,
+            &join(at, "mass_estimate"),
+            Rule::Positive,
+            f * mass,
+        )?;
+        let i_hat0 = cx.opt(
+            own.inertia_estimate,
+            &join(at, "inertia_estimate"),
+            Rule::Positive,
+            f * inertia,
+        )?;
+        let body = BodyParams {
+            mass,
+            inertia,
+            ..self.body
+        };
+        Ok((body, m_hat0, i_hat0))
+    }
+}
+
+/// `[gains]`, resolved.
+struct Gains {
+    leader: KanayamaGains,
+    follower: FollowerGains,
+    mrac: MracParams,
+}
+
+impl Gains {
+    fn resolve(cx: &Cx, g: &RawGains) -> Result<Self, ScenarioError> {
+        let switching = g.switching.resolve(cx, "gains.switching")?;
+        if switching.w_lo > switching.w_hi {
+            let span = g
+                .switching
+                .w_lo
+                .as_ref()
+                .or(g.switching.w_hi.as_ref())
+                .map(Spanned::span);
+            return Err(cx.at(
+                span.unwrap_or_default(),
+                "gains.switching.w_lo",
+                format!(
+                    "must not exceed w_hi = {} (the hysteresis band is w_lo ..= w_hi), got {}",
+                    switching.w_hi, switching.w_lo
+                ),
+            ));
+        }
+        let mrac = g.mrac.resolve(cx, "gains.mrac")?;
+        if mrac.proj_lo > 1.0 {
+            let span = g.mrac.proj_lo.as_ref().map(Spanned::span);
+            return Err(cx.at(
+                span.unwrap_or_default(),
+                "gains.mrac.proj_lo",
+                format!(
+                    "must be at most 1 (a fraction of the initial value), got {}",
+                    mrac.proj_lo
+                ),
+            ));
+        }
+        if mrac.proj_hi < 1.0 {
+            let span = g.mrac.proj_hi.as_ref().map(Spanned::span);
+            return Err(cx.at(
+                span.unwrap_or_default(),
+                "gains.mrac.proj_hi",
+                format!(
+                    "must be at least 1 (a multiple of the initial value), got {}",
+                    mrac.proj_hi
+                ),
+            ));
+        }
+        Ok(Self {
+            leader: g.leader.resolve(cx, "gains.leader")?,
+            follower: FollowerGains {
+                case1: g.case1.resolve(cx, "gains.case1")?,
+                paper: g.paper.resolve(cx, "gains.paper")?,
+                c2: g.c2.resolve(cx, "gains.c2")?,
+                unified: g.unified.resolve(cx, "gains.unified")?,
+                switching,
+            },
+            mrac,
+        })
+    }
+}
+
+impl RawPath {
+    /// `(name, span)` of every field present in the file, `kind` aside.
+    fn present(&self) -> Vec<(&'static str, Range<usize>)> {
+        let nums = [
+            ("x0", &self.x0),
+            ("y0", &self.y0),
+            ("theta0", &self.theta0),
+            ("v", &self.v),
+            ("w", &self.w),
+            ("cx", &self.cx),
+            ("cy", &self.cy),
+            ("a", &self.a),
+            ("period", &self.period),
+            ("corner_radius", &self.corner_radius),
+        ];
+        let mut out: Vec<_> = nums
+            .into_iter()
+            .filter_map(|(name, v)| v.as_ref().map(|v| (name, v.span())))
+            .collect();
+        if let Some(p) = &self.points {
+            out.push(("points", p.span()));
+        }
+        out
+    }
+
+    /// The path, its fields checked against its kind and by [`Path::sampler`]. `start` is the
+    /// leader's pose, the default start of a line or a circle and centre of a figure-eight.
+    fn resolve(
+        &self,
+        cx: &Cx,
+        span: &Range<usize>,
+        at: &str,
+        start: Option<Pose>,
+    ) -> Result<Path, ScenarioError> {
+        let kind = self.kind.as_ref().map_or("line", |k| k.get_ref().as_str());
+        let takes: &[&str] = match kind {
+            "line" => &["x0", "y0", "theta0", "v"],
+            "circle" => &["x0", "y0", "theta0", "v", "w"],
+            "figure-eight" => &["cx", "cy", "a", "period"],
+            "polyline" => &["points", "v", "corner_radius"],
+            other => {
+                let span = self
+                    .kind
+                    .as_ref()
+                    .map_or_else(|| span.clone(), Spanned::span);
+                return Err(cx.at(
+                    span,
+                    join(at, "kind"),
+                    format!("must be one of line, circle, figure-eight, polyline; got {other:?}"),
+                ));
+            }
+        };
+        if let Some((name, field_span)) =
+            self.present().into_iter().find(|(n, _)| !takes.contains(n))
+        {
+            return Err(cx.at(
+                field_span,
+                join(at, name),
+                format!(
+                    "is not a parameter of a {kind} path, which takes {}",
+                    takes.join(", ")
+                ),
+            ));
+        }
+        let s = start.unwrap_or_default();
+        let get =
+            |v: &Option<Spanned<Num>>, default: f64| v.as_ref().map_or(default, |v| v.get_ref().0);
+        let need = |v: &Option<Spanned<Num>>, name: &str| {
+            v.as_ref().map(|v| v.get_ref().0).ok_or_else(|| {
+                cx.at(
+                    span.clone(),
+                    join(at, name),
+                    format!("missing; a {kind} path needs it"),
+                )
+            })
+        };
+        let path = match kind {
+            "line" => Path::Line {
+                x0: get(&self.x0, s.x),
+                y0: get(&self.y0, s.y),
+                theta0: get(&self.theta0, s.theta),
+                v: get(&self.v, DEFAULT_SPEED),
+            },
+            "circle" => Path::Circle {
+                x0: get(&self.x0, s.x),
+                y0: get(&self.y0, s.y),
+                theta0: get(&self.theta0, s.theta),
+                v: get(&self.v, DEFAULT_SPEED),
+                w: need(&self.w, "w")?,
+            },
+            "figure-eight" => Path::FigureEight {
+                cx: get(&self.cx, s.x),
+                cy: get(&self.cy, s.y),
+                a: need(&self.a, "a")?,
+                period: need(&self.period, "period")?,
+            },
+            _ => Path::Polyline {
+                points: self
+                    .points
+                    .as_ref()
+                    .ok_or_else(|| {
+                        cx.at(
+                            span.clone(),
+                            join(at, "points"),
+                            "missing; a polyline path needs it",
+                        )
+                    })?
+                    .get_ref()
+                    .iter()
+                    .map(|p| [p[0].0, p[1].0])
+                    .collect(),
+                v: get(&self.v, DEFAULT_SPEED),
+                corner_radius: get(&self.corner_radius, 0.0),
+            },
+        };
+        path.sampler().map_err(|e| match e {
+            PathError::Bad { field, what, value } => {
+                let field_span = self
+                    .present()
+                    .into_iter()
+                    .find(|(n, _)| *n == field)
+                    .map(|p| p.1);
+                cx.at(
+                    field_span.unwrap_or_else(|| span.clone()),
+                    join(at, field),
+                    format!("{what}, got {value}"),
+                )
+            }
+            PathError::Polyline => {
+                let field_span = self
+                    .points
+                    .as_ref()
+                    .map_or_else(|| span.clone(), Spanned::span);
+                cx.at(field_span, join(at, "points"), e.to_string())
+            }
+        })?;
+        Ok(path)
+    }
+}
+
+/// Checks the overrides on their own, so that a bad one is reported as the command line's.
+fn check_overrides(ov: &Overrides) -> Result<(), ScenarioError> {
+    let bad = |flag, what| ScenarioError::Override { flag, what };
+    if let Some(d) = ov.duration {
+        Rule::Positive
+            .check(d)
+            .map_err(|what| bad("duration", what))?;
+    }
+    if let Some(dt) = ov.dt {
+        Rule::Positive.check(dt).map_err(|what| bad("dt", what))?;
+    }
+    if let Some(seed) = ov.seed
+        && i64::try_from(seed).is_err()
+    {
+        return Err(bad(
+            "seed",
+            format!(
+                "must be at most {} (TOML integers are signed), got {seed}",
+                i64::MAX
+            ),
+        ));
+    }
+    if let Some(n) = ov.followers
+        && !(1..MAX_ROBOTS).contains(&n)
+    {
+        return Err(bad(
+            "followers",
+            format!("must be 1 ..= {}, got {n}", MAX_ROBOTS - 1),
+        ));
+    }
+    Ok(())
+}
+
+/// Validates the raw file with the overrides and builds the run and the resolved file.
+fn build(cx: &Cx, raw: &RawScenario, ov: &Overrides) -> Result<Loaded, ScenarioError> {
+    check_overrides(ov)?;
+
+    let name = match &raw.name {
+        Some(n) => {
+            let s = n.get_ref();
+            if s.is_empty() || s.contains(['/', '\\']) || s.chars().any(char::is_control) {
+                return Err(cx.at(
+                    n.span(),
+                    "name",
+                    format!(
+                        "must be non-empty, without `/`, `\\` or control characters; got {s:?}"
+                    ),
+                ));
+            }
+            s.clone()
+        }
+        None => FsPath::new(cx.file)
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .filter(|s| !s.is_empty())
+            .unwrap_or("scenario")
+            .to_owned(),
+    };
+    let description = raw.description.clone().unwrap_or_default();
+
+    let duration = cx.opt(
+        raw.duration.as_ref(),
+        "duration",
+        Rule::Positive,
+        DEFAULT_DURATION,
+    )?;
+    let dt = cx.opt(raw.dt.as_ref(), "dt", Rule::Positive, DEFAULT_DT)?;
+    let (duration, dt) = (ov.duration.unwrap_or(duration), ov.dt.unwrap_or(dt));
+    let steps = (duration / dt).round();
+    if steps < 1.0 {
+        let what = format!("must be at least half a step (dt = {dt} s), got {duration}");
+        return Err(match (ov.duration, &raw.duration) {
+            (Some(_), _) => ScenarioError::Override {
+                flag: "duration",
+                what,
+            },
+            (None, Some(d)) => cx.at(d.span(), "duration", what),
+            (None, None) => cx.missing(
+                "duration",
+                format!("the default, {DEFAULT_DURATION} s, {what}"),
+            ),
+        });
+    }
+    let steps = steps as u64;
+
+    let level = raw
+        .level
+        .as_ref()
+        .map_or(Ok(Level::Dynamic), |s| parse_level(cx, s))?;
+    let level = ov.level.unwrap_or(level);
+    let file_scheme = raw
+        .scheme
+        .as_ref()
+        .map_or(Ok(Scheme::Unified), |s| parse_scheme(cx, s, "scheme"))?;
+    let scheme = ov.scheme.unwrap_or(file_scheme);
+    let seed = match &raw.seed {
+        Some(s) => u64::try_from(*s.get_ref()).map_err(|_| {
+            cx.at(
+                s.span(),
+                "seed",
+                format!("must be an integer >= 0, got {}", s.get_ref()),
+            )
+        })?,
+        None => 0,
+    };
+    let seed = ov.seed.unwrap_or(seed);
+
+    let defaults = RobotDefaults::resolve(cx, &raw.robot)?;
+    let gains = Gains::resolve(cx, &raw.gains)?;
+    let saturation = Saturation {
+        v_max: raw
+            .saturation
+            .v_max
+            .as_ref()
+            .map(|v| cx.num(v, "saturation.v_max", Rule::Positive))
+            .transpose()?,
+        w_max: raw
+            .saturation
+            .w_max
+            .as_ref()
+            .map(|v| cx.num(v, "saturation.w_max", Rule::Positive))
+            .transpose()?,
+    };
+    let m = &raw.metrics;
+    let settle_l_frac = cx.opt(
+        m.settle_l_frac.as_ref(),
+        "metrics.settle_l_frac",
+        Rule::Positive,
+        DEFAULT_SETTLE,
+    )?;
+    let settle_phi = cx.opt(
+        m.settle_phi.as_ref(),
+        "metrics.settle_phi",
+        Rule::Positive,
+        DEFAULT_SETTLE,
+    )?;
+
+    // The leader.
+    let empty = RawLeader::default();
+    let (leader, leader_span) = raw
+        .leader
+        .as_ref()
+        .map_or((&empty, 0..0), |l| (l.get_ref(), l.span()));
+    let given_pose = leader.pose.as_ref().map(pose_of);
+    let path = match &leader.path {
+        Some(p) => p
+            .get_ref()
+            .resolve(cx, &p.span(), "leader.path", given_pose)?,
+        None => RawPath::default().resolve(cx, &leader_span, "leader.path", given_pose)?,
+    };
+    let leader_pose = given_pose.unwrap_or_else(|| {
+        let r = path.sampler().expect("the path was checked").at(0.0);
+        Pose {
+            x: r.x,
+            y: r.y,
+            theta: r.theta,
+        }
+    });
+    let own = BodyFields {
+        mass: leader.mass.as_ref(),
+        inertia: leader.inertia.as_ref(),
+        mass_estimate: leader.mass_estimate.as_ref(),
+        inertia_estimate: leader.inertia_estimate.as_ref(),
+    };
+    let (body, m_hat0, i_hat0) = defaults.robot(cx, 0, "leader", own)?;
+    let mut robots = vec![Robot {
+        pose: leader_pose,
+        body,
+        m_hat0,
+        i_hat0,
+        follow: None,
+    }];
+
+    // The followers.
+    match (&raw.followers, &raw.formation) {
+        (Some(_), Some(f)) => {
+            return Err(cx.at(
+                f.span(),
+                "formation",
+                "give either [[followers]] or [formation], not both",
+            ));
+        }
+        (None, None) => {
+            return Err(cx.missing(
+                "followers",
+                "a scenario needs its followers: [[followers]] tables, a [formation] table, or \
+                 `followers = []` for a leader alone",
+            ));
+        }
+        (Some(list), None) => {
+            if ov.followers.is_some() {
+                return Err(ScenarioError::Override {
+                    flag: "followers",
+                    what: format!(
+                        "only applies to a scenario with a [formation] table; {} lists its \
+                         followers in [[followers]]",
+                        cx.file
+                    ),
+                });
+            }
+            listed_followers(cx, list, &defaults, scheme, ov.scheme, &mut robots)?;
+        }
+        (None, Some(f)) => {
+            formation_followers(cx, f, ov.followers, &defaults, scheme, &mut robots)?;
+        }
+    }
+
+    // The run.
+    let initial: Vec<Pose> = robots.iter().map(|r| r.pose).collect();
+    let agents = robots
+        .iter()
+        .enumerate()
+        .map(|(i, r)| AgentConfig {
+            robot: i as u32,
+            dt,
+            level,
+            role: match r.follow {
+                None => Role::Leader {
+                    path: path.clone(),
+                    gains: gains.leader,
+                },
+                Some(f) => Role::Follower {
+                    parent: f.parent as u32,
+                    l_d: f.l_d,
+                    phi_d: f.phi_d,
+                    scheme: f.scheme,
+                    gains: gains.follower,
+                },
+            },
+            saturation,
+            mrac: gains.mrac,
+            m_hat0: r.m_hat0,
+            i_hat0: r.i_hat0,
+        })
+        .collect();
+    let spec = RunSpec {
+        name: name.clone(),
+        dt,
+        steps,
+        seed,
+        plant: PlantConfig {
+            dt,
+            level,
+            bodies: robots.iter().map(|r| r.body).collect(),
+            initial,
+        },
+        agents,
+        settle_l_frac,
+        settle_phi,
+    };
+
+    let resolved = Resolved {
+        name,
+        description,
+        duration,
+        dt,
+        level,
+        scheme,
+        seed,
+        leader: ResolvedLeader {
+            pose: pose_array(leader_pose),
+            mass: robots[0].body.mass,
+            inertia: robots[0].body.inertia,
+            mass_estimate: robots[0].m_hat0,
+            inertia_estimate: robots[0].i_hat0,
+            path,
+        },
+        followers: robots
+            .iter()
+            .filter_map(|r| {
+                r.follow.map(|f| ResolvedFollower {
+                    parent: f.parent as u32,
+                    l_d: f.l_d,
+                    phi_d: f.phi_d,
+                    pose: pose_array(r.pose),
+                    scheme: f.scheme,
+                    mass: r.body.mass,
+                    inertia: r.body.inertia,
+                    mass_estimate: r.m_hat0,
+                    inertia_estimate: r.i_hat0,
+                })
+            })
+            .collect(),
+        robot: ResolvedRobot {
+            mass: defaults.body.mass,
+            inertia: defaults.body.inertia,
+            wheel_radius: defaults.body.wheel_radius,
+            half_track: defaults.body.half_track,
+            estimate_factors: defaults.factors,
+        },
+        gains: ResolvedGains {
+            leader: gains.leader,
+            case1: gains.follower.case1,
+            paper: gains.follower.paper,
+            c2: gains.follower.c2,
+            unified: gains.follower.unified,
+            switching: gains.follower.switching,
+            mrac: gains.mrac,
+        },
+        saturation,
+        metrics: ResolvedMetrics {
+            settle_l_frac,
+            settle_phi,
+        },
+    };
+    let body = toml::to_string(&resolved)
+        .expect("a resolved scenario holds only finite numbers and small integers");
+    let resolved_toml = format!(
+        "# Scenario `{}` resolved from {}: every default filled in, every expression evaluated\n\
+         # and the command-line overrides applied. Loading this file gives the same run.\n\n{body}",
+        resolved.name, cx.file
+    );
+    Ok(Loaded {
+        spec,
+        resolved_toml,
+    })
+}
+
+/// Robots 1 ..= n from `[[followers]]`, appended to `robots` (which holds the leader).
+fn listed_followers(
+    cx: &Cx,
+    list: &Spanned<Vec<Spanned<RawFollower>>>,
+    defaults: &RobotDefaults,
+    scheme: Scheme,
+    scheme_override: Option<Scheme>,
+    robots: &mut Vec<Robot>,
+) -> Result<(), ScenarioError> {
+    let list = list.get_ref();
+    let n = list.len();
+    let at = |k: usize| format!("followers[{k}]");
+    if n >= MAX_ROBOTS {
+        return Err(cx.at(
+            list[0].span(),
+            "followers",
+            format!("at most {} followers, got {n}", MAX_ROBOTS - 1),
+        ));
+    }
+
+    // The parent graph: every id exists, one leader, no cycle.
+    let mut parents = vec![0; n + 1];
+    for (k, f) in list.iter().enumerate() {
+        let id = k + 1;
+        let field = join(&at(k), "parent");
+        let range = if n == 0 {
+            "0".to_owned()
+        } else {
+            format!("0 ..= {n}")
+        };
+        let allowed = format!(
+            "a robot id {range} (0 is the leader, k the k-th [[followers]] entry; a scenario has \
+             exactly one leader, the [leader] table)"
+        );
+        let Some(p) = &f.get_ref().parent else {
+            return Err(cx.at(
+                f.span(),
+                field,
+                format!("missing; every follower needs a parent, {allowed}"),
+            ));
+        };
+        parents[id] = match p.get_ref() {
+            toml::Value::Integer(i) if *i == id as i64 => {
+                return Err(cx.at(
+                    p.span(),
+                    field,
+                    format!("is robot {id} itself; a robot cannot follow itself"),
+                ));
+            }
+            toml::Value::Integer(i) => match usize::try_from(*i) {
+                Ok(i) if i <= n => i,
+                _ => return Err(cx.at(p.span(), field, format!("must be {allowed}, got {i}"))),
+            },
+            toml::Value::String(s) => {
+                return Err(cx.at(
+                    p.span(),
+                    field,
+                    format!("must be {allowed}, got {s:?}; a follower cannot be a second leader"),
+                ));
+            }
+            other => {
+                return Err(cx.at(
+                    p.span(),
+                    field,
+                    format!("must be {allowed}, got a {}", other.type_str()),
+                ));
+            }
+        };
+    }
+    if let Some(cycle) = find_cycle(&parents) {
+        let first = cycle[0];
+        let chain: Vec<String> = cycle
+            .iter()
+            .chain([&first])
+            .map(ToString::to_string)
+            .collect();
+        let span = list[first - 1]
+            .get_ref()
+            .parent
+            .as_ref()
+            .map_or_else(|| list[first - 1].span(), Spanned::span);
+        return Err(cx.at(
+            span,
+            join(&at(first - 1), "parent"),
+            format!(
+                "robots {} follow each other in a cycle (each robot -> its parent); every chain of \
+                 parents must end at the leader, robot 0",
+                chain.join(" -> ")
+            ),
+        ));
+    }
+
+    // Poses and slots, every parent before its followers (a default pose needs the parent's).
+    let mut poses: Vec<Option<Pose>> = vec![None; n + 1];
+    poses[0] = Some(robots[0].pose);
+    let mut slots = vec![(0.0, 0.0); n + 1];
+    for id in parents_first(&parents).into_iter().skip(1) {
+        let f = &list[id - 1];
+        let raw = f.get_ref();
+        let field = at(id - 1);
+        let parent = poses[parents[id]].expect("parents come first");
+        let l_d = raw
+            .l_d
+            .as_ref()
+            .map(|v| cx.num(v, &join(&field, "l_d"), Rule::Positive))
+            .transpose()?;
+        let phi_d = raw.phi_d.as_ref().map(|v| v.get_ref().0);
+        let (pose, l_d, phi_d) = match (raw.pose.as_ref().map(pose_of), l_d, phi_d) {
+            (Some(pose), l_d, phi_d) => {
+                let (l, phi) = measure(pose, parent);
+                let l_d = match l_d {
+                    Some(l_d) => l_d,
+                    None if l > 0.0 => l,
+                    None => {
+                        return Err(cx.at(
+                            f.span(),
+                            join(&field, "l_d"),
+                            "missing, and it cannot be taken from the poses: the robot starts on its parent",
+                        ));
+                    }
+                };
+                (pose, l_d, phi_d.unwrap_or(phi))
+            }
+            (None, Some(l_d), Some(phi_d)) => (slot_pose(parent, l_d, phi_d), l_d, phi_d),
+            (None, ..) => {
+                return Err(cx.at(
+                    f.span(),
+                    field,
+                    "needs `pose`, or both `l_d` and `phi_d` (it then starts exactly in its slot)",
+                ));
+            }
+        };
+        poses[id] = Some(pose);
+        slots[id] = (l_d, phi_d);
+    }
+
+    for (k, f) in list.iter().enumerate() {
+        let id = k + 1;
+        let raw = f.get_ref();
+        let field = at(k);
+        let own_scheme = raw
+            .scheme
+            .as_ref()
+            .map(|s| parse_scheme(cx, s, &join(&field, "scheme")))
+            .transpose()?;
+        let own = BodyFields {
+            mass: raw.mass.as_ref(),
+            inertia: raw.inertia.as_ref(),
+            mass_estimate: raw.mass_estimate.as_ref(),
+            inertia_estimate: raw.inertia_estimate.as_ref(),
+        };
+        let (body, m_hat0, i_hat0) = defaults.robot(cx, id, &field, own)?;
+        robots.push(Robot {
+            pose: poses[id].expect("every robot reaches the leader"),
+            body,
+            m_hat0,
+            i_hat0,
+            follow: Some(Follow {
+                parent: parents[id],
+                l_d: slots[id].0,
+                phi_d: slots[id].1,
+                scheme: scheme_override.or(own_scheme).unwrap_or(scheme),
+            }),
+        });
+    }
+    Ok(())
+}
+
+/// Robots 1 ..= n from `[formation]`, appended to `robots` (which holds the leader).
+fn formation_followers(
+    cx: &Cx,
+    f: &Spanned<RawFormation>,
+    count_override: Option<usize>,
+    defaults: &RobotDefaults,
+    scheme: Scheme,
+    robots: &mut Vec<Robot>,
+) -> Result<(), ScenarioError> {
+    let span = f.span();
+    let f = f.get_ref();
+    let missing = |name: &str, what: &str| {
+        cx.at(
+            span.clone(),
+            join("formation", name),
+            format!("missing; {what}"),
+        )
+    };
+    let kind = f
+        .kind
+        .as_ref()
+        .ok_or_else(|| missing("kind", "one of chain, star"))?;
+    let chain = match kind.get_ref().as_str() {
+        "chain" => true,
+        "star" => false,
+        other => {
+            return Err(cx.at(
+                kind.span(),
+                "formation.kind",
+                format!("must be one of chain, star; got {other:?}"),
+            ));
+        }
+    };
+    let count = f
+        .followers
+        .as_ref()
+        .ok_or_else(|| missing("followers", "the number of followers, 1 ..= 9999"))?;
+    let file_count = match usize::try_from(*count.get_ref()) {
+        Ok(c) if (1..MAX_ROBOTS).contains(&c) => c,
+        _ => {
+            return Err(cx.at(
+                count.span(),
+                "formation.followers",
+                format!("must be 1 ..= {}, got {}", MAX_ROBOTS - 1, count.get_ref()),
+            ));
+        }
+    };
+    let n = count_override.unwrap_or(file_count);
+    let l_d = f
+        .l_d
+        .as_ref()
+        .ok_or_else(|| missing("l_d", "the separation [px] of every follower"))?;
+    let l_d = cx.num(l_d, "formation.l_d", Rule::Positive)?;
+    let phis = f.phi_d.as_ref().ok_or_else(|| {
+        missing(
+            "phi_d",
+            "the bearing [rad] of every follower, or a list of bearings",
+        )
+    })?;
+    if phis.get_ref().0.is_empty() {
+        return Err(cx.at(
+            phis.span(),
+            "formation.phi_d",
+            "must hold at least one bearing, got an empty list",
+        ));
+    }
+    let phis = &phis.get_ref().0;
+    let offset = f.offset.as_ref().map_or(Pose::default(), pose_of);
+
+    let mut nominal = vec![robots[0].pose];
+    for id in 1..=n {
+        let parent = if chain { id - 1 } else { 0 };
+        let phi_d = phis[(id - 1) % phis.len()];
+        let slot = slot_pose(nominal[parent], l_d, phi_d);
+        nominal.push(slot);
+        let s = if id % 2 == 1 { 1.0 } else { -1.0 };
+        let (body, m_hat0, i_hat0) = defaults.robot(cx, id, "formation", BodyFields::NONE)?;
+        robots.push(Robot {
+            pose: Pose {
+                x: slot.x + s * offset.x,
+                y: slot.y + offset.y,
+                theta: slot.theta + s * offset.theta,
+            },
+            body,
+            m_hat0,
+            i_hat0,
+            follow: Some(Follow {
+                parent,
+                l_d,
+                phi_d,
+                scheme,
+            }),
+        });
+    }
+    Ok(())
+}

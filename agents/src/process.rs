@@ -1,0 +1,105 @@
+//! The agent process: moves data between iceoryx2 and one or more [`Agent`]s; nothing else.
+//!
+//! Per step: wake on the `formation/states` event, drain it, take the newest states sample, run
+//! every hosted controller on it ([`Agent::step`] reads only its own and its parent's entry),
+//! publish one command per hosted robot on `formation/commands`, and notify the plant once.
+//! Every wait is timed, so a lost notification costs at most one wait period.
+
+use crate::{Agent, AgentConfig};
+use anyhow::{Context, Result, bail};
+use ipc_types::iox::{self, Services};
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+/// What the orchestrator sends an agent process on its standard input (JSON).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AgentJob {
+    /// The run's iceoryx2 prefix.
+    pub prefix: String,
+    /// Index of this agent process.
+    pub process: usize,
+    /// The controllers this process hosts.
+    pub robots: Vec<AgentConfig>,
+    /// Robots in the run.
+    pub n_robots: usize,
+}
+
+/// Upper bound on one wait: a lost notification is recovered after this long.
+const WAIT: Duration = Duration::from_millis(100);
+
+/// Entry point of the `agent` binary: reads the job from standard input and runs it.
+pub fn main() -> std::process::ExitCode {
+    let parent = std::env::var(iox::PARENT_PID_ENV).ok().and_then(|p| p.parse().ok());
+    iox::die_with_parent(parent);
+    let job = std::io::read_to_string(std::io::stdin())
+        .context("read the job from standard input")
+        .and_then(|s| serde_json::from_str::<AgentJob>(&s).context("parse the job"));
+    match job.and_then(run) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("agent: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs the agents' side of the lockstep until the plant publishes the last step.
+pub fn run(job: AgentJob) -> Result<()> {
+    let cfg = iox::config(&job.prefix)?;
+    let node = iox::node(&cfg, &format!("agent-{}", job.process))?;
+    let sv = Services::open(&node)?;
+    let mut agents = job
+        .robots
+        .iter()
+        .map(Agent::new)
+        .collect::<Result<Vec<_>, _>>()?;
+    let sub = sv
+        .states
+        .subscriber_builder()
+        .create()
+        .map_err(iox::err("states subscriber"))?;
+    let lst = sv
+        .states_ev
+        .listener_builder()
+        .create()
+        .map_err(iox::err("states listener"))?;
+    let publ = sv
+        .commands
+        .publisher_builder()
+        .max_loaned_samples(agents.len().max(1))
+        .create()
+        .map_err(iox::err("commands publisher"))?;
+    let ntf = sv
+        .commands_ev
+        .notifier_builder()
+        .create()
+        .map_err(iox::err("commands notifier"))?;
+    let mut next = 0u64;
+    loop {
+        while let Some(s) = sub.receive().map_err(iox::err("receive states"))? {
+            let h = *s.user_header();
+            if h.step < next {
+                continue;
+            }
+            if h.step > next {
+                bail!("missed steps {next}..{}", h.step);
+            }
+            if h.last != 0 {
+                return Ok(());
+            }
+            let states = s.payload();
+            if states.len() != job.n_robots {
+                bail!("states of {} robots, expected {}", states.len(), job.n_robots);
+            }
+            for a in &mut agents {
+                let c = a.step(h.step, states);
+                publ.send_copy(c).map_err(iox::err("send command"))?;
+            }
+            ntf.notify().map_err(iox::err("notify commands"))?;
+            next = h.step + 1;
+        }
+        if lst.timed_wait(|_| {}, WAIT).is_err() {
+            bail!("terminated at step {next}");
+        }
+    }
+}

@@ -1,0 +1,229 @@
+//! The iceoryx2 services of one run, created by the orchestrator with limits sized for the run
+//! and opened by the plant and the agents with the very same types and settings.
+//!
+//! | service | payload | writer | readers |
+//! |---|---|---|---|
+//! | `formation/states` (pub-sub + event) | `[RobotState]` + [`StatesHeader`] | plant | every agent process |
+//! | `formation/commands` (pub-sub + event) | [`Command`] | every agent process | plant |
+//! | `formation/log` (pub-sub) | `[LogEntry]` + [`LogHeader`] | plant | orchestrator |
+//! | `formation/stall` (pub-sub) | [`Stall`] | plant | orchestrator |
+
+use crate::LogEntry;
+use crate::agents_to_plant::Command;
+use crate::plant_to_agents::{RobotState, StatesHeader};
+use crate::plant_to_orchestrator::{LogHeader, Stall};
+use crate::services;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+/// An error of setting up iceoryx2, with what was being done.
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2: {what}: {detail}")]
+pub struct IpcError {
+    /// What was being done.
+    pub what: String,
+    /// The iceoryx2 error.
+    pub detail: String,
+}
+
+/// Builds an [`IpcError`] from a context and an iceoryx2 error.
+pub fn err<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> IpcError {
+    let what = what.into();
+    move |e| IpcError {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// The iceoryx2 configuration of a run: the default one with the run's own file prefix, so two
+/// runs at once never see each other's resources.
+pub fn config(prefix: &str) -> Result<Config, IpcError> {
+    let mut cfg = Config::default();
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(err(format!("prefix {prefix:?}")))?;
+    Ok(cfg)
+}
+
+/// A node of the run named `name`.
+pub fn node(cfg: &Config, name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    set_log_level(LogLevel::Error);
+    NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(err(format!("node name {name:?}")))?)
+        .config(cfg)
+        .create::<ipc::Service>()
+        .map_err(err(format!("create node {name}")))
+}
+
+/// Sizes the creator gives the services.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// Robots in the run.
+    pub robots: usize,
+    /// Agent processes in the run (each hosts one or more robots).
+    pub agent_processes: usize,
+    /// Most robots one agent process hosts.
+    pub max_hosted: usize,
+    /// Log samples the orchestrator may lag behind before the plant waits.
+    pub log_buffer: usize,
+}
+
+/// The state pub-sub service.
+pub type StatesService = publish_subscribe::PortFactory<ipc::Service, [RobotState], StatesHeader>;
+/// The command pub-sub service.
+pub type CommandsService = publish_subscribe::PortFactory<ipc::Service, Command, ()>;
+/// The log pub-sub service.
+pub type LogService = publish_subscribe::PortFactory<ipc::Service, [LogEntry], LogHeader>;
+/// The stall report service.
+pub type StallService = publish_subscribe::PortFactory<ipc::Service, Stall, ()>;
+/// An event service.
+pub type EventService = event::PortFactory<ipc::Service>;
+
+/// All services of a run.
+pub struct Services {
+    /// States, plant to agents.
+    pub states: StatesService,
+    /// "States of a new step are published", plant to agents.
+    pub states_ev: EventService,
+    /// Commands, agents to plant.
+    pub commands: CommandsService,
+    /// "Commands are published", agents to plant.
+    pub commands_ev: EventService,
+    /// Log records, plant to orchestrator.
+    pub log: LogService,
+    /// Stall reports, plant to orchestrator.
+    pub stall: StallService,
+}
+
+fn name(s: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(s).map_err(err(format!("service name {s}")))
+}
+
+impl Services {
+    /// Creates every service with limits for the run (the orchestrator does this, before it
+    /// starts any other process).
+    pub fn create(node: &Node<ipc::Service>, l: &Limits) -> Result<Self, IpcError> {
+        let nodes = l.agent_processes + 3;
+        Ok(Self {
+            states: node
+                .service_builder(&name(services::STATES)?)
+                .publish_subscribe::<[RobotState]>()
+                .user_header::<StatesHeader>()
+                .max_publishers(1)
+                .max_subscribers(l.agent_processes.max(1))
+                .max_nodes(nodes)
+                .subscriber_max_buffer_size(2)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .create()
+                .map_err(err("create the states service"))?,
+            states_ev: node
+                .service_builder(&name(services::STATES)?)
+                .event()
+                .max_notifiers(1)
+                .max_listeners(l.agent_processes.max(1))
+                .max_nodes(nodes)
+                .create()
+                .map_err(err("create the states event"))?,
+            commands: node
+                .service_builder(&name(services::COMMANDS)?)
+                .publish_subscribe::<Command>()
+                .max_publishers(l.agent_processes.max(1))
+                .max_subscribers(1)
+                .max_nodes(nodes)
+                .subscriber_max_buffer_size(l.max_hosted + 1)
+                .history_size(0)
+                .enable_safe_overflow(false)
+                .create()
+                .map_err(err("create the commands service"))?,
+            commands_ev: node
+                .service_builder(&name(services::COMMANDS)?)
+                .event()
+                .max_notifiers(l.agent_processes.max(1))
+                .max_listeners(1)
+                .max_nodes(nodes)
+                .create()
+                .map_err(err("create the commands event"))?,
+            log: node
+                .service_builder(&name(services::LOG)?)
+                .publish_subscribe::<[LogEntry]>()
+                .user_header::<LogHeader>()
+                .max_publishers(1)
+                .max_subscribers(1)
+                .max_nodes(nodes)
+                .subscriber_max_buffer_size(l.log_buffer)
+                .history_size(0)
+                .enable_safe_overflow(false)
+                .create()
+                .map_err(err("create the log service"))?,
+            stall: node
+                .service_builder(&name(services::STALL)?)
+                .publish_subscribe::<Stall>()
+                .max_publishers(1)
+                .max_subscribers(1)
+                .max_nodes(nodes)
+                .subscriber_max_buffer_size(1)
+                .history_size(1)
+                .enable_safe_overflow(true)
+                .create()
+                .map_err(err("create the stall service"))?,
+        })
+    }
+
+    /// Opens the services the orchestrator created.
+    pub fn open(node: &Node<ipc::Service>) -> Result<Self, IpcError> {
+        Ok(Self {
+            states: node
+                .service_builder(&name(services::STATES)?)
+                .publish_subscribe::<[RobotState]>()
+                .user_header::<StatesHeader>()
+                .open()
+                .map_err(err("open the states service"))?,
+            states_ev: node
+                .service_builder(&name(services::STATES)?)
+                .event()
+                .open()
+                .map_err(err("open the states event"))?,
+            commands: node
+                .service_builder(&name(services::COMMANDS)?)
+                .publish_subscribe::<Command>()
+                .open()
+                .map_err(err("open the commands service"))?,
+            commands_ev: node
+                .service_builder(&name(services::COMMANDS)?)
+                .event()
+                .open()
+                .map_err(err("open the commands event"))?,
+            log: node
+                .service_builder(&name(services::LOG)?)
+                .publish_subscribe::<[LogEntry]>()
+                .user_header::<LogHeader>()
+                .open()
+                .map_err(err("open the log service"))?,
+            stall: node
+                .service_builder(&name(services::STALL)?)
+                .publish_subscribe::<Stall>()
+                .open()
+                .map_err(err("open the stall service"))?,
+        })
+    }
+}
+
+/// Makes this process die with its parent, so no process of a run outlives the orchestrator, not
+/// even after `kill -9` of the orchestrator. `parent` is the pid the orchestrator passed; if it is
+/// already gone, the process exits at once.
+pub fn die_with_parent(parent: Option<i32>) {
+    #[allow(unsafe_code)]
+    // SAFETY: prctl(PR_SET_PDEATHSIG) and getppid have no memory-safety preconditions.
+    unsafe {
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL, 0, 0, 0);
+        if let Some(p) = parent
+            && libc::getppid() != p
+        {
+            libc::_exit(3);
+        }
+    }
+}
+
+/// Environment variable carrying the orchestrator's pid to the processes it starts.
+pub const PARENT_PID_ENV: &str = "FORMATION_PARENT_PID";
+/// Environment variable carrying the run's iceoryx2 prefix to the processes it starts.
+pub const PREFIX_ENV: &str = "FORMATION_IOX_PREFIX";

@@ -1,0 +1,236 @@
+//! The `formation` command line.
+
+use crate::multi::{ProcessOptions, run_multi_process};
+use crate::run::{RunError, RunOptions, run_in_process};
+use crate::scenario::{self, Overrides};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// Leader-follower formation control of differential-drive robots, as a real multi-process system.
+///
+/// A plant process integrates every robot's dynamics (mass, inertia, wheel torques); each robot's
+/// controller runs in its own agent process (Kanayama leader; l-phi followers with the `paper`,
+/// `corrected` or `unified` scheme over an adaptive torque loop); the orchestrator drives lockstep
+/// time over iceoryx2 shared memory, logs every step and reports metrics and plots.
+///
+/// Start with `formation run` (the paper's line formation, Fig. 2), then look at the run folder.
+#[derive(Debug, Parser)]
+#[command(name = "formation", version, after_help = EXAMPLES)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Cmd,
+}
+
+const EXAMPLES: &str = "\
+Examples:
+  formation run                                  paper Fig. 2 (line), multi-process, into runs/paper-line
+  formation run paper-triangle --scheme paper    the printed laws, to see them fail
+  formation run chain-10 --in-process --quiet    the 10-robot chain in one process
+  formation run my.toml --duration 20 --out /tmp/r
+  formation scenarios                            list the shipped scenarios
+  formation export runs/paper-line --csv --every 100
+  formation bench                                steps/s multi-process vs in-process vs plain iceoryx2";
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Cmd {
+    /// Run a scenario (multi-process by default) and write its run folder: scenario.toml,
+    /// log.bin, summary.json and plots.
+    Run(RunArgs),
+    /// List the shipped scenarios.
+    Scenarios,
+    /// Export a run's log.
+    Export(ExportArgs),
+    /// Measure steps/s of the multi-process lockstep beside the in-process run and the plain
+    /// iceoryx2 baseline.
+    Bench(crate::bench::BenchArgs),
+}
+
+/// Arguments of `formation run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// A shipped scenario name (see `formation scenarios`) or a TOML file.
+    #[arg(default_value = "paper-line")]
+    pub scenario: String,
+    /// Run the whole closed loop in this one process (the reference the multi-process run
+    /// reproduces bit for bit).
+    #[arg(long)]
+    pub in_process: bool,
+    /// Run folder [default: runs/<scenario name>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override the scenario's duration [s].
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Override the step [s] (the paper's scenarios use 0.0005).
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Override every follower's scheme: paper, corrected or unified.
+    #[arg(long)]
+    pub scheme: Option<agents::Scheme>,
+    /// Override the level: kinematic or dynamic.
+    #[arg(long)]
+    pub level: Option<ipc_types::Level>,
+    /// Override the seed of every random draw.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override the number of followers of a `[formation]` (chain or star) scenario.
+    #[arg(long)]
+    pub followers: Option<usize>,
+    /// Write every K-th step to the log (metrics always use every step).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub log_every: u64,
+    /// No progress bar and no summary table.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Skip the plots.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// A step that takes longer than this is a hang [ms].
+    #[arg(long, default_value_t = 1000)]
+    pub step_deadline_ms: u64,
+    /// Robots hosted per agent process (1 = one process per robot).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub agents_per_process: u64,
+}
+
+/// Arguments of `formation export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The run folder.
+    pub dir: PathBuf,
+    /// Write `log.csv` (the only format so far).
+    #[arg(long)]
+    pub csv: bool,
+    /// Export every K-th logged step.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub every: u64,
+}
+
+fn overrides(a: &RunArgs) -> Overrides {
+    Overrides {
+        duration: a.duration,
+        dt: a.dt,
+        scheme: a.scheme,
+        level: a.level,
+        seed: a.seed,
+        followers: a.followers,
+    }
+}
+
+/// Exit code of a run that was stopped with Ctrl-C.
+pub const EXIT_INTERRUPTED: u8 = 130;
+
+fn run(a: &RunArgs) -> ExitCode {
+    let loaded = match scenario::resolve(&a.scenario, &overrides(a)) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let opts = RunOptions {
+        out: a
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(&loaded.spec.name)),
+        log_every: a.log_every,
+        quiet: a.quiet,
+        plots: !a.no_plots,
+    };
+    let flag = Arc::new(AtomicBool::new(false));
+    {
+        let flag = flag.clone();
+        let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+    }
+    let stop = move || flag.load(Ordering::SeqCst);
+    if !a.quiet {
+        eprintln!(
+            "{}: {} robots, {} steps of {} s ({} s), {}, into {}",
+            loaded.spec.name,
+            loaded.spec.robots(),
+            loaded.spec.steps,
+            loaded.spec.dt,
+            loaded.spec.duration(),
+            if a.in_process {
+                "in-process".to_string()
+            } else {
+                format!(
+                    "multi-process ({} agent processes)",
+                    loaded.spec.robots().div_ceil(a.agents_per_process as usize)
+                )
+            },
+            opts.out.display()
+        );
+    }
+    let result = if a.in_process {
+        run_in_process(&loaded, &opts, &stop)
+    } else {
+        let popts = ProcessOptions {
+            bin_dir: None,
+            step_deadline: Duration::from_millis(a.step_deadline_ms),
+            agents_per_process: a.agents_per_process as usize,
+            timing_path: None,
+        };
+        run_multi_process(&loaded, &opts, &popts, &stop)
+    };
+    match result {
+        Ok(r) => {
+            if !a.quiet {
+                let sps = loaded.spec.steps as f64 / r.wall.as_secs_f64().max(1e-9);
+                eprintln!(
+                    "{} steps in {:.2} s ({:.0} steps/s); wrote {}",
+                    loaded.spec.steps,
+                    r.wall.as_secs_f64(),
+                    sps,
+                    r.out.display()
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(RunError::Interrupted { step }) => {
+            eprintln!("interrupted at step {step}; the log in {} holds steps 0..{step}", opts.out.display());
+            ExitCode::from(EXIT_INTERRUPTED)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs the command line; the whole of `formation`'s `main`.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Cmd::Run(a) => run(&a),
+        Cmd::Scenarios => {
+            for (name, desc, _) in scenario::builtin() {
+                println!("{name:<18} {desc}");
+            }
+            ExitCode::SUCCESS
+        }
+        Cmd::Export(a) => {
+            if !a.csv {
+                eprintln!("error: say which format: --csv");
+                return ExitCode::from(2);
+            }
+            match crate::export::export_csv(&a.dir, a.every) {
+                Ok(p) => {
+                    println!("{}", p.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Cmd::Bench(a) => crate::bench::main(&a),
+    }
+}

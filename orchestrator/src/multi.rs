@@ -1,0 +1,459 @@
+//! The multi-process run: the orchestrator's side of the lockstep and the supervision.
+//!
+//! The orchestrator creates every service with limits for the run, starts the plant and the agent
+//! processes (found next to the `formation` binary), hands each its job on standard input, and
+//! then only reads: the log records the plant publishes (into the [`LogSink`]), the stall reports,
+//! and the exit status of its children. See `ARCHITECTURE.md` for the protocol.
+
+use crate::log::StepRecord;
+use crate::run::{Progress, RunError, RunOptions, RunReport, close_run, open_run};
+use crate::scenario::Loaded;
+use agents::process::AgentJob;
+use ipc_types::iox::{self, Limits, Services};
+use ipc_types::{LogEntry, plant_to_orchestrator::Stall};
+use plant::process::PlantJob;
+use std::io::Write;
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+/// How the processes of a multi-process run are laid out and supervised.
+#[derive(Debug, Clone)]
+pub struct ProcessOptions {
+    /// Folder holding the `plant` and `agent` binaries (default: next to the running executable).
+    pub bin_dir: Option<PathBuf>,
+    /// A step that takes longer than this is a hang: the run stops and names the culprit.
+    pub step_deadline: Duration,
+    /// Robots per agent process (1 = one process per robot controller).
+    pub agents_per_process: usize,
+    /// Have the plant time its steps into this file (benchmarks).
+    pub timing_path: Option<PathBuf>,
+}
+
+impl Default for ProcessOptions {
+    fn default() -> Self {
+        Self {
+            bin_dir: None,
+            step_deadline: Duration::from_secs(1),
+            agents_per_process: 1,
+            timing_path: None,
+        }
+    }
+}
+
+/// A process of the run and what it is.
+struct Proc {
+    child: Child,
+    what: String,
+}
+
+/// A unique iceoryx2 prefix for a run of this process: `fm_<pid>_<seq>_`.
+fn unique_prefix() -> String {
+    static SEQ: AtomicU64 = AtomicU64::new(0);
+    format!(
+        "fm_{}_{}_",
+        std::process::id(),
+        SEQ.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// Folders where iceoryx2 keeps the files of a run.
+fn iox_dirs() -> Vec<PathBuf> {
+    let mut dirs = vec![PathBuf::from("/dev/shm")];
+    let root = PathBuf::from("/tmp/iceoryx2");
+    dirs.push(root.clone());
+    if let Ok(rd) = std::fs::read_dir(&root) {
+        dirs.extend(rd.flatten().map(|e| e.path()).filter(|p| p.is_dir()));
+    }
+    dirs
+}
+
+/// Removes every iceoryx2 file whose name starts with `prefix`.
+pub fn remove_files_with_prefix(prefix: &str) -> usize {
+    let mut removed = 0;
+    for d in iox_dirs() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().starts_with(prefix)
+                && std::fs::remove_file(e.path()).is_ok()
+            {
+                removed += 1;
+            }
+        }
+    }
+    removed
+}
+
+fn pid_alive(pid: i32) -> bool {
+    std::path::Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// Removes the files of earlier runs whose orchestrator is dead (after a `kill -9`, say), so a new
+/// run starts clean. Returns how many files were removed.
+pub fn remove_stale_runs() -> usize {
+    let mut prefixes = std::collections::BTreeSet::new();
+    for d in iox_dirs() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let mut parts = name.splitn(4, '_');
+            if let (Some("fm"), Some(pid), Some(seq)) = (parts.next(), parts.next(), parts.next())
+                && let Ok(pid) = pid.parse::<i32>()
+                && seq.chars().all(|c| c.is_ascii_digit())
+                && !pid_alive(pid)
+            {
+                prefixes.insert(format!("fm_{pid}_{seq}_"));
+            }
+        }
+    }
+    prefixes.iter().map(|p| remove_files_with_prefix(p)).sum()
+}
+
+/// Raises the soft open-file limit to the hard limit; returns the new soft limit.
+pub fn raise_nofile_limit() -> u64 {
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    #[allow(unsafe_code)]
+    // SAFETY: getrlimit/setrlimit only read and write the struct passed by pointer.
+    unsafe {
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &raw mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
+            let want = libc::rlimit {
+                rlim_cur: lim.rlim_max,
+                rlim_max: lim.rlim_max,
+            };
+            if libc::setrlimit(libc::RLIMIT_NOFILE, &raw const want) == 0 {
+                lim.rlim_cur = lim.rlim_max;
+            }
+        }
+    }
+    lim.rlim_cur
+}
+
+fn describe_exit(status: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exited with code {c}"),
+        (None, Some(s)) => format!("was killed by signal {s} ({})", signal_name(s)),
+        _ => "ended".into(),
+    }
+}
+
+fn signal_name(s: i32) -> &'static str {
+    match s {
+        libc::SIGKILL => "SIGKILL",
+        libc::SIGTERM => "SIGTERM",
+        libc::SIGSEGV => "SIGSEGV",
+        libc::SIGABRT => "SIGABRT",
+        libc::SIGINT => "SIGINT",
+        libc::SIGBUS => "SIGBUS",
+        libc::SIGFPE => "SIGFPE",
+        _ => "signal",
+    }
+}
+
+fn bin_dir(opts: &ProcessOptions) -> Result<PathBuf, RunError> {
+    if let Some(d) = &opts.bin_dir {
+        return Ok(d.clone());
+    }
+    let exe = std::env::current_exe()
+        .map_err(|e| RunError::Process(format!("cannot locate the formation binary: {e}")))?;
+    Ok(exe
+        .parent()
+        .map(std::path::Path::to_path_buf)
+        .unwrap_or_default())
+}
+
+fn spawn(bin: &PathBuf, prefix: &str, what: String) -> Result<Proc, RunError> {
+    let child = Command::new(bin)
+        .env(iox::PARENT_PID_ENV, std::process::id().to_string())
+        .env(iox::PREFIX_ENV, prefix)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        // Its own process group: a Ctrl-C in the terminal reaches only the orchestrator, which
+        // then stops the run in order and keeps the log.
+        .process_group(0)
+        .spawn()
+        .map_err(|e| {
+            RunError::Process(format!(
+                "cannot start {} ({what}): {e}; build it with `cargo build --release`",
+                bin.display()
+            ))
+        })?;
+    Ok(Proc { child, what })
+}
+
+/// Everything the orchestrator holds while a multi-process run is on; dropping it kills and reaps
+/// every child and removes the run's iceoryx2 files, whatever happened.
+struct Running {
+    procs: Vec<Proc>,
+    plant_stdin: Option<ChildStdin>,
+    prefix: String,
+}
+
+impl Running {
+    fn kill_all(&mut self) {
+        for p in &mut self.procs {
+            let _ = p.child.kill();
+        }
+        for p in &mut self.procs {
+            let _ = p.child.wait();
+        }
+        self.procs.clear();
+    }
+
+    /// The first child that has exited, without waiting.
+    fn exited(&mut self) -> Option<(usize, std::process::ExitStatus)> {
+        self.procs
+            .iter_mut()
+            .enumerate()
+            .find_map(|(i, p)| p.child.try_wait().ok().flatten().map(|s| (i, s)))
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        self.plant_stdin = None;
+        self.kill_all();
+        remove_files_with_prefix(&self.prefix);
+    }
+}
+
+/// Runs the scenario with one plant process and agent processes, in lockstep over iceoryx2.
+pub fn run_multi_process(
+    loaded: &Loaded,
+    opts: &RunOptions,
+    popts: &ProcessOptions,
+    stop: &dyn Fn() -> bool,
+) -> Result<RunReport, RunError> {
+    let spec = &loaded.spec;
+    let n = spec.robots();
+    let k = popts.agents_per_process.clamp(1, n.max(1));
+    let groups: Vec<Vec<agents::AgentConfig>> =
+        spec.agents.chunks(k).map(<[_]>::to_vec).collect();
+    let dir = bin_dir(popts)?;
+    let (plant_bin, agent_bin) = (dir.join("plant"), dir.join("agent"));
+    for b in [&plant_bin, &agent_bin] {
+        if !b.exists() {
+            return Err(RunError::Process(format!(
+                "{} not found; build the workspace (`cargo build --release`) so plant and agent sit next to formation",
+                b.display()
+            )));
+        }
+    }
+    remove_stale_runs();
+    let nofile = raise_nofile_limit();
+    // About 7 descriptors per agent process in the orchestrator (measured: 6.5), plus slack.
+    let need = 7 * groups.len() as u64 + 64;
+    if nofile < need {
+        return Err(RunError::Process(format!(
+            "{} agent processes need about {need} open files but the limit is {nofile}; \
+             raise it (`ulimit -n {need}` or /etc/security/limits.conf) or host several robots \
+             per process with --agents-per-process",
+            groups.len()
+        )));
+    }
+    let prefix = unique_prefix();
+    let mut running = Running {
+        procs: Vec::new(),
+        plant_stdin: None,
+        prefix: prefix.clone(),
+    };
+    let ipc = |e: iox::IpcError| RunError::Process(e.to_string());
+    let cfg = iox::config(&prefix).map_err(ipc)?;
+    let node = iox::node(&cfg, "orchestrator").map_err(ipc)?;
+    let entry_bytes = std::mem::size_of::<LogEntry>() * n.max(1);
+    let log_buffer = ((64usize << 20) / entry_bytes).clamp(16, 4096);
+    let sv = Services::create(
+        &node,
+        &Limits {
+            robots: n,
+            agent_processes: groups.len(),
+            max_hosted: k,
+            log_buffer,
+        },
+    )
+    .map_err(ipc)?;
+    let log_sub = sv
+        .log
+        .subscriber_builder()
+        .buffer_size(log_buffer)
+        .create()
+        .map_err(|e| RunError::Process(format!("log subscriber: {e:?}")))?;
+    let stall_sub = sv
+        .stall
+        .subscriber_builder()
+        .create()
+        .map_err(|e| RunError::Process(format!("stall subscriber: {e:?}")))?;
+
+    let sink = open_run(loaded, opts)?;
+    let stall_ms = (popts.step_deadline.as_millis() as u64 / 2).max(1);
+    let plant_job = PlantJob {
+        prefix: prefix.clone(),
+        plant: spec.plant.clone(),
+        steps: spec.steps,
+        agent_processes: groups.len(),
+        stall_ms,
+        connect_timeout_ms: 30_000 + 20 * groups.len() as u64,
+        timing_path: popts
+            .timing_path
+            .as_ref()
+            .map(|p| p.to_string_lossy().into_owned()),
+    };
+    let mut plant = spawn(&plant_bin, &prefix, "plant".into())?;
+    let mut stdin = plant.child.stdin.take().expect("piped stdin");
+    let job = serde_json::to_string(&plant_job).expect("a job always serialises");
+    running.procs.push(plant);
+    writeln!(stdin, "{job}").map_err(|e| RunError::Process(format!("plant job: {e}")))?;
+    running.plant_stdin = Some(stdin);
+    for (i, g) in groups.iter().enumerate() {
+        let ids: Vec<u32> = g.iter().map(|a| a.robot).collect();
+        let what = if ids.len() == 1 {
+            format!("agent of robot {}", ids[0])
+        } else {
+            format!("agent of robots {}..={}", ids[0], ids[ids.len() - 1])
+        };
+        let mut p = spawn(&agent_bin, &prefix, what)?;
+        let job = AgentJob {
+            prefix: prefix.clone(),
+            process: i,
+            robots: g.clone(),
+            n_robots: n,
+        };
+        let mut stdin = p.child.stdin.take().expect("piped stdin");
+        running.procs.push(p);
+        serde_json::to_writer(&mut stdin, &job)
+            .map_err(|e| RunError::Process(format!("agent job: {e}")))?;
+        drop(stdin);
+    }
+
+    let mut progress = Progress::new(spec.steps, opts.quiet);
+    let start = Instant::now();
+    let mut next = 0u64; // the next step whose record we expect
+    let mut last_progress = Instant::now();
+    let mut last_stall: Option<Stall> = None;
+    let mut failure: Option<RunError> = None;
+    let startup_grace = Duration::from_secs(30) + Duration::from_millis(20 * groups.len() as u64);
+    let mut polls = 0u64;
+    'outer: loop {
+        let mut got_any = false;
+        loop {
+            let sample = match log_sub.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(e) => {
+                    failure = Some(RunError::Process(format!("log receive: {e:?}")));
+                    break 'outer;
+                }
+            };
+            let step = sample.user_header().step;
+            if step != next {
+                failure = Some(RunError::Process(format!(
+                    "log record of step {step} arrived when step {next} was due"
+                )));
+                break 'outer;
+            }
+            let mut entries = sink.buffer();
+            entries.extend_from_slice(sample.payload());
+            drop(sample);
+            if !sink.send(StepRecord { step, entries }) {
+                break 'outer;
+            }
+            got_any = true;
+            next += 1;
+            if step == spec.steps {
+                break 'outer;
+            }
+        }
+        if got_any {
+            last_progress = Instant::now();
+            progress.update(next);
+        }
+        while let Ok(Some(s)) = stall_sub.receive() {
+            last_stall = Some(*s.payload());
+        }
+        polls += 1;
+        if polls % 8 == 0
+            && let Some((i, status)) = running.exited()
+        {
+            let what = running.procs[i].what.clone();
+            failure = Some(RunError::Process(format!(
+                "{what} {} at step {next}; the log holds steps 0..{next}",
+                describe_exit(status)
+            )));
+            break;
+        }
+        let limit = if next == 0 {
+            startup_grace
+        } else {
+            popts.step_deadline
+        };
+        if last_progress.elapsed() > limit {
+            let who = match last_stall {
+                Some(s) if s.step == next => {
+                    let ids: Vec<String> = s
+                        .robots
+                        .iter()
+                        .filter(|&&r| r != u32::MAX)
+                        .map(ToString::to_string)
+                        .collect();
+                    format!(
+                        "robot(s) {} sent no command for step {next} within {:?} ({} missing)",
+                        ids.join(", "),
+                        limit,
+                        s.missing
+                    )
+                }
+                _ => format!("the plant made no progress on step {next} within {limit:?}"),
+            };
+            failure = Some(RunError::Process(format!(
+                "{who}; the log holds steps 0..{next}"
+            )));
+            break;
+        }
+        if stop() || node.wait(Duration::from_millis(1)).is_err() {
+            failure = Some(RunError::Interrupted { step: next });
+            break;
+        }
+    }
+    progress.finish();
+    let wall = start.elapsed();
+    if failure.is_none() {
+        // Let the plant go (it waits for its stdin to close), then every agent ends by itself.
+        running.plant_stdin = None;
+        let deadline = Instant::now() + Duration::from_secs(5);
+        for p in &mut running.procs {
+            loop {
+                match p.child.try_wait() {
+                    Ok(Some(s)) if !s.success() => {
+                        failure.get_or_insert_with(|| {
+                            RunError::Process(format!("{} {} after the run", p.what, describe_exit(s)))
+                        });
+                        break;
+                    }
+                    Ok(Some(_)) | Err(_) => break,
+                    Ok(None) if Instant::now() > deadline => break,
+                    Ok(None) => std::thread::sleep(Duration::from_millis(1)),
+                }
+            }
+        }
+    }
+    drop(log_sub);
+    drop(stall_sub);
+    drop(sv);
+    drop(node);
+    drop(running);
+    let summary = sink.finish()?;
+    if let Some(f) = failure {
+        return Err(f);
+    }
+    close_run(spec, opts, summary, wall)
+}

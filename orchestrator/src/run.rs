@@ -1,0 +1,257 @@
+//! Running a scenario: the run folder, the in-process closed loop, and what a run leaves behind.
+//!
+//! Step semantics, shared with the multi-process run: at step k every controller reads the states
+//! of step k; all commands of step k are held while the plant integrates from k to k+1. Step k's
+//! log record holds the states of step k and the commands computed from them.
+
+use crate::log::{LogError, LogHeader, StepRecord};
+use crate::metrics::{Metrics, Summary, summary_table};
+use crate::scenario::Loaded;
+use crate::sink::LogSink;
+use crate::spec::RunSpec;
+use agents::{Agent, AgentError};
+use indicatif::{ProgressBar, ProgressStyle};
+use ipc_types::agents_to_plant::Command;
+use ipc_types::{Level, LogEntry};
+use plant::{Plant, PlantError};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// How a run is carried out and what it leaves behind.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The run folder (created; its previous log, summary and plots are replaced).
+    pub out: PathBuf,
+    /// Log every K-th step to disk (metrics always use every step).
+    pub log_every: u64,
+    /// No progress bar and no summary table.
+    pub quiet: bool,
+    /// Draw the plots.
+    pub plots: bool,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// The metrics of the run.
+    pub summary: Summary,
+    /// The run folder.
+    pub out: PathBuf,
+    /// Wall-clock time of the stepping loop.
+    pub wall: Duration,
+    /// Files written into the run folder.
+    pub files: Vec<PathBuf>,
+}
+
+/// Errors of a run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The run folder or a file in it could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The log failed.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// The plant rejected its configuration.
+    #[error("plant: {0}")]
+    Plant(#[from] PlantError),
+    /// A controller rejected its configuration.
+    #[error("agent: {0}")]
+    Agent(#[from] AgentError),
+    /// The plots failed.
+    #[error("plots: {0}")]
+    Plot(String),
+    /// The run was stopped before its end (Ctrl-C); the log holds every finished step.
+    #[error("interrupted at step {step}; the log holds steps 0..{step}")]
+    Interrupted {
+        /// The first step that did not finish.
+        step: u64,
+    },
+    /// A process of the multi-process run failed.
+    #[error("{0}")]
+    Process(String),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// The log header for a run.
+pub fn log_header(spec: &RunSpec, log_every: u64) -> LogHeader {
+    LogHeader {
+        scenario: spec.name.clone(),
+        dt: spec.dt,
+        steps: spec.steps,
+        log_every: log_every.max(1),
+        parents: spec.parents(),
+        slots: spec.slots(),
+        level: match spec.plant.level {
+            Level::Kinematic => "kinematic".into(),
+            Level::Dynamic => "dynamic".into(),
+        },
+    }
+}
+
+/// Creates the run folder, writes the resolved scenario, and starts the log sink.
+pub fn open_run(loaded: &Loaded, opts: &RunOptions) -> Result<LogSink, RunError> {
+    std::fs::create_dir_all(&opts.out).map_err(io_err(&opts.out))?;
+    let scen = opts.out.join("scenario.toml");
+    std::fs::write(&scen, &loaded.resolved_toml).map_err(io_err(&scen))?;
+    let summary = opts.out.join("summary.json");
+    // A summary left from an earlier run in the same folder would be taken for this one's.
+    let _ = std::fs::remove_file(&summary);
+    let header = log_header(&loaded.spec, opts.log_every);
+    Ok(LogSink::start(
+        &opts.out.join("log.bin"),
+        header,
+        Metrics::new(&loaded.spec),
+    )?)
+}
+
+/// Writes `summary.json` and the plots, prints the table unless quiet.
+pub fn close_run(
+    spec: &RunSpec,
+    opts: &RunOptions,
+    summary: Summary,
+    wall: Duration,
+) -> Result<RunReport, RunError> {
+    let mut files = vec![opts.out.join("scenario.toml"), opts.out.join("log.bin")];
+    let path = opts.out.join("summary.json");
+    let json = serde_json::to_string_pretty(&summary).expect("a summary always serialises");
+    let tmp = opts.out.join(".summary.json.tmp");
+    std::fs::write(&tmp, json + "\n").map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(io_err(&path))?;
+    files.push(path);
+    if opts.plots {
+        let plots = crate::plots::write_plots(&opts.out, &opts.out.join("log.bin"), spec)
+            .map_err(|e| RunError::Plot(e.to_string()))?;
+        files.extend(plots);
+    }
+    if !opts.quiet {
+        eprintln!("{}", summary_table(&summary));
+    }
+    Ok(RunReport {
+        summary,
+        out: opts.out.clone(),
+        wall,
+        files,
+    })
+}
+
+/// A progress bar that appears once a run has taken longer than a second.
+pub struct Progress {
+    bar: Option<ProgressBar>,
+    quiet: bool,
+    total: u64,
+    start: Instant,
+}
+
+impl Progress {
+    /// A progress display for `total` steps.
+    pub fn new(total: u64, quiet: bool) -> Self {
+        Self {
+            bar: None,
+            quiet,
+            total,
+            start: Instant::now(),
+        }
+    }
+
+    /// Reports that `step` steps are done; cheap enough to call every few hundred steps.
+    pub fn update(&mut self, step: u64) {
+        if self.quiet {
+            return;
+        }
+        if self.bar.is_none() && self.start.elapsed() > Duration::from_secs(1) {
+            let bar = ProgressBar::new(self.total);
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{bar:40.cyan/blue} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}",
+                )
+                .expect("a valid template"),
+            );
+            self.bar = Some(bar);
+        }
+        if let Some(b) = &self.bar {
+            b.set_position(step);
+        }
+    }
+
+    /// Removes the bar.
+    pub fn finish(&mut self) {
+        if let Some(b) = self.bar.take() {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// Runs the whole closed loop in this process (the reference for the multi-process run).
+///
+/// `stop` is polled every few hundred steps; when it returns true the run ends with
+/// [`RunError::Interrupted`] after the log has been flushed.
+pub fn run_in_process(
+    loaded: &Loaded,
+    opts: &RunOptions,
+    stop: &dyn Fn() -> bool,
+) -> Result<RunReport, RunError> {
+    let spec = &loaded.spec;
+    let mut plant = Plant::new(&spec.plant)?;
+    let mut agents = spec
+        .agents
+        .iter()
+        .map(Agent::new)
+        .collect::<Result<Vec<_>, _>>()?;
+    let sink = open_run(loaded, opts)?;
+    let n = spec.robots();
+    let mut cmds = vec![Command::default(); n];
+    let mut progress = Progress::new(spec.steps, opts.quiet);
+    let start = Instant::now();
+    let mut interrupted = None;
+    for k in 0..=spec.steps {
+        let states = plant.states();
+        if k < spec.steps {
+            for (c, a) in cmds.iter_mut().zip(agents.iter_mut()) {
+                *c = a.step(k, states);
+            }
+        } else {
+            for (i, c) in cmds.iter_mut().enumerate() {
+                *c = Command::idle(k, i as u32);
+            }
+        }
+        let mut entries = sink.buffer();
+        entries.extend(
+            states
+                .iter()
+                .zip(&cmds)
+                .map(|(s, c)| LogEntry { state: *s, cmd: *c }),
+        );
+        if !sink.send(StepRecord { step: k, entries }) {
+            break;
+        }
+        if k < spec.steps {
+            plant.step(&cmds)?;
+        }
+        if k % 512 == 0 {
+            progress.update(k);
+            if stop() {
+                interrupted = Some(k + 1);
+                break;
+            }
+        }
+    }
+    progress.finish();
+    let wall = start.elapsed();
+    let summary = sink.finish()?;
+    if let Some(step) = interrupted {
+        return Err(RunError::Interrupted { step });
+    }
+    close_run(spec, opts, summary, wall)
+}

@@ -1,0 +1,259 @@
+//! The plant process: moves data between iceoryx2 and [`Plant`]; nothing else.
+//!
+//! One step k, as the plant sees it (ARCHITECTURE.md has the whole protocol):
+//! 1. publish the states of step k on `formation/states` and notify its event;
+//! 2. collect one command of step k per robot from `formation/commands`, waking on its event
+//!    (every wait timed; after a stall period without progress, publish a [`Stall`] report);
+//! 3. publish step k's log record (states and commands) on `formation/log`;
+//! 4. integrate from k to k+1 with the commands held.
+//!
+//! After the last step's states it waits for its standard input to close: the orchestrator closes
+//! it once it has read the whole log, so no sample is lost with the publisher.
+
+use crate::{Plant, PlantConfig};
+use anyhow::{Context, Result, bail};
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::prelude::*;
+use ipc_types::LogEntry;
+use ipc_types::agents_to_plant::Command;
+use ipc_types::iox::{self, Services};
+use ipc_types::plant_to_agents::StatesHeader;
+use ipc_types::plant_to_orchestrator::{LogHeader, Stall};
+use serde::{Deserialize, Serialize};
+use std::io::BufRead;
+use std::time::{Duration, Instant};
+
+/// What the orchestrator sends the plant process on its standard input (one JSON line).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PlantJob {
+    /// The run's iceoryx2 prefix.
+    pub prefix: String,
+    /// The plant.
+    pub plant: PlantConfig,
+    /// Steps to run.
+    pub steps: u64,
+    /// Agent processes that will connect.
+    pub agent_processes: usize,
+    /// Wait this long for commands before publishing a stall report [ms].
+    pub stall_ms: u64,
+    /// Give up when the agents have not all connected after this long [ms].
+    pub connect_timeout_ms: u64,
+    /// When set, time every step (wall clock, for benchmarks only; never logged) and write
+    /// [`StepTiming`] as JSON to this file at the end.
+    pub timing_path: Option<String>,
+}
+
+/// Wall-clock timing of the plant's stepping loop, written for `formation bench`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct StepTiming {
+    /// Steps per second over the whole loop.
+    pub steps_per_s: f64,
+    /// Median duration of one step [us].
+    pub p50_us: f64,
+    /// 99th percentile of one step [us].
+    pub p99_us: f64,
+}
+
+/// Entry point of the `plant` binary: reads the job from standard input and runs it.
+pub fn main() -> std::process::ExitCode {
+    let parent = std::env::var(iox::PARENT_PID_ENV).ok().and_then(|p| p.parse().ok());
+    iox::die_with_parent(parent);
+    match read_job().and_then(run) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("plant: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn read_job() -> Result<PlantJob> {
+    let mut line = String::new();
+    std::io::stdin()
+        .lock()
+        .read_line(&mut line)
+        .context("read the job from standard input")?;
+    serde_json::from_str(&line).context("parse the job")
+}
+
+/// Runs the plant's side of the lockstep for a whole run.
+pub fn run(job: PlantJob) -> Result<()> {
+    let cfg = iox::config(&job.prefix)?;
+    let node = iox::node(&cfg, "plant")?;
+    let sv = Services::open(&node)?;
+    let n = job.plant.initial.len();
+    let states_pub = sv
+        .states
+        .publisher_builder()
+        .initial_max_slice_len(n)
+        .create()
+        .map_err(iox::err("states publisher"))?;
+    let states_ntf = sv
+        .states_ev
+        .notifier_builder()
+        .create()
+        .map_err(iox::err("states notifier"))?;
+    let cmd_sub = sv
+        .commands
+        .subscriber_builder()
+        .create()
+        .map_err(iox::err("commands subscriber"))?;
+    let cmd_lst = sv
+        .commands_ev
+        .listener_builder()
+        .create()
+        .map_err(iox::err("commands listener"))?;
+    let log_pub = sv
+        .log
+        .publisher_builder()
+        .initial_max_slice_len(n)
+        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+        .create()
+        .map_err(iox::err("log publisher"))?;
+    let stall_pub = sv
+        .stall
+        .publisher_builder()
+        .create()
+        .map_err(iox::err("stall publisher"))?;
+
+    // Every agent process must be connected before step 0, or its first states are lost.
+    let p = job.agent_processes;
+    let t0 = Instant::now();
+    while sv.states.dynamic_config().number_of_subscribers() < p
+        || sv.commands.dynamic_config().number_of_publishers() < p
+        || sv.states_ev.dynamic_config().number_of_listeners() < p
+        || sv.commands_ev.dynamic_config().number_of_notifiers() < p
+    {
+        if t0.elapsed() > Duration::from_millis(job.connect_timeout_ms) {
+            bail!(
+                "only {} of {p} agent processes connected within {} ms",
+                sv.commands.dynamic_config().number_of_publishers(),
+                job.connect_timeout_ms
+            );
+        }
+        if node.wait(Duration::from_millis(1)).is_err() {
+            bail!("terminated while waiting for the agents");
+        }
+    }
+
+    let mut plant = Plant::new(&job.plant)?;
+    let mut cmds = vec![Command::default(); n];
+    let mut got = vec![u64::MAX; n];
+    let stall = Duration::from_millis(job.stall_ms.max(1));
+    let mut times: Vec<u32> = Vec::with_capacity(if job.timing_path.is_some() {
+        job.steps as usize + 1
+    } else {
+        0
+    });
+    let loop_start = Instant::now();
+    let mut t_prev = loop_start;
+    for k in 0..=job.steps {
+        let last = k == job.steps;
+        let sample = states_pub
+            .loan_slice_uninit(n)
+            .map_err(iox::err("loan states"))?;
+        let mut sample = sample;
+        *sample.user_header_mut() = StatesHeader {
+            step: k,
+            robots: n as u64,
+            last: u64::from(last),
+        };
+        let states = plant.states();
+        let sample = sample.write_from_fn(|i| states[i]);
+        sample.send().map_err(iox::err("send states"))?;
+        states_ntf.notify().map_err(iox::err("notify states"))?;
+        if last {
+            for (i, c) in cmds.iter_mut().enumerate() {
+                *c = Command::idle(k, i as u32);
+            }
+        } else {
+            collect(k, &cmd_sub, &cmd_lst, &stall_pub, stall, &mut cmds, &mut got)?;
+        }
+        let rec = log_pub
+            .loan_slice_uninit(n)
+            .map_err(iox::err("loan log"))?;
+        let mut rec = rec;
+        *rec.user_header_mut() = LogHeader {
+            step: k,
+            robots: n as u64,
+        };
+        let rec = rec.write_from_fn(|i| LogEntry {
+            state: states[i],
+            cmd: cmds[i],
+        });
+        rec.send().map_err(iox::err("send log"))?;
+        if !last {
+            plant.step(&cmds)?;
+        }
+        if job.timing_path.is_some() {
+            let now = Instant::now();
+            times.push((now - t_prev).as_nanos().min(u128::from(u32::MAX)) as u32);
+            t_prev = now;
+        }
+    }
+    if let Some(path) = &job.timing_path {
+        let total = loop_start.elapsed().as_secs_f64();
+        times.sort_unstable();
+        let q = |f: f64| f64::from(times[((times.len() - 1) as f64 * f) as usize]) / 1e3;
+        let t = StepTiming {
+            steps_per_s: job.steps as f64 / total,
+            p50_us: q(0.5),
+            p99_us: q(0.99),
+        };
+        std::fs::write(path, serde_json::to_string(&t)?).context("write the timing file")?;
+    }
+    // Wait until the orchestrator has read the log and closes our standard input.
+    let mut rest = Vec::new();
+    let _ = std::io::Read::read_to_end(&mut std::io::stdin(), &mut rest);
+    Ok(())
+}
+
+/// Collects one command of step `k` per robot into `cmds`.
+fn collect(
+    k: u64,
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, Command, ()>,
+    lst: &iceoryx2::port::listener::Listener<ipc::Service>,
+    stall_pub: &iceoryx2::port::publisher::Publisher<ipc::Service, Stall, ()>,
+    stall: Duration,
+    cmds: &mut [Command],
+    got: &mut [u64],
+) -> Result<()> {
+    let n = cmds.len();
+    let mut count = 0;
+    let mut since = Instant::now();
+    loop {
+        while let Some(s) = sub.receive().map_err(iox::err("receive command"))? {
+            let c = *s.payload();
+            let r = c.robot as usize;
+            if c.step == k && r < n && got[r] != k {
+                got[r] = k;
+                cmds[r] = c;
+                count += 1;
+            }
+        }
+        if count == n {
+            return Ok(());
+        }
+        // Drain every pending notification; the subscriber is checked again after each wake.
+        lst.timed_wait(|_| {}, stall)
+            .map_err(iox::err("wait for commands"))?;
+        if since.elapsed() >= stall {
+            since = Instant::now();
+            let mut report = Stall {
+                step: k,
+                missing: (n - count) as u64,
+                robots: [u32::MAX; 16],
+            };
+            for (slot, (i, _)) in report
+                .robots
+                .iter_mut()
+                .zip(got.iter().enumerate().filter(|(_, g)| **g != k))
+            {
+                *slot = i as u32;
+            }
+            stall_pub
+                .send_copy(report)
+                .map_err(iox::err("send stall report"))?;
+        }
+    }
+}

@@ -1,0 +1,397 @@
+//! End-to-end tests: they start the real `formation`, `plant` and `agent` binaries.
+//!
+//! Every test runs in its own temporary folder; every orchestrator picks its own iceoryx2 prefix
+//! (`fm_<pid>_<seq>_`), so tests can run in parallel. A watchdog kills a run that hangs, and
+//! every test checks that no process and no shared-memory file of its runs is left behind.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The folder with the three binaries, built once for all tests in the profile of the tests.
+fn bin_dir() -> &'static PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test executable");
+        let dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target/<profile>/deps")
+            .to_path_buf();
+        let release = dir.file_name().is_some_and(|n| n == "release");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args(["build", "--bins", "-p", "orchestrator", "-p", "plant", "-p", "agents"]);
+        if release {
+            cmd.arg("--release");
+        }
+        let st = cmd
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .status()
+            .expect("cargo build");
+        assert!(st.success(), "building the binaries failed");
+        dir
+    })
+}
+
+fn formation() -> Command {
+    let mut c = Command::new(bin_dir().join("formation"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+fn scenario(name: &str) -> String {
+    format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A fresh temporary folder, removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(tag: &str) -> Self {
+        static SEQ: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let p = std::env::temp_dir().join(format!(
+            "formation-e2e-{}-{tag}-{}",
+            std::process::id(),
+            SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+        ));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).unwrap();
+        Self(p)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Waits for `child` with a watchdog: past `limit` it is killed and the test fails.
+fn wait_with_watchdog(mut child: Child, limit: Duration) -> Output {
+    let start = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if start.elapsed() > limit {
+            let pid = child.id();
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            kill_descendants_of(pid);
+            panic!(
+                "watchdog: run did not finish within {limit:?}; stderr:\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn run(args: &[&str], limit: Duration) -> Output {
+    let child = formation()
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start formation");
+    wait_with_watchdog(child, limit)
+}
+
+/// Pids of live processes started by the orchestrator with pid `parent`.
+fn children_of(parent: u32) -> Vec<u32> {
+    let needle = format!("FORMATION_PARENT_PID={parent}");
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(env) = std::fs::read(e.path().join("environ")) else {
+            continue;
+        };
+        let zombie = std::fs::read_to_string(e.path().join("stat"))
+            .map(|s| s.contains(") Z "))
+            .unwrap_or(true);
+        if !zombie && env.split(|b| *b == 0).any(|v| v == needle.as_bytes()) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+fn kill_descendants_of(parent: u32) {
+    for pid in children_of(parent) {
+        let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+    }
+}
+
+/// Shared-memory and iceoryx2 files of the orchestrator with pid `pid`.
+fn iox_files_of(pid: u32) -> Vec<String> {
+    let prefix = format!("fm_{pid}_");
+    let mut out = Vec::new();
+    let mut dirs = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
+    if let Ok(rd) = std::fs::read_dir("/tmp/iceoryx2") {
+        dirs.extend(rd.flatten().map(|e| e.path()));
+    }
+    for d in dirs {
+        if let Ok(rd) = std::fs::read_dir(&d) {
+            for e in rd.flatten() {
+                let n = e.file_name().to_string_lossy().into_owned();
+                if n.starts_with(&prefix) {
+                    out.push(format!("{}/{n}", d.display()));
+                }
+            }
+        }
+    }
+    out
+}
+
+fn assert_ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "formation failed ({:?}); stderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn log_bytes(dir: &Path) -> Vec<u8> {
+    std::fs::read(dir.join("log.bin")).expect("log.bin")
+}
+
+fn short_run(scen: &str, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "run",
+        scen,
+        "--quiet",
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    run(&args, Duration::from_secs(240))
+}
+
+#[test]
+fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit() {
+    let tmp = TempDir::new("same");
+    for name in [
+        "paper-line",
+        "paper-triangle",
+        "triangle-h0",
+        "circle-line",
+        "circle-triangle",
+        "chain-10",
+    ] {
+        let (a, b) = (tmp.0.join(format!("{name}-mp")), tmp.0.join(format!("{name}-ip")));
+        let s = scenario(name);
+        assert_ok(&short_run(&s, &a, &["--duration", "3"]));
+        assert_ok(&short_run(&s, &b, &["--duration", "3", "--in-process"]));
+        let (la, lb) = (log_bytes(&a), log_bytes(&b));
+        assert!(la.len() > 1000, "{name}: log too short");
+        assert!(la == lb, "{name}: multi-process log differs from the in-process log");
+    }
+}
+
+#[test]
+fn a_repeated_run_gives_the_same_log_and_hosting_does_not_change_it() {
+    let tmp = TempDir::new("repeat");
+    let s = scenario("chain-10");
+    let dirs: Vec<PathBuf> = (0..3).map(|i| tmp.0.join(format!("r{i}"))).collect();
+    assert_ok(&short_run(&s, &dirs[0], &["--duration", "2"]));
+    assert_ok(&short_run(&s, &dirs[1], &["--duration", "2"]));
+    assert_ok(&short_run(&s, &dirs[2], &["--duration", "2", "--agents-per-process", "4"]));
+    let first = log_bytes(&dirs[0]);
+    assert!(first == log_bytes(&dirs[1]), "a repeated run differs");
+    assert!(first == log_bytes(&dirs[2]), "hosting 4 robots per process changed the log");
+}
+
+#[test]
+fn two_runs_at_once_both_succeed_with_the_log_of_a_run_alone() {
+    let tmp = TempDir::new("concurrent");
+    let s = scenario("paper-triangle");
+    let alone = tmp.0.join("alone");
+    assert_ok(&short_run(&s, &alone, &["--duration", "3"]));
+    let spawn = |d: &Path| {
+        formation()
+            .args(["run", &s, "--quiet", "--no-plots", "--duration", "3", "--out"])
+            .arg(d)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (d1, d2) = (tmp.0.join("one"), tmp.0.join("two"));
+    let (c1, c2) = (spawn(&d1), spawn(&d2));
+    let (o1, o2) = (
+        wait_with_watchdog(c1, Duration::from_secs(240)),
+        wait_with_watchdog(c2, Duration::from_secs(240)),
+    );
+    assert_ok(&o1);
+    assert_ok(&o2);
+    let want = log_bytes(&alone);
+    assert!(log_bytes(&d1) == want && log_bytes(&d2) == want);
+}
+
+/// Starts a long run and waits until its agents are up and stepping.
+fn start_long_run(out: &Path) -> Child {
+    let child = formation()
+        .args(["run", &scenario("chain-10"), "--quiet", "--no-plots", "--duration", "600", "--out"])
+        .arg(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while children_of(child.id()).len() < 11 || !out.join("log.bin").exists() {
+        assert!(start.elapsed() < Duration::from_secs(60), "the run did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(700));
+    child
+}
+
+fn agent_pid_of_robot(orch: u32, robot: usize) -> u32 {
+    // Agents are started in robot order after the plant, so pids grow with the robot id.
+    let mut pids: Vec<u32> = children_of(orch)
+        .into_iter()
+        .filter(|p| {
+            std::fs::read_to_string(format!("/proc/{p}/cmdline"))
+                .is_ok_and(|c| c.trim_end_matches('\0').ends_with("agent"))
+        })
+        .collect();
+    pids.sort_unstable();
+    pids[robot]
+}
+
+fn assert_nothing_left(pid: u32) {
+    let start = Instant::now();
+    while !children_of(pid).is_empty() && start.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(children_of(pid).is_empty(), "processes left: {:?}", children_of(pid));
+    assert!(iox_files_of(pid).is_empty(), "files left: {:?}", iox_files_of(pid));
+}
+
+fn signal(pid: u32, sig: &str) {
+    assert!(
+        Command::new("kill")
+            .args([sig, &pid.to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+}
+
+#[test]
+fn kill_9_of_an_agent_is_reported_with_its_robot_and_step_and_leaves_nothing() {
+    let tmp = TempDir::new("kill");
+    let out = tmp.0.join("run");
+    let child = start_long_run(&out);
+    let orch = child.id();
+    signal(agent_pid_of_robot(orch, 4), "-9");
+    let o = wait_with_watchdog(child, Duration::from_secs(30));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert!(err.contains("robot 4"), "stderr: {err}");
+    assert!(err.contains("SIGKILL") && err.contains("at step"), "stderr: {err}");
+    assert_nothing_left(orch);
+    // The log holds every finished step and reads back.
+    assert!(log_bytes(&out).len() > 1000);
+}
+
+#[test]
+fn ctrl_c_stops_everything_keeps_the_log_and_leaves_nothing() {
+    let tmp = TempDir::new("sigint");
+    let out = tmp.0.join("run");
+    let child = start_long_run(&out);
+    let orch = child.id();
+    let t = Instant::now();
+    signal(orch, "-INT");
+    let o = wait_with_watchdog(child, Duration::from_secs(30));
+    let stopped = t.elapsed();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "stderr: {err}");
+    assert!(err.contains("interrupted at step"), "stderr: {err}");
+    assert!(stopped < Duration::from_secs(3), "took {stopped:?}");
+    assert_nothing_left(orch);
+    assert!(log_bytes(&out).len() > 1000);
+}
+
+#[test]
+fn kill_9_of_the_orchestrator_takes_its_processes_and_the_next_run_starts_clean() {
+    let tmp = TempDir::new("orphans");
+    let out = tmp.0.join("run");
+    let mut child = start_long_run(&out);
+    let orch = child.id();
+    signal(orch, "-9");
+    let _ = child.wait();
+    let start = Instant::now();
+    while !children_of(orch).is_empty() && start.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(children_of(orch).is_empty(), "orphans: {:?}", children_of(orch));
+    // Its files stay until the next run removes the resources of dead runs.
+    let after = tmp.0.join("after");
+    assert_ok(&short_run(&scenario("paper-line"), &after, &["--duration", "0.5"]));
+    assert!(iox_files_of(orch).is_empty(), "stale files: {:?}", iox_files_of(orch));
+}
+
+#[test]
+fn a_bad_scenario_exits_2_before_any_process_starts() {
+    let tmp = TempDir::new("bad");
+    let bad = tmp.0.join("bad.toml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(scenario("paper-line")).unwrap() + "\nbogus_field = 1\n",
+    )
+    .unwrap();
+    let out = tmp.0.join("run");
+    let o = short_run(bad.to_str().unwrap(), &out, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    assert!(err.contains("bad.toml") && err.contains("bogus_field"), "stderr: {err}");
+    assert!(!out.exists(), "a run folder was created for a bad scenario");
+    let o = short_run(&scenario("paper-line"), &out, &["--dt", "-1"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!out.exists());
+}
+
+#[test]
+fn the_default_run_writes_the_whole_run_folder() {
+    let tmp = TempDir::new("default");
+    let out = tmp.0.join("run");
+    let o = run(
+        &["run", "--quiet", "--duration", "2", "--out", out.to_str().unwrap()],
+        Duration::from_secs(240),
+    );
+    assert_ok(&o);
+    for f in [
+        "scenario.toml",
+        "log.bin",
+        "summary.json",
+        "trajectories.png",
+        "trajectories.svg",
+        "errors.png",
+        "errors.svg",
+        "estimates.png",
+    ] {
+        let p = out.join(f);
+        assert!(p.metadata().map(|m| m.len() > 100).unwrap_or(false), "{f} missing or empty");
+    }
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["scenario"], "paper-line");
+    assert_eq!(s["steps"], 4000);
+    assert_eq!(s["followers"].as_array().unwrap().len(), 2);
+    let o = run(
+        &["export", out.to_str().unwrap(), "--csv", "--every", "100"],
+        Duration::from_secs(60),
+    );
+    assert_ok(&o);
+    let csv = std::fs::read_to_string(out.join("log.csv")).unwrap();
+    // 41 logged steps (0, 100, ..., 4000) of 3 robots, plus the header row.
+    assert_eq!(csv.lines().count(), 41 * 3 + 1);
+}
+
