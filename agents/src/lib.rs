@@ -12,6 +12,7 @@
 pub mod agent;
 pub mod follower;
 pub mod leader;
+pub mod link;
 pub mod process;
 pub mod reference;
 pub mod torque;

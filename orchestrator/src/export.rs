@@ -21,7 +21,8 @@ use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 /// The CSV header row.
-pub const CSV_HEADER: &str = "step,t,robot,x,y,theta,v,w,a_v,a_w,mode,v_d,w_d,r_v,r_w,tau_l,tau_a,m_hat,i_hat,parent_age";
+pub const CSV_HEADER: &str =
+    "step,t,robot,x,y,theta,v,w,a_v,a_w,mode,v_d,w_d,r_v,r_w,tau_l,tau_a,m_hat,i_hat,parent_age";
 
 /// Errors of [`export_csv`].
 #[derive(Debug, thiserror::Error)]
@@ -99,7 +100,9 @@ pub fn export_csv(run_dir: &Path, every: u64) -> Result<PathBuf, ExportError> {
             write_row(&mut out, rec.step, t, robot, e).map_err(io_err(&tmp.path))?;
         }
     }
-    let file = out.into_inner().map_err(|e| io_err(&tmp.path)(e.into_error()))?;
+    let file = out
+        .into_inner()
+        .map_err(|e| io_err(&tmp.path)(e.into_error()))?;
     file.sync_all().map_err(io_err(&tmp.path))?;
     drop(file);
     std::fs::rename(&tmp.path, &out_path).map_err(io_err(&out_path))?;
@@ -107,7 +110,13 @@ pub fn export_csv(run_dir: &Path, every: u64) -> Result<PathBuf, ExportError> {
     Ok(out_path)
 }
 
-fn write_row<W: Write>(out: &mut W, step: u64, t: f64, robot: usize, e: &LogEntry) -> io::Result<()> {
+fn write_row<W: Write>(
+    out: &mut W,
+    step: u64,
+    t: f64,
+    robot: usize,
+    e: &LogEntry,
+) -> io::Result<()> {
     let (s, c) = (&e.state, &e.cmd);
     writeln!(
         out,
@@ -139,7 +148,8 @@ mod tests {
 
     /// A fresh empty directory under the system temp dir.
     fn temp_dir(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("formation-export-{name}-{}", std::process::id()));
+        let d =
+            std::env::temp_dir().join(format!("formation-export-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d
@@ -188,7 +198,10 @@ mod tests {
         assert_eq!(row[10], "3");
         assert_eq!(row[19], "5");
         // No temporary file is left behind.
-        let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(names.len(), 2, "{names:?}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -198,8 +211,15 @@ mod tests {
         let dir = temp_dir("exact");
         write_log(&dir, 3);
         let text = std::fs::read_to_string(export_csv(&dir, 1).unwrap()).unwrap();
-        let recs = LogReader::open(&dir.join("log.bin")).unwrap().records().unwrap();
-        for (line, (k, robot)) in text.lines().skip(1).zip((0..=3).flat_map(|k| [(k, 0), (k, 1)])) {
+        let recs = LogReader::open(&dir.join("log.bin"))
+            .unwrap()
+            .records()
+            .unwrap();
+        for (line, (k, robot)) in text
+            .lines()
+            .skip(1)
+            .zip((0..=3).flat_map(|k| [(k, 0), (k, 1)]))
+        {
             let row: Vec<&str> = line.split(',').collect();
             let e = &recs[k].entries[robot];
             let x: f64 = row[3].parse().unwrap();
@@ -232,7 +252,10 @@ mod tests {
         bytes.truncate(bytes.len() - 7); // cut the last frame short
         std::fs::write(&path, bytes).unwrap();
         assert!(matches!(export_csv(&dir, 1), Err(ExportError::Log { .. })));
-        let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(names, ["log.bin"]);
         std::fs::remove_dir_all(&dir).unwrap();
     }

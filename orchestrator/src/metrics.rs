@@ -182,11 +182,15 @@ impl Metrics {
             match &a.role {
                 Role::Leader { path, .. } => {
                     if leader.is_none() {
-                        let sampler = path.sampler().expect("a validated RunSpec has a valid leader path");
+                        let sampler = path
+                            .sampler()
+                            .expect("a validated RunSpec has a valid leader path");
                         leader = Some((i, sampler));
                     }
                 }
-                Role::Follower { parent, l_d, phi_d, .. } => followers.push(FollowerAcc {
+                Role::Follower {
+                    parent, l_d, phi_d, ..
+                } => followers.push(FollowerAcc {
                     id: i as u32,
                     parent: *parent as usize,
                     l_d: *l_d,
@@ -265,7 +269,11 @@ impl Metrics {
                     final_pose,
                 })
                 .collect(),
-            followers: self.followers.iter().map(|f| f.finish(n, self.dt)).collect(),
+            followers: self
+                .followers
+                .iter()
+                .map(|f| f.finish(n, self.dt))
+                .collect(),
             leader: LeaderSummary {
                 final_tracking_err: self.final_track,
                 max_tracking_err: self.max_track,
@@ -313,7 +321,9 @@ pub fn summary_table(s: &Summary) -> String {
         "", "", "[px]", "[px]", "[px]", "[rad]", "[rad]", "[rad]", "[s]"
     );
     for f in &s.followers {
-        let settled = f.settling_time_s.map_or_else(|| "never".to_owned(), |t| format!("{t:.2}"));
+        let settled = f
+            .settling_time_s
+            .map_or_else(|| "never".to_owned(), |t| format!("{t:.2}"));
         let _ = writeln!(
             out,
             "{:<6} {:>6} {:>11.3} {:>10.3} {:>10.3} {:>13.4} {:>12.4} {:>12.4} {:>10}",
@@ -440,7 +450,14 @@ pub(crate) mod tests {
         assert_relative_eq!(s.robots[0].final_pose.y, 305.0, epsilon = 1e-12);
         let f = &s.followers[0];
         assert_eq!((f.id, f.parent), (1, 0));
-        for v in [f.final_err_l, f.final_err_phi, f.peak_err_l, f.rms_err_l, f.rms_err_phi, f.max_err_phi] {
+        for v in [
+            f.final_err_l,
+            f.final_err_phi,
+            f.peak_err_l,
+            f.rms_err_l,
+            f.rms_err_phi,
+            f.max_err_phi,
+        ] {
             assert_relative_eq!(v, 0.0, epsilon = 1e-12);
         }
         assert_eq!(f.settling_time_s, Some(0.0));

@@ -19,7 +19,9 @@ use crate::log::{LogError, LogHeader, LogReader, StepRecord};
 use crate::spec::RunSpec;
 use agents::{Role, separation_bearing, wrap};
 use ipc_types::Level;
+use plotters::chart::SeriesAnno;
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 use std::error::Error;
@@ -142,10 +144,24 @@ pub fn write_plots(dir: &Path, log: &Path, spec: &RunSpec) -> Result<Vec<PathBuf
 
     let fig = Figure::new(spec, &reader.header, traces);
     let mut files = Vec::new();
-    render(dir, "trajectories", fig.trajectory_size(), &fig, Kind::Trajectories, &mut files)?;
+    render(
+        dir,
+        "trajectories",
+        fig.trajectory_size(),
+        &fig,
+        Kind::Trajectories,
+        &mut files,
+    )?;
     render(dir, "errors", (1200, 900), &fig, Kind::Errors, &mut files)?;
     if dynamic {
-        render(dir, "estimates", (1200, 900), &fig, Kind::Estimates, &mut files)?;
+        render(
+            dir,
+            "estimates",
+            (1200, 900),
+            &fig,
+            Kind::Estimates,
+            &mut files,
+        )?;
     }
     Ok(files)
 }
@@ -265,7 +281,11 @@ impl Traces {
             self.pose.push([e.state.x, e.state.y, e.state.theta]);
             if self.dynamic {
                 let none = e.cmd.m_hat == 0.0 && e.cmd.i_hat == 0.0; // the last step has no command
-                self.est.push(if none { [f64::NAN; 2] } else { [e.cmd.m_hat, e.cmd.i_hat] });
+                self.est.push(if none {
+                    [f64::NAN; 2]
+                } else {
+                    [e.cmd.m_hat, e.cmd.i_hat]
+                });
             }
         }
         let env = self.errors(rec, true);
@@ -296,7 +316,11 @@ impl Traces {
         let merged: Vec<[f64; 2]> = self
             .env
             .chunks(2)
-            .map(|c| c.iter().fold([0.0, 0.0], |m, e| [max_nan(m[0], e[0]), max_nan(m[1], e[1])]))
+            .map(|c| {
+                c.iter().fold([0.0, 0.0], |m, e| {
+                    [max_nan(m[0], e[0]), max_nan(m[1], e[1])]
+                })
+            })
             .collect();
         self.env = merged;
         self.stride *= 2;
@@ -327,6 +351,8 @@ struct Figure {
     /// Settling band on |l - l_d| [px] if every follower has the same, and on |phi - phi_d| [rad].
     band_l: Option<f64>,
     band_phi: f64,
+    /// Smallest desired separation l_d [px], to size the pose triangles.
+    min_l_d: Option<f64>,
 }
 
 /// Colours of the first robots: the leader black, then a qualitative palette.
@@ -363,8 +389,187 @@ fn colour_map(u: f64) -> RGBColor {
 }
 
 const GREY: RGBColor = RGBColor(150, 150, 150);
-const LIGHT: RGBColor = RGBColor(235, 235, 235);
-const MID: RGBColor = RGBColor(205, 205, 205);
+const DARK: RGBColor = RGBColor(90, 90, 90);
+const LIGHT: RGBColor = RGBColor(238, 238, 238);
+const MID: RGBColor = RGBColor(210, 210, 210);
+
+type Chart2d<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Draws a line through `points`, thinned to points at least 2 px apart (the last one always
+/// kept). `joined`: one polyline (SVG renders its joins); else one element per segment, because
+/// the bitmap backend fills a wide polyline as one polygon whose joins spike at sharp turns.
+fn polyline<'a, 'b, DB: DrawingBackend + 'a>(
+    chart: &'b mut Chart2d<'a, DB>,
+    points: impl IntoIterator<Item = (f64, f64)>,
+    style: ShapeStyle,
+    joined: bool,
+) -> Result<&'b mut SeriesAnno<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let mut kept = Vec::new();
+    let mut last_px: Option<(i32, i32)> = None;
+    let mut tail = None;
+    for p in points
+        .into_iter()
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+    {
+        let q = chart.backend_coord(&p);
+        let near = last_px.is_some_and(|l| {
+            let (dx, dy) = (i64::from(q.0 - l.0), i64::from(q.1 - l.1));
+            dx * dx + dy * dy < 4
+        });
+        if near {
+            tail = Some(p);
+        } else {
+            kept.push(p);
+            last_px = Some(q);
+            tail = None;
+        }
+    }
+    kept.extend(tail);
+    if joined {
+        chart.draw_series(LineSeries::new(kept, style))
+    } else {
+        chart.draw_series(
+            kept.windows(2)
+                .map(|w| PathElement::new(vec![w[0], w[1]], style)),
+        )
+    }
+}
+
+/// A legend line of `width` px in `colour`.
+fn legend_line<'a, DB: DrawingBackend + 'a>(
+    anno: &mut SeriesAnno<'a, DB>,
+    colour: RGBColor,
+    width: u32,
+) {
+    anno.legend(move |(x, y)| {
+        PathElement::new(vec![(x, y), (x + 22, y)], colour.stroke_width(width))
+    });
+}
+
+/// A dashed legend line.
+fn legend_dashed<'a, DB: DrawingBackend + 'a>(
+    anno: &mut SeriesAnno<'a, DB>,
+    colour: RGBColor,
+    width: u32,
+) {
+    anno.legend(move |(x, y)| {
+        EmptyElement::at((x, y))
+            + PathElement::new(vec![(0, 0), (8, 0)], colour.stroke_width(width))
+            + PathElement::new(vec![(14, 0), (22, 0)], colour.stroke_width(width))
+    });
+}
+
+/// A legend strip of the colour map.
+fn legend_colour_map<'a, DB: DrawingBackend + 'a>(anno: &mut SeriesAnno<'a, DB>) {
+    let c: Vec<RGBColor> = (0..4).map(|j| colour_map(f64::from(j) / 3.0)).collect();
+    anno.legend(move |(x, y)| {
+        EmptyElement::at((x, y))
+            + PathElement::new(vec![(0, 0), (6, 0)], c[0].stroke_width(5))
+            + PathElement::new(vec![(5, 0), (12, 0)], c[1].stroke_width(5))
+            + PathElement::new(vec![(11, 0), (18, 0)], c[2].stroke_width(5))
+            + PathElement::new(vec![(17, 0), (22, 0)], c[3].stroke_width(5))
+    });
+}
+
+/// The smallest "nice" step (1, 2, 2.5 or 5 times a power of ten) at least `x`.
+fn nice_step(x: f64) -> f64 {
+    if !(x.is_finite() && x > 0.0) {
+        return 1.0;
+    }
+    let p = 10f64.powf(x.log10().floor());
+    [1.0, 2.0, 2.5, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * p)
+        .find(|s| *s >= x * (1.0 - 1e-9))
+        .unwrap_or(10.0 * p)
+}
+
+/// Decimals needed to print multiples of `step`.
+fn decimals_for(step: f64) -> usize {
+    (0..6)
+        .find(|&d| {
+            let s = step * 10f64.powi(d as i32);
+            (s - s.round()).abs() < 1e-6 * s.max(1.0)
+        })
+        .unwrap_or(6)
+}
+
+/// A tick label formatter with as many decimals as an axis spanning `span` needs.
+fn tick_format(span: f64) -> impl Fn(&f64) -> String {
+    let d = (2.0 - span.abs().max(1e-300).log10())
+        .floor()
+        .clamp(0.0, 8.0) as usize;
+    move |v: &f64| format!("{:.*}", d, *v + 0.0)
+}
+
+/// The corner of `[x0, x1] x [y0, y1]` with the fewest `points`, for a legend.
+fn emptiest_corner(
+    points: impl Iterator<Item = (f64, f64)>,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> SeriesLabelPosition {
+    let (fx, fy) = (0.4 * (x1 - x0), 0.4 * (y1 - y0));
+    let mut counts = [0usize; 4]; // upper right, upper left, lower right, lower left
+    for (x, y) in points {
+        let (left, right) = (x < x0 + fx, x > x1 - fx);
+        let (up, low) = (y > y1 - fy, y < y0 + fy);
+        counts[0] += usize::from(up && right);
+        counts[1] += usize::from(up && left);
+        counts[2] += usize::from(low && right);
+        counts[3] += usize::from(low && left);
+    }
+    match (0..4).min_by_key(|&i| counts[i]) {
+        Some(1) => SeriesLabelPosition::UpperLeft,
+        Some(2) => SeriesLabelPosition::LowerRight,
+        Some(3) => SeriesLabelPosition::LowerLeft,
+        _ => SeriesLabelPosition::UpperRight,
+    }
+}
+
+/// The samples nearest to round times from the first to the last sample (both included).
+fn pose_instants(t: &[f64]) -> (Vec<usize>, f64) {
+    let n = t.len();
+    let (t0, t1) = (t[0], t[n - 1]);
+    if n == 1 || t1 <= t0 {
+        return (vec![0], 1.0);
+    }
+    let step = nice_step((t1 - t0) / (POSE_INSTANTS - 1) as f64);
+    let mut out = Vec::new();
+    let mut target = t0;
+    let mut j = 0;
+    while target < t1 - 0.3 * step {
+        while j + 1 < n && (t[j + 1] - target).abs() <= (t[j] - target).abs() {
+            j += 1;
+        }
+        out.push(j);
+        target = t0 + out.len() as f64 * step;
+    }
+    out.push(n - 1);
+    out.dedup();
+    (out, step)
+}
+
+/// A y range holding every finite value (and 0 if `zero`), padded by 5 % [unit of the values].
+fn value_range(values: impl Iterator<Item = f64>, zero: bool) -> (f64, f64) {
+    let (mut lo, mut hi) = if zero {
+        (0.0, 0.0)
+    } else {
+        (f64::INFINITY, f64::NEG_INFINITY)
+    };
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (-1.0, 1.0);
+    }
+    let span = hi - lo;
+    if span <= 1e-9 * hi.abs().max(lo.abs()).max(1e-12) {
+        let d = 0.5 * hi.abs().max(lo.abs()).max(1e-3);
+        return (lo - d, hi + d);
+    }
+    (lo - 0.05 * span, hi + 0.05 * span)
+}
 
 impl Figure {
     fn new(spec: &RunSpec, header: &LogHeader, traces: Traces) -> Self {
@@ -398,11 +603,18 @@ impl Figure {
             })
             .unwrap_or_default();
         let truth = (0..n)
-            .map(|i| spec.plant.bodies.get(i).map_or((f64::NAN, f64::NAN), |b| (b.mass, b.inertia)))
+            .map(|i| {
+                spec.plant
+                    .bodies
+                    .get(i)
+                    .map_or((f64::NAN, f64::NAN), |b| (b.mass, b.inertia))
+            })
             .collect();
-        let mut bands = header.slots.iter().flatten().map(|(l_d, _)| spec.settle_l_frac * l_d);
-        let first = bands.next();
-        let band_l = first.filter(|b| bands.all(|x| x == *b));
+        let l_ds: Vec<f64> = header.slots.iter().flatten().map(|(l_d, _)| *l_d).collect();
+        let band_l = l_ds
+            .first()
+            .filter(|first| l_ds.iter().all(|l| l == *first))
+            .map(|l| spec.settle_l_frac * l);
         Self {
             scenario: header.scenario.clone(),
             traces,
@@ -411,17 +623,42 @@ impl Figure {
             truth,
             band_l,
             band_phi: spec.settle_phi,
+            min_l_d: l_ds.iter().copied().filter(|l| *l > 0.0).reduce(f64::min),
         }
     }
 
     fn label(i: usize) -> String {
-        if i == 0 { "leader".to_owned() } else { format!("F{i}") }
+        if i == 0 {
+            "leader".to_owned()
+        } else {
+            format!("F{i}")
+        }
+    }
+
+    /// Colour of the `j`-th drawn error line: the robot's own, or a distinct one when the robot
+    /// colours are a continuous map.
+    fn error_colour(&self, j: usize) -> RGBColor {
+        if self.traces.robots <= LEGEND_ROBOTS {
+            self.colours[self.traces.followers[j].0]
+        } else {
+            PALETTE[1 + j % (LEGEND_ROBOTS - 1)]
+        }
     }
 
     /// The x-y extent of everything the trajectory figure shows [px].
     fn extent(&self) -> (f64, f64, f64, f64) {
-        let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-        let points = self.traces.pose.iter().map(|p| (p[0], p[1])).chain(self.reference.iter().copied());
+        let mut b = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        let points = self
+            .traces
+            .pose
+            .iter()
+            .map(|p| (p[0], p[1]))
+            .chain(self.reference.iter().copied());
         for (x, y) in points.filter(|(x, y)| x.is_finite() && y.is_finite()) {
             b = (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y));
         }
@@ -431,34 +668,54 @@ impl Figure {
         b
     }
 
-    /// Image size of the trajectory figure: 1000 px wide, as tall as the data's aspect asks
-    /// within [600, 1400] px.
+    /// Image size of the trajectory figure [px]: a plotting area of about 900 px on the data's
+    /// long side, the other side from the data's aspect within bounds.
     fn trajectory_size(&self) -> (u32, u32) {
         let (x0, x1, y0, y1) = self.extent();
         let aspect = (y1 - y0).max(1.0) / (x1 - x0).max(1.0);
-        let plot_w = 1000 - 2 * MARGIN - Y_LABEL_AREA;
-        let plot_h = (f64::from(plot_w) * aspect).clamp(450.0, 1250.0) as u32;
-        (1000, plot_h + 2 * MARGIN + X_LABEL_AREA + TITLE_SIZE + 20)
+        let (pw, ph) = if aspect >= 1.0 {
+            let ph = (900.0 * aspect).min(1250.0);
+            ((ph / aspect).max(520.0), ph)
+        } else {
+            let pw = (900.0 / aspect).min(1300.0);
+            (pw, (pw * aspect).max(450.0))
+        };
+        (
+            pw as u32 + 2 * MARGIN + Y_LABEL_AREA,
+            ph as u32 + 2 * MARGIN + X_LABEL_AREA + TITLE_SIZE + 20,
+        )
     }
 
-    fn draw<DB: DrawingBackend>(&self, kind: Kind, root: &DrawingArea<DB, Shift>) -> DrawResult
+    fn draw<DB: DrawingBackend>(
+        &self,
+        kind: Kind,
+        root: &DrawingArea<DB, Shift>,
+        joined: bool,
+    ) -> DrawResult
     where
         DB::ErrorType: 'static,
     {
         root.fill(&WHITE)?;
         match kind {
-            Kind::Trajectories => self.draw_trajectories(root),
-            Kind::Errors => self.draw_errors(root),
-            Kind::Estimates => self.draw_estimates(root),
+            Kind::Trajectories => self.draw_trajectories(root, joined),
+            Kind::Errors => self.draw_errors(root, joined),
+            Kind::Estimates => self.draw_estimates(root, joined),
         }
     }
 
-    fn draw_trajectories<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    fn draw_trajectories<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        joined: bool,
+    ) -> DrawResult
     where
         DB::ErrorType: 'static,
     {
         let tr = &self.traces;
-        let area = root.titled(&format!("{}: trajectories", self.scenario), (FONT, TITLE_SIZE))?;
+        let area = root.titled(
+            &format!("{}: trajectories", self.scenario),
+            (FONT, TITLE_SIZE),
+        )?;
         // Equal axis scale: widen the data range of one axis to the plotting area's aspect.
         let (aw, ah) = area.dim_in_pixel();
         let pw = f64::from(aw.saturating_sub(2 * MARGIN + Y_LABEL_AREA).max(1));
@@ -473,40 +730,33 @@ impl Figure {
             .x_label_area_size(X_LABEL_AREA)
             .y_label_area_size(Y_LABEL_AREA)
             .build_cartesian_2d(cx - hx..cx + hx, cy - hy..cy + hy)?;
+        let (fx, fy) = (tick_format(2.0 * hx), tick_format(2.0 * hy));
         chart
             .configure_mesh()
             .x_desc("x [px]")
             .y_desc("y [px]")
+            .x_label_formatter(&fx)
+            .y_label_formatter(&fy)
             .label_style((FONT, 16))
             .axis_desc_style((FONT, 18))
             .bold_line_style(MID)
             .light_line_style(LIGHT)
+            .max_light_lines(4)
             .draw()?;
 
         if !self.reference.is_empty() {
-            chart
-                .draw_series(DashedLineSeries::new(
-                    self.reference.iter().copied(),
-                    10,
-                    6,
-                    GREY.stroke_width(2),
-                ))?
-                .label("reference")
-                .legend(|(x, y)| {
-                    EmptyElement::at((x, y))
-                        + PathElement::new(vec![(0, 0), (8, 0)], GREY.stroke_width(2))
-                        + PathElement::new(vec![(13, 0), (21, 0)], GREY.stroke_width(2))
-                });
+            let s = chart.draw_series(DashedLineSeries::new(
+                self.reference.iter().copied(),
+                10,
+                6,
+                GREY.stroke_width(2),
+            ))?;
+            s.label("reference");
+            legend_dashed(s, GREY, 2);
         }
 
         let n = tr.samples();
-        let instants: Vec<usize> = if n == 1 {
-            vec![0]
-        } else {
-            let mut v: Vec<usize> = (0..POSE_INSTANTS).map(|k| k * (n - 1) / (POSE_INSTANTS - 1)).collect();
-            v.dedup();
-            v
-        };
+        let (instants, step) = pose_instants(&tr.t);
         // Formation links at the pose instants.
         for &k in &instants {
             chart.draw_series(tr.followers.iter().map(|&(id, parent, _, _)| {
@@ -518,26 +768,14 @@ impl Figure {
         for i in 0..tr.robots {
             let c = self.colours[i];
             let width = if i == 0 { 3 } else { 2 };
-            let s = chart.draw_series(LineSeries::new(
-                (0..n).map(|k| tr.pose(k, i)).filter(|p| p[0].is_finite() && p[1].is_finite()).map(|p| (p[0], p[1])),
-                c.stroke_width(width),
-            ))?;
-            if tr.robots <= LEGEND_ROBOTS {
-                s.label(Self::label(i))
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 21, y)], c.stroke_width(width)));
-            } else if i == 0 {
-                s.label("leader")
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 21, y)], c.stroke_width(width)));
+            let points = (0..n).map(|k| tr.pose(k, i)).map(|p| (p[0], p[1]));
+            let s = polyline(&mut chart, points, c.stroke_width(width), joined)?;
+            if tr.robots <= LEGEND_ROBOTS || i == 0 {
+                s.label(Self::label(i));
+                legend_line(s, c, width);
             } else if i == 1 {
-                let last = tr.robots - 1;
-                let stops: Vec<RGBColor> = (0..4).map(|j| colour_map(f64::from(j) / 3.0)).collect();
-                s.label(format!("F1 to F{last}, colour by index")).legend(move |(x, y)| {
-                    EmptyElement::at((x, y))
-                        + PathElement::new(vec![(0, 0), (6, 0)], stops[0].stroke_width(4))
-                        + PathElement::new(vec![(5, 0), (11, 0)], stops[1].stroke_width(4))
-                        + PathElement::new(vec![(10, 0), (16, 0)], stops[2].stroke_width(4))
-                        + PathElement::new(vec![(15, 0), (21, 0)], stops[3].stroke_width(4))
-                });
+                s.label(format!("F1 to F{}, colour by index", tr.robots - 1));
+                legend_colour_map(s);
             }
         }
 
@@ -546,29 +784,52 @@ impl Figure {
             let p = tr.pose(0, i);
             Circle::new((p[0], p[1]), 7, self.colours[i].stroke_width(2))
         }))?;
-        // Poses: triangles pointing along the heading, sized in data units so the equal scale
-        // keeps their shape.
-        let size = 0.022 * (2.0 * hx).max(2.0 * hy);
+        // Poses: triangles pointing along the heading, sized in data units so that the equal
+        // scale keeps their shape; small beside the formation's spacing, never below 5 px.
+        let size = (0.02 * 2.0 * hx.max(hy))
+            .min(self.min_l_d.map_or(f64::INFINITY, |l| 0.3 * l))
+            .max(5.0 * per_px);
         let triangle = |p: [f64; 3]| {
             let (s, c) = p[2].sin_cos();
-            let at = |f: f64, l: f64| (p[0] + size * (f * c - l * s), p[1] + size * (f * s + l * c));
+            let at =
+                |f: f64, l: f64| (p[0] + size * (f * c - l * s), p[1] + size * (f * s + l * c));
             vec![at(1.0, 0.0), at(-0.6, 0.55), at(-0.6, -0.55)]
         };
         for &k in &instants {
             chart.draw_series((0..tr.robots).filter_map(|i| {
                 let p = tr.pose(k, i);
-                p.iter().all(|v| v.is_finite()).then(|| Polygon::new(triangle(p), self.colours[i].filled()))
+                p.iter()
+                    .all(|v| v.is_finite())
+                    .then(|| Polygon::new(triangle(p), self.colours[i].filled()))
             }))?;
         }
-        let times = instants.iter().map(|&k| fmt_time(tr.t[k])).collect::<Vec<_>>().join(", ");
+        let d = decimals_for(step);
+        let times: Vec<String> = instants
+            .iter()
+            .map(|&k| format!("{:.*}", d, tr.t[k]))
+            .collect();
         chart
             .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
-            .label(format!("poses at t = {times} s"))
-            .legend(|(x, y)| Polygon::new(vec![(x + 16, y), (x + 4, y - 6), (x + 4, y + 6)], BLACK.filled()));
+            .label(format!("poses at t = {} s", times.join(", ")))
+            .legend(|(x, y)| {
+                Polygon::new(
+                    vec![(x + 18, y), (x + 4, y - 6), (x + 4, y + 6)],
+                    DARK.filled(),
+                )
+            });
 
+        let points = tr
+            .pose
+            .iter()
+            .map(|p| (p[0], p[1]))
+            .chain(self.reference.iter().copied());
         chart
             .configure_series_labels()
-            .position(self.emptiest_corner(cx - hx, cx + hx, cy - hy, cy + hy))
+            .position(emptiest_corner(
+                points,
+                (cx - hx, cx + hx),
+                (cy - hy, cy + hy),
+            ))
             .margin(12)
             .label_font((FONT, 16))
             .background_style(WHITE.mix(0.85))
@@ -577,90 +838,90 @@ impl Figure {
         Ok(())
     }
 
-    /// The plot corner with the fewest path points in it, for the legend.
-    fn emptiest_corner(&self, x0: f64, x1: f64, y0: f64, y1: f64) -> SeriesLabelPosition {
-        let (fx, fy) = (0.35 * (x1 - x0), 0.3 * (y1 - y0));
-        let mut counts = [0usize; 4]; // upper left, upper right, lower left, lower right
-        let points = self.traces.pose.iter().map(|p| (p[0], p[1])).chain(self.reference.iter().copied());
-        for (x, y) in points {
-            let left = x < x0 + fx;
-            let right = x > x1 - fx;
-            let up = y > y1 - fy;
-            let low = y < y0 + fy;
-            counts[0] += usize::from(up && left);
-            counts[1] += usize::from(up && right);
-            counts[2] += usize::from(low && left);
-            counts[3] += usize::from(low && right);
-        }
-        match (0..4).min_by_key(|&i| counts[i]) {
-            Some(1) => SeriesLabelPosition::UpperRight,
-            Some(2) => SeriesLabelPosition::LowerLeft,
-            Some(3) => SeriesLabelPosition::LowerRight,
-            _ => SeriesLabelPosition::UpperLeft,
-        }
-    }
-
-    fn draw_errors<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    fn draw_errors<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        joined: bool,
+    ) -> DrawResult
     where
         DB::ErrorType: 'static,
     {
         let tr = &self.traces;
         let nf = tr.followers.len();
-        let title = if nf > tr.err_lines {
-            format!("{}: formation errors (F1 to F{}, band: all {nf} followers)", self.scenario, tr.err_lines)
+        let envelope = nf > tr.err_lines;
+        let title = if envelope {
+            format!(
+                "{}: formation errors (lines F1 to F{}, grey band all {nf} followers)",
+                self.scenario, tr.err_lines
+            )
         } else {
             format!("{}: formation errors", self.scenario)
         };
         let area = root.titled(&title, (FONT, TITLE_SIZE))?;
         let panels = area.split_evenly((2, 1));
-        let units = [("l - l_d [px]", self.band_l), ("phi - phi_d [rad]", Some(self.band_phi))];
+        let units = [
+            ("l − l_d [px]", self.band_l),
+            ("φ − φ_d [rad]", Some(self.band_phi)),
+        ];
         for (c, (panel, (desc, band))) in panels.iter().zip(units).enumerate() {
-            let lines = (0..tr.samples()).flat_map(|k| {
-                (0..tr.err_lines).map(move |j| tr.err[k * tr.err_lines + j][c])
-            });
-            let env = tr.env.iter().map(|e| e[c]).filter(|_| nf > tr.err_lines);
-            let extra = env.clone().flat_map(|e| [e, -e]).chain(band.into_iter().flat_map(|b| [b, -b]));
-            let (lo, hi) = value_range(lines.chain(extra));
-            self.time_panel(panel, desc, (lo, hi), c == 1, |chart| {
-                if nf > tr.err_lines {
+            let line_points = || {
+                (0..tr.samples()).flat_map(move |k| {
+                    (0..tr.err_lines).map(move |j| (tr.t[k], tr.err[k * tr.err_lines + j][c]))
+                })
+            };
+            let env_points = || {
+                tr.t.iter()
+                    .zip(&tr.env)
+                    .filter(move |_| envelope)
+                    .flat_map(move |(&t, e)| [(t, e[c]), (t, -e[c])])
+            };
+            // The band does not widen the range: errors well inside it must stay readable.
+            let range = value_range(line_points().chain(env_points()).map(|p| p.1), true);
+            let corner =
+                emptiest_corner(line_points().chain(env_points()), self.time_span(), range);
+            self.time_panel(panel, desc, range, c == 1, corner, |chart| {
+                if envelope {
                     let upper = tr.t.iter().zip(&tr.env).map(|(&t, e)| (t, e[c]));
                     let lower = tr.t.iter().zip(&tr.env).rev().map(|(&t, e)| (t, -e[c]));
-                    let band: Vec<(f64, f64)> = upper.chain(lower).filter(|p| p.1.is_finite()).collect();
-                    chart
-                        .draw_series(std::iter::once(Polygon::new(band, MID.mix(0.6).filled())))?
-                        .label(format!("max |error| over {nf} followers"))
-                        .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 21, y + 6)], MID.filled()));
+                    let area: Vec<(f64, f64)> =
+                        upper.chain(lower).filter(|p| p.1.is_finite()).collect();
+                    let s = chart.draw_series(std::iter::once(Polygon::new(area, MID.filled())))?;
+                    if c == 0 {
+                        s.label(format!("max |error| over {nf} followers"))
+                            .legend(|(x, y)| {
+                                Rectangle::new([(x, y - 6), (x + 22, y + 6)], MID.filled())
+                            });
+                    }
                 }
                 if let Some(b) = band {
-                    let t1 = tr.t.last().copied().unwrap_or(0.0);
-                    for (k, v) in [b, -b].into_iter().enumerate() {
+                    let (t0, t1) = self.time_span();
+                    let mut labelled = c != 0;
+                    // Only the edges inside the range: plotters does not clip lines.
+                    for v in [b, -b]
+                        .into_iter()
+                        .filter(|v| (range.0..=range.1).contains(v))
+                    {
                         let s = chart.draw_series(DashedLineSeries::new(
-                            [(tr.t[0], v), (t1, v)],
+                            [(t0, v), (t1, v)],
                             6,
                             5,
-                            GREY.stroke_width(1),
+                            DARK.stroke_width(1),
                         ))?;
-                        if k == 0 && c == 0 {
-                            s.label("settling band").legend(|(x, y)| {
-                                EmptyElement::at((x, y))
-                                    + PathElement::new(vec![(0, 0), (7, 0)], GREY.stroke_width(1))
-                                    + PathElement::new(vec![(12, 0), (19, 0)], GREY.stroke_width(1))
-                            });
+                        if !labelled {
+                            s.label("settling band");
+                            legend_dashed(s, DARK, 1);
+                            labelled = true;
                         }
                     }
                 }
                 for j in 0..tr.err_lines {
-                    let id = tr.followers[j].0;
-                    let col = self.colours[id];
-                    let s = chart.draw_series(LineSeries::new(
-                        (0..tr.samples())
-                            .map(|k| (tr.t[k], tr.err[k * tr.err_lines + j][c]))
-                            .filter(|p| p.1.is_finite()),
-                        col.stroke_width(2),
-                    ))?;
-                    if c == 0 && (tr.robots <= LEGEND_ROBOTS || j < LEGEND_ROBOTS - 1) {
-                        s.label(Self::label(id))
-                            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 21, y)], col.stroke_width(2)));
+                    let col = self.error_colour(j);
+                    let points =
+                        (0..tr.samples()).map(|k| (tr.t[k], tr.err[k * tr.err_lines + j][c]));
+                    let s = polyline(chart, points, col.stroke_width(2), joined)?;
+                    if c == 0 {
+                        s.label(Self::label(tr.followers[j].0));
+                        legend_line(s, col, 2);
                     }
                 }
                 Ok(c == 0)
@@ -669,52 +930,69 @@ impl Figure {
         Ok(())
     }
 
-    fn draw_estimates<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    fn draw_estimates<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        joined: bool,
+    ) -> DrawResult
     where
         DB::ErrorType: 'static,
     {
         let tr = &self.traces;
-        let area = root.titled(&format!("{}: mass and inertia estimates", self.scenario), (FONT, TITLE_SIZE))?;
+        let area = root.titled(
+            &format!("{}: mass and inertia estimates", self.scenario),
+            (FONT, TITLE_SIZE),
+        )?;
         let panels = area.split_evenly((2, 1));
-        let units = ["m^ [kg]", "I^ [kg px^2]"];
+        let units = ["m_hat [kg]", "I_hat [kg px²]"];
         for (c, (panel, desc)) in panels.iter().zip(units).enumerate() {
-            let truth = |i: usize| if c == 0 { self.truth[i].0 } else { self.truth[i].1 };
+            let truth = |i: usize| {
+                if c == 0 {
+                    self.truth[i].0
+                } else {
+                    self.truth[i].1
+                }
+            };
             let one_truth = (1..tr.robots).all(|i| truth(i) == truth(0));
-            let values = tr.est.iter().map(|e| e[c]).chain((0..tr.robots).map(truth));
-            let (lo, hi) = value_range(values);
-            let t1 = tr.t.last().copied().unwrap_or(0.0);
-            self.time_panel(panel, desc, (lo, hi), c == 1, |chart| {
+            let points = || {
+                (0..tr.samples()).flat_map(move |k| {
+                    (0..tr.robots).map(move |i| (tr.t[k], tr.est[k * tr.robots + i][c]))
+                })
+            };
+            let range = value_range(
+                points().map(|p| p.1).chain((0..tr.robots).map(truth)),
+                false,
+            );
+            let corner = emptiest_corner(points(), self.time_span(), range);
+            self.time_panel(panel, desc, range, c == 1, corner, |chart| {
                 for i in 0..tr.robots {
-                    if one_truth && i > 0 {
-                        break;
+                    let col = self.colours[i];
+                    let points = (0..tr.samples()).map(|k| (tr.t[k], tr.est[k * tr.robots + i][c]));
+                    let s = polyline(chart, points, col.stroke_width(2), joined)?;
+                    if c == 0 && (tr.robots <= LEGEND_ROBOTS || i == 0) {
+                        s.label(Self::label(i));
+                        legend_line(s, col, 2);
+                    } else if c == 0 && i == 1 {
+                        s.label(format!("F1 to F{}, colour by index", tr.robots - 1));
+                        legend_colour_map(s);
                     }
-                    let col = if one_truth { BLACK } else { self.colours[i] };
+                }
+                let (t0, t1) = self.time_span();
+                for i in 0..if one_truth { 1 } else { tr.robots } {
+                    let col = if one_truth { DARK } else { self.colours[i] };
                     let s = chart.draw_series(DashedLineSeries::new(
-                        [(tr.t[0], truth(i)), (t1, truth(i))],
+                        [(t0, truth(i)), (t1, truth(i))],
                         8,
                         6,
                         col.stroke_width(2),
                     ))?;
                     if i == 0 && c == 0 {
-                        s.label(if one_truth { "true value" } else { "true values (dashed)" })
-                            .legend(move |(x, y)| {
-                                EmptyElement::at((x, y))
-                                    + PathElement::new(vec![(0, 0), (8, 0)], col.stroke_width(2))
-                                    + PathElement::new(vec![(13, 0), (21, 0)], col.stroke_width(2))
-                            });
-                    }
-                }
-                for i in 0..tr.robots {
-                    let col = self.colours[i];
-                    let s = chart.draw_series(LineSeries::new(
-                        (0..tr.samples())
-                            .map(|k| (tr.t[k], tr.est[k * tr.robots + i][c]))
-                            .filter(|p| p.1.is_finite()),
-                        col.stroke_width(2),
-                    ))?;
-                    if c == 0 && tr.robots <= LEGEND_ROBOTS {
-                        s.label(Self::label(i))
-                            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 21, y)], col.stroke_width(2)));
+                        s.label(if one_truth {
+                            "true value"
+                        } else {
+                            "true values (dashed)"
+                        });
+                        legend_dashed(s, col, 2);
                     }
                 }
                 Ok(c == 0)
@@ -723,37 +1001,44 @@ impl Figure {
         Ok(())
     }
 
-    /// One panel against time: axes, then `series` (which returns whether to draw a legend).
+    /// First and last time of the series [s], never an empty interval.
+    fn time_span(&self) -> (f64, f64) {
+        let t = &self.traces.t;
+        let (t0, t1) = (t[0], t[t.len() - 1]);
+        (t0, if t1 > t0 { t1 } else { t0 + 1.0 })
+    }
+
+    /// One panel against time: axes, then `series` (which returns whether to draw a legend),
+    /// then the legend at `corner`.
     fn time_panel<'a, DB: DrawingBackend + 'a, F>(
         &self,
         panel: &'a DrawingArea<DB, Shift>,
         y_desc: &str,
         (lo, hi): (f64, f64),
         x_desc: bool,
+        corner: SeriesLabelPosition,
         series: F,
     ) -> DrawResult
     where
         DB::ErrorType: 'static,
-        F: FnOnce(
-            &mut ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>,
-        ) -> Result<bool, Box<dyn Error + Send + Sync>>,
+        F: FnOnce(&mut Chart2d<'a, DB>) -> Result<bool, Box<dyn Error + Send + Sync>>,
     {
-        let t = &self.traces.t;
-        let (t0, mut t1) = (t[0], t[t.len() - 1]);
-        if t1 <= t0 {
-            t1 = t0 + 1.0;
-        }
+        let (t0, t1) = self.time_span();
         let mut chart = ChartBuilder::on(panel)
             .margin(MARGIN)
             .x_label_area_size(if x_desc { X_LABEL_AREA } else { 35 })
             .y_label_area_size(Y_LABEL_AREA)
             .build_cartesian_2d(t0..t1, lo..hi)?;
+        let (fx, fy) = (tick_format(t1 - t0), tick_format(hi - lo));
         let mut mesh = chart.configure_mesh();
         mesh.y_desc(y_desc)
+            .x_label_formatter(&fx)
+            .y_label_formatter(&fy)
             .label_style((FONT, 16))
             .axis_desc_style((FONT, 18))
             .bold_line_style(MID)
-            .light_line_style(LIGHT);
+            .light_line_style(LIGHT)
+            .max_light_lines(4);
         if x_desc {
             mesh.x_desc("t [s]");
         }
@@ -761,7 +1046,7 @@ impl Figure {
         if series(&mut chart)? {
             chart
                 .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
+                .position(corner)
                 .margin(10)
                 .label_font((FONT, 15))
                 .background_style(WHITE.mix(0.85))
@@ -769,30 +1054,6 @@ impl Figure {
                 .draw()?;
         }
         Ok(())
-    }
-}
-
-/// A y range holding every finite value and 0, padded by 5 % [same unit as the values].
-fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (mut lo, mut hi) = (0.0_f64, 0.0_f64);
-    for v in values.filter(|v| v.is_finite()) {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    let span = hi - lo;
-    if span <= 1e-12 * hi.abs().max(lo.abs()).max(1e-300) {
-        let d = hi.abs().max(1.0) * 0.5;
-        return (lo - d, hi + d);
-    }
-    (lo - 0.05 * span, hi + 0.05 * span)
-}
-
-/// A time for a legend [s]: whole seconds when it is one, else three significant decimals.
-fn fmt_time(t: f64) -> String {
-    if (t - t.round()).abs() < 1e-9 {
-        format!("{t:.0}")
-    } else {
-        format!("{t:.3}").trim_end_matches('0').to_owned()
     }
 }
 
@@ -815,7 +1076,7 @@ fn render(
     let png = dir.join(format!("{stem}.png"));
     {
         let root = BitMapBackend::new(&png, size).into_drawing_area();
-        fig.draw(kind, &root)
+        fig.draw(kind, &root, false)
             .and_then(|()| root.present().map_err(Into::into))
             .map_err(draw_err(&png))?;
     }
@@ -823,7 +1084,7 @@ fn render(
     let svg = dir.join(format!("{stem}.svg"));
     {
         let root = SVGBackend::new(&svg, size).into_drawing_area();
-        fig.draw(kind, &root)
+        fig.draw(kind, &root, true)
             .and_then(|()| root.present().map_err(Into::into))
             .map_err(draw_err(&svg))?;
     }
@@ -836,6 +1097,7 @@ mod tests {
     use super::*;
     use crate::log::LogWriter;
     use crate::metrics::tests::{entries, two_robot_spec};
+    use ipc_types::agents_to_plant::Command;
 
     fn temp_dir(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("formation-plots-{name}-{}", std::process::id()));
@@ -854,7 +1116,12 @@ mod tests {
             log_every,
             parents: spec.parents(),
             slots: spec.slots(),
-            level: if spec.plant.level == Level::Dynamic { "dynamic" } else { "kinematic" }.into(),
+            level: if spec.plant.level == Level::Dynamic {
+                "dynamic"
+            } else {
+                "kinematic"
+            }
+            .into(),
         };
         let mut w = LogWriter::create(path, &header).unwrap();
         for k in (0..=spec.steps).filter(|k| k % log_every == 0 || *k == spec.steps) {
@@ -865,9 +1132,15 @@ mod tests {
             e[0].cmd.m_hat = 15.0 - 5.0 * (1.0 - (-t / 20.0).exp());
             e[0].cmd.i_hat = 3000.0 - 1000.0 * (1.0 - (-t / 20.0).exp());
             if k == spec.steps {
-                e.iter_mut().for_each(|e| e.cmd = Default::default());
+                for e in &mut e {
+                    e.cmd = Command::default();
+                }
             }
-            w.write(&StepRecord { step: k, entries: e }).unwrap();
+            w.write(&StepRecord {
+                step: k,
+                entries: e,
+            })
+            .unwrap();
         }
         w.flush().unwrap();
     }
@@ -875,11 +1148,22 @@ mod tests {
     fn assert_figures(files: &[PathBuf], stems: &[&str]) {
         assert_eq!(files.len(), 2 * stems.len(), "{files:?}");
         for stem in stems {
-            let png = std::fs::read(files.iter().find(|f| f.ends_with(format!("{stem}.png"))).unwrap()).unwrap();
+            let png = std::fs::read(
+                files
+                    .iter()
+                    .find(|f| f.ends_with(format!("{stem}.png")))
+                    .unwrap(),
+            )
+            .unwrap();
             assert!(png.len() > 1000, "{stem}.png is {} bytes", png.len());
             assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-            let svg = std::fs::read_to_string(files.iter().find(|f| f.ends_with(format!("{stem}.svg"))).unwrap())
-                .unwrap();
+            let svg = std::fs::read_to_string(
+                files
+                    .iter()
+                    .find(|f| f.ends_with(format!("{stem}.svg")))
+                    .unwrap(),
+            )
+            .unwrap();
             assert!(svg.contains("<svg"), "{stem}.svg");
         }
     }
@@ -912,7 +1196,10 @@ mod tests {
         let mut other = spec.clone();
         other.agents.push(other.agents[1].clone());
         let err = write_plots(&dir, &dir.join("log.bin"), &other).unwrap_err();
-        assert!(matches!(err, PlotError::RobotCount { log: 2, spec: 3 }), "{err}");
+        assert!(
+            matches!(err, PlotError::RobotCount { log: 2, spec: 3 }),
+            "{err}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -938,7 +1225,11 @@ mod tests {
                 step: k,
                 entries: entries(k, spec.dt, off),
             };
-            pending = if tr.add(&rec, spec.dt) { None } else { Some(rec) };
+            pending = if tr.add(&rec, spec.dt) {
+                None
+            } else {
+                Some(rec)
+            };
         }
         if let Some(rec) = pending {
             tr.push_sample(&rec, spec.dt);
@@ -968,8 +1259,8 @@ mod tests {
                 *phi_d = std::f64::consts::PI;
             }
             spec.agents.push(a);
-            spec.plant.bodies.push(Default::default());
-            spec.plant.initial.push(Default::default());
+            spec.plant.bodies.push(plant::BodyParams::default());
+            spec.plant.initial.push(plant::Pose::default());
         }
         let header = LogHeader {
             scenario: "many".into(),
@@ -989,7 +1280,11 @@ mod tests {
                 r.state.x += 3.0 * ((k + i as u64) as f64 / 20.0).sin();
                 e.push(r);
             }
-            w.write(&StepRecord { step: k, entries: e }).unwrap();
+            w.write(&StepRecord {
+                step: k,
+                entries: e,
+            })
+            .unwrap();
         }
         w.flush().unwrap();
         let files = write_plots(&dir, &dir.join("log.bin"), &spec).unwrap();

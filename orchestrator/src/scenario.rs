@@ -22,7 +22,7 @@
 //!
 //! [leader]                       # robot 0
 //! pose = [400, 300, "pi/2"]      # x [px], y [px], theta [rad]
-//! path = { kind = "line", v = 5 }    # starts at the leader's pose unless x0, y0, theta0 say otherwise
+//! path = { kind = "line", v = 5 }  # from the leader's pose unless x0, y0, theta0 are given
 //!
 //! [[followers]]                  # robot 1
 //! parent = 0
@@ -81,9 +81,9 @@ const DEFAULT_SETTLE: f64 = 0.01;
 /// is checked like it.
 #[derive(Debug, Clone, Default)]
 pub struct Overrides {
-    /// `--duration`: simulated time [s], positive.
+    /// `--duration`: simulated time in seconds, positive.
     pub duration: Option<f64>,
-    /// `--dt`: integration and control step [s], positive.
+    /// `--dt`: integration and control step in seconds, positive.
     pub dt: Option<f64>,
     /// `--scheme`: the law of **every** follower, including those that choose their own.
     pub scheme: Option<Scheme>,
@@ -697,7 +697,8 @@ struct RawFormation {
     /// `"chain"` (robot i follows robot i - 1) or `"star"` (every follower follows the leader).
     /// *Required*.
     kind: Option<Spanned<String>>,
-    /// Number of followers, 1 ..= 9999; `--followers` replaces it. *Required*.
+    /// Number of followers, 1 ..= 9999; `--followers` replaces it. *Required* unless
+    /// `--followers` is given.
     followers: Option<Spanned<i64>>,
     /// Desired separation l_d [px] of every follower, positive. *Required*.
     l_d: Option<Spanned<Num>>,
@@ -1666,6 +1667,36 @@ fn check_overrides(ov: &Overrides) -> Result<(), ScenarioError> {
 
 /// Validates the raw file with the overrides and builds the run and the resolved file.
 fn build(cx: &Cx, raw: &RawScenario, ov: &Overrides) -> Result<Loaded, ScenarioError> {
+    let scenario = validate(cx, raw, ov)?;
+    Ok(Loaded {
+        spec: scenario.spec(),
+        resolved_toml: scenario.resolved_toml(cx.file),
+    })
+}
+
+/// A scenario after validation: every value present and allowed, the overrides applied.
+struct Scenario {
+    name: String,
+    description: String,
+    duration: f64,
+    dt: f64,
+    steps: u64,
+    level: Level,
+    /// The top-level scheme (each follower holds its own in [`Follow`]).
+    scheme: Scheme,
+    seed: u64,
+    path: Path,
+    /// The leader first, then robots 1 ..= n.
+    robots: Vec<Robot>,
+    defaults: RobotDefaults,
+    gains: Gains,
+    saturation: Saturation,
+    settle_l_frac: f64,
+    settle_phi: f64,
+}
+
+/// Checks the raw file and the overrides, filling in every default.
+fn validate(cx: &Cx, raw: &RawScenario, ov: &Overrides) -> Result<Scenario, ScenarioError> {
     check_overrides(ov)?;
 
     let name = match &raw.name {
@@ -1768,41 +1799,8 @@ fn build(cx: &Cx, raw: &RawScenario, ov: &Overrides) -> Result<Loaded, ScenarioE
         DEFAULT_SETTLE,
     )?;
 
-    // The leader.
-    let empty = RawLeader::default();
-    let (leader, leader_span) = raw
-        .leader
-        .as_ref()
-        .map_or((&empty, 0..0), |l| (l.get_ref(), l.span()));
-    let given_pose = leader.pose.as_ref().map(pose_of);
-    let path = match &leader.path {
-        Some(p) => p
-            .get_ref()
-            .resolve(cx, &p.span(), "leader.path", given_pose)?,
-        None => RawPath::default().resolve(cx, &leader_span, "leader.path", given_pose)?,
-    };
-    let leader_pose = given_pose.unwrap_or_else(|| {
-        let r = path.sampler().expect("the path was checked").at(0.0);
-        Pose {
-            x: r.x,
-            y: r.y,
-            theta: r.theta,
-        }
-    });
-    let own = BodyFields {
-        mass: leader.mass.as_ref(),
-        inertia: leader.inertia.as_ref(),
-        mass_estimate: leader.mass_estimate.as_ref(),
-        inertia_estimate: leader.inertia_estimate.as_ref(),
-    };
-    let (body, m_hat0, i_hat0) = defaults.robot(cx, 0, "leader", own)?;
-    let mut robots = vec![Robot {
-        pose: leader_pose,
-        body,
-        m_hat0,
-        i_hat0,
-        follow: None,
-    }];
+    let (path, leader) = resolve_leader(cx, raw.leader.as_ref(), &defaults)?;
+    let mut robots = vec![leader];
 
     // The followers.
     match (&raw.followers, &raw.formation) {
@@ -1838,115 +1836,180 @@ fn build(cx: &Cx, raw: &RawScenario, ov: &Overrides) -> Result<Loaded, ScenarioE
         }
     }
 
-    // The run.
-    let initial: Vec<Pose> = robots.iter().map(|r| r.pose).collect();
-    let agents = robots
-        .iter()
-        .enumerate()
-        .map(|(i, r)| AgentConfig {
-            robot: i as u32,
-            dt,
-            level,
-            role: match r.follow {
-                None => Role::Leader {
-                    path: path.clone(),
-                    gains: gains.leader,
-                },
-                Some(f) => Role::Follower {
-                    parent: f.parent as u32,
-                    l_d: f.l_d,
-                    phi_d: f.phi_d,
-                    scheme: f.scheme,
-                    gains: gains.follower,
-                },
-            },
-            saturation,
-            mrac: gains.mrac,
-            m_hat0: r.m_hat0,
-            i_hat0: r.i_hat0,
-        })
-        .collect();
-    let spec = RunSpec {
-        name: name.clone(),
-        dt,
-        steps,
-        seed,
-        plant: PlantConfig {
-            dt,
-            level,
-            bodies: robots.iter().map(|r| r.body).collect(),
-            initial,
-        },
-        agents,
-        settle_l_frac,
-        settle_phi,
-    };
-
-    let resolved = Resolved {
+    Ok(Scenario {
         name,
         description,
         duration,
         dt,
+        steps,
         level,
         scheme,
         seed,
-        leader: ResolvedLeader {
-            pose: pose_array(leader_pose),
-            mass: robots[0].body.mass,
-            inertia: robots[0].body.inertia,
-            mass_estimate: robots[0].m_hat0,
-            inertia_estimate: robots[0].i_hat0,
-            path,
-        },
-        followers: robots
-            .iter()
-            .filter_map(|r| {
-                r.follow.map(|f| ResolvedFollower {
-                    parent: f.parent as u32,
-                    l_d: f.l_d,
-                    phi_d: f.phi_d,
-                    pose: pose_array(r.pose),
-                    scheme: f.scheme,
-                    mass: r.body.mass,
-                    inertia: r.body.inertia,
-                    mass_estimate: r.m_hat0,
-                    inertia_estimate: r.i_hat0,
-                })
-            })
-            .collect(),
-        robot: ResolvedRobot {
-            mass: defaults.body.mass,
-            inertia: defaults.body.inertia,
-            wheel_radius: defaults.body.wheel_radius,
-            half_track: defaults.body.half_track,
-            estimate_factors: defaults.factors,
-        },
-        gains: ResolvedGains {
-            leader: gains.leader,
-            case1: gains.follower.case1,
-            paper: gains.follower.paper,
-            c2: gains.follower.c2,
-            unified: gains.follower.unified,
-            switching: gains.follower.switching,
-            mrac: gains.mrac,
-        },
+        path,
+        robots,
+        defaults,
+        gains,
         saturation,
-        metrics: ResolvedMetrics {
-            settle_l_frac,
-            settle_phi,
-        },
-    };
-    let body = toml::to_string(&resolved)
-        .expect("a resolved scenario holds only finite numbers and small integers");
-    let resolved_toml = format!(
-        "# Scenario `{}` resolved from {}: every default filled in, every expression evaluated\n\
-         # and the command-line overrides applied. Loading this file gives the same run.\n\n{body}",
-        resolved.name, cx.file
-    );
-    Ok(Loaded {
-        spec,
-        resolved_toml,
+        settle_l_frac,
+        settle_phi,
     })
+}
+
+/// The leader's reference path and the leader itself, robot 0.
+fn resolve_leader(
+    cx: &Cx,
+    raw: Option<&Spanned<RawLeader>>,
+    defaults: &RobotDefaults,
+) -> Result<(Path, Robot), ScenarioError> {
+    let empty = RawLeader::default();
+    let (leader, leader_span) = raw.map_or((&empty, 0..0), |l| (l.get_ref(), l.span()));
+    let given_pose = leader.pose.as_ref().map(pose_of);
+    let path = match &leader.path {
+        Some(p) => p
+            .get_ref()
+            .resolve(cx, &p.span(), "leader.path", given_pose)?,
+        None => RawPath::default().resolve(cx, &leader_span, "leader.path", given_pose)?,
+    };
+    let pose = given_pose.unwrap_or_else(|| {
+        let r = path.sampler().expect("the path was checked").at(0.0);
+        Pose {
+            x: r.x,
+            y: r.y,
+            theta: r.theta,
+        }
+    });
+    let own = BodyFields {
+        mass: leader.mass.as_ref(),
+        inertia: leader.inertia.as_ref(),
+        mass_estimate: leader.mass_estimate.as_ref(),
+        inertia_estimate: leader.inertia_estimate.as_ref(),
+    };
+    let (body, m_hat0, i_hat0) = defaults.robot(cx, 0, "leader", own)?;
+    let robot = Robot {
+        pose,
+        body,
+        m_hat0,
+        i_hat0,
+        follow: None,
+    };
+    Ok((path, robot))
+}
+
+impl Scenario {
+    /// The run description every later stage uses.
+    fn spec(&self) -> RunSpec {
+        let agents = self
+            .robots
+            .iter()
+            .enumerate()
+            .map(|(i, r)| AgentConfig {
+                robot: i as u32,
+                dt: self.dt,
+                level: self.level,
+                role: match r.follow {
+                    None => Role::Leader {
+                        path: self.path.clone(),
+                        gains: self.gains.leader,
+                    },
+                    Some(f) => Role::Follower {
+                        parent: f.parent as u32,
+                        l_d: f.l_d,
+                        phi_d: f.phi_d,
+                        scheme: f.scheme,
+                        gains: self.gains.follower,
+                    },
+                },
+                saturation: self.saturation,
+                mrac: self.gains.mrac,
+                m_hat0: r.m_hat0,
+                i_hat0: r.i_hat0,
+            })
+            .collect();
+        RunSpec {
+            name: self.name.clone(),
+            dt: self.dt,
+            steps: self.steps,
+            seed: self.seed,
+            plant: PlantConfig {
+                dt: self.dt,
+                level: self.level,
+                bodies: self.robots.iter().map(|r| r.body).collect(),
+                initial: self.robots.iter().map(|r| r.pose).collect(),
+            },
+            agents,
+            settle_l_frac: self.settle_l_frac,
+            settle_phi: self.settle_phi,
+        }
+    }
+
+    /// The scenario as a TOML file with every value written out.
+    fn resolved_toml(&self, file: &str) -> String {
+        let leader = &self.robots[0];
+        let (gains, body) = (&self.gains, &self.defaults.body);
+        let resolved = Resolved {
+            name: self.name.clone(),
+            description: self.description.clone(),
+            duration: self.duration,
+            dt: self.dt,
+            level: self.level,
+            scheme: self.scheme,
+            seed: self.seed,
+            leader: ResolvedLeader {
+                pose: pose_array(leader.pose),
+                mass: leader.body.mass,
+                inertia: leader.body.inertia,
+                mass_estimate: leader.m_hat0,
+                inertia_estimate: leader.i_hat0,
+                path: self.path.clone(),
+            },
+            followers: self
+                .robots
+                .iter()
+                .filter_map(|r| {
+                    r.follow.map(|f| ResolvedFollower {
+                        parent: f.parent as u32,
+                        l_d: f.l_d,
+                        phi_d: f.phi_d,
+                        pose: pose_array(r.pose),
+                        scheme: f.scheme,
+                        mass: r.body.mass,
+                        inertia: r.body.inertia,
+                        mass_estimate: r.m_hat0,
+                        inertia_estimate: r.i_hat0,
+                    })
+                })
+                .collect(),
+            robot: ResolvedRobot {
+                mass: body.mass,
+                inertia: body.inertia,
+                wheel_radius: body.wheel_radius,
+                half_track: body.half_track,
+                estimate_factors: self.defaults.factors.clone(),
+            },
+            gains: ResolvedGains {
+                leader: gains.leader,
+                case1: gains.follower.case1,
+                paper: gains.follower.paper,
+                c2: gains.follower.c2,
+                unified: gains.follower.unified,
+                switching: gains.follower.switching,
+                mrac: gains.mrac,
+            },
+            saturation: self.saturation,
+            metrics: ResolvedMetrics {
+                settle_l_frac: self.settle_l_frac,
+                settle_phi: self.settle_phi,
+            },
+        };
+        // Seeds are checked to fit an i64 and every number is finite, so this cannot fail.
+        let body = toml::to_string(&resolved).expect("a resolved scenario serialises");
+        format!(
+            "# Scenario `{}`, resolved from {file}: every default filled in, every expression\n\
+             # evaluated, the command-line overrides applied. Loading this file gives the same\n\
+             # run.\n\n{body}",
+            self.name
+        )
+    }
 }
 
 /// Robots 1 ..= n from `[[followers]]`, appended to `robots` (which holds the leader).
@@ -1987,7 +2050,7 @@ fn listed_followers(
             return Err(cx.at(
                 f.span(),
                 field,
-                format!("missing; every follower needs a parent, {allowed}"),
+                format!("missing; every follower needs a parent: {allowed}"),
             ));
         };
         parents[id] = match p.get_ref() {
@@ -2066,7 +2129,8 @@ fn listed_followers(
                         return Err(cx.at(
                             f.span(),
                             join(&field, "l_d"),
-                            "missing, and it cannot be taken from the poses: the robot starts on its parent",
+                            "missing, and it cannot be taken from the poses: the robot starts on \
+                             its parent",
                         ));
                     }
                 };
@@ -2150,21 +2214,22 @@ fn formation_followers(
             ));
         }
     };
-    let count = f
+    let file_count = f
         .followers
         .as_ref()
-        .ok_or_else(|| missing("followers", "the number of followers, 1 ..= 9999"))?;
-    let file_count = match usize::try_from(*count.get_ref()) {
-        Ok(c) if (1..MAX_ROBOTS).contains(&c) => c,
-        _ => {
-            return Err(cx.at(
+        .map(|count| match usize::try_from(*count.get_ref()) {
+            Ok(c) if (1..MAX_ROBOTS).contains(&c) => Ok(c),
+            _ => Err(cx.at(
                 count.span(),
                 "formation.followers",
                 format!("must be 1 ..= {}, got {}", MAX_ROBOTS - 1, count.get_ref()),
-            ));
-        }
-    };
-    let n = count_override.unwrap_or(file_count);
+            )),
+        })
+        .transpose()?;
+    let n = count_override.or(file_count).ok_or_else(|| {
+        let what = format!("the number of followers, 1 ..= {}", MAX_ROBOTS - 1);
+        missing("followers", &what)
+    })?;
     let l_d = f
         .l_d
         .as_ref()
@@ -2212,4 +2277,974 @@ fn formation_followers(
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use agents::Agent;
+    use approx::assert_relative_eq;
+    use plant::Plant;
+
+    const LABEL: &str = "t.toml";
+
+    fn load(text: &str) -> Result<Loaded, ScenarioError> {
+        load_str(LABEL, text, &Overrides::default())
+    }
+
+    fn builtin_text(name: &str) -> &'static str {
+        BUILTIN.iter().find(|b| b.0 == name).expect("a builtin").2
+    }
+
+    /// Asserts that `text` fails at `line` naming `field` and saying `says`.
+    #[track_caller]
+    fn assert_error(text: &str, line: usize, field: &str, says: &str) {
+        let e = load(text).expect_err("the scenario is invalid").to_string();
+        let at = format!("{LABEL}:{line}:");
+        assert!(e.starts_with(&at), "{e:?} is not at {at:?}");
+        assert!(
+            e.contains(&format!(" {field}: ")),
+            "{e:?} does not name {field}"
+        );
+        assert!(e.contains(says), "{e:?} does not say {says:?}");
+    }
+
+    /// Bit-for-bit equality of two specs: `Debug` prints every f64 exactly, -0.0 included.
+    #[track_caller]
+    fn assert_same_bits(a: &RunSpec, b: &RunSpec) {
+        assert_eq!(a, b);
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+
+    fn pose(x: f64, y: f64, theta: f64) -> Pose {
+        Pose { x, y, theta }
+    }
+
+    // --- builtins --------------------------------------------------------------------------
+
+    #[test]
+    fn every_builtin_loads_and_builds_a_plant_and_its_agents() {
+        for (name, description, text) in builtin() {
+            let loaded = resolve(name, &Overrides::default()).unwrap_or_else(|e| panic!("{e}"));
+            let spec = &loaded.spec;
+            assert_eq!(spec.name, *name);
+            assert!(
+                text.starts_with("# "),
+                "{name} starts with a comment saying what it shows"
+            );
+            let raw: RawScenario = toml::from_str(text).unwrap();
+            assert_eq!(raw.description.as_deref(), Some(*description), "{name}");
+            assert_eq!(spec.plant.initial.len(), spec.robots());
+            Plant::new(&spec.plant).unwrap();
+            for a in &spec.agents {
+                Agent::new(a).unwrap();
+            }
+            assert_eq!(spec.dt, 0.0005);
+            assert_eq!(spec.plant.level, Level::Dynamic);
+        }
+    }
+
+    #[test]
+    fn paper_line_resolves_to_the_poses_of_section_13a() {
+        let spec = resolve("paper-line", &Overrides::default()).unwrap().spec;
+        let half_pi = (PI / 2.0).to_bits();
+        let p = &spec.plant.initial;
+        assert_eq!(p.len(), 3);
+        assert_eq!(
+            (p[0].x, p[0].y, p[0].theta.to_bits()),
+            (400.0, 300.0, half_pi)
+        );
+        assert_eq!(
+            (p[1].x, p[1].y, p[1].theta.to_bits()),
+            (100.0, 0.0, half_pi)
+        );
+        assert_eq!(
+            (p[2].x, p[2].y, p[2].theta.to_bits()),
+            (700.0, 0.0, half_pi)
+        );
+        assert_eq!(spec.parents(), vec![None, Some(0), Some(0)]);
+        let slots = spec.slots();
+        assert_eq!(slots[1].unwrap().0, 100.0);
+        assert_eq!(slots[1].unwrap().1.to_bits(), half_pi);
+        assert_eq!(slots[2].unwrap().1.to_bits(), (3.0 * PI / 2.0).to_bits());
+        assert_eq!(spec.steps, 200_000);
+        assert_eq!(spec.dt.to_bits(), 0.0005f64.to_bits());
+        let estimates: Vec<_> = spec.agents.iter().map(|a| (a.m_hat0, a.i_hat0)).collect();
+        assert_eq!(
+            estimates,
+            vec![(15.0, 3000.0), (5.0, 1000.0), (15.0, 3000.0)]
+        );
+        assert!(
+            spec.plant
+                .bodies
+                .iter()
+                .all(|b| *b == BodyParams::default())
+        );
+        match &spec.agents[0].role {
+            Role::Leader { path, .. } => assert_eq!(
+                *path,
+                Path::Line {
+                    x0: 400.0,
+                    y0: 300.0,
+                    theta0: PI / 2.0,
+                    v: 5.0
+                }
+            ),
+            Role::Follower { .. } => panic!("robot 0 leads"),
+        }
+        assert!(
+            spec.agents
+                .iter()
+                .all(|a| a.saturation == Saturation::default())
+        );
+        assert!(spec.agents.iter().skip(1).all(|a| matches!(
+            a.role,
+            Role::Follower {
+                scheme: Scheme::Unified,
+                ..
+            }
+        )));
+    }
+
+    /// One row of a section 13a table: parent, l_d, phi_d, initial pose.
+    type Row = (Option<u32>, f64, f64, Pose);
+
+    #[test]
+    fn shipped_scenarios_match_the_tables_of_section_13a() {
+        let h = PI / 2.0;
+        let line = Path::Line {
+            x0: 400.0,
+            y0: 300.0,
+            theta0: h,
+            v: 5.0,
+        };
+        let circle = Path::Circle {
+            x0: 400.0,
+            y0: 300.0,
+            theta0: h,
+            v: 5.0,
+            w: 0.025,
+        };
+        let lead = |p: Pose| (None, 0.0, 0.0, p);
+        let tri = 300.0 * 2f64.sqrt();
+        let small = 100.0 * 2f64.sqrt();
+        let mut chain: Vec<Row> = vec![lead(pose(400.0, 300.0, h))];
+        for i in 1..10_u32 {
+            let (x, th) = if i % 2 == 1 {
+                (440.0, h + 0.3)
+            } else {
+                (360.0, h - 0.3)
+            };
+            let y = 300.0 - 60.0 * f64::from(i) - 20.0;
+            chain.push((Some(i - 1), 60.0, PI, pose(x, y, th)));
+        }
+        let sat = Saturation {
+            v_max: Some(30.0),
+            w_max: Some(1.5),
+        };
+        let cases: Vec<(&str, u64, &Path, Saturation, Vec<Row>)> = vec![
+            (
+                "paper-line",
+                200_000,
+                &line,
+                Saturation::default(),
+                vec![
+                    lead(pose(400.0, 300.0, h)),
+                    (Some(0), 100.0, h, pose(100.0, 0.0, h)),
+                    (Some(0), 100.0, 3.0 * PI / 2.0, pose(700.0, 0.0, h)),
+                ],
+            ),
+            (
+                "paper-triangle",
+                200_000,
+                &line,
+                Saturation::default(),
+                vec![
+                    lead(pose(400.0, 300.0, h)),
+                    (Some(0), tri, 3.0 * PI / 4.0, pose(100.0, 0.0, h)),
+                    (Some(0), tri, -3.0 * PI / 4.0, pose(700.0, 0.0, h)),
+                ],
+            ),
+            (
+                "triangle-h0",
+                200_000,
+                &line,
+                Saturation::default(),
+                vec![
+                    lead(pose(400.0, 300.0, h)),
+                    (Some(0), tri, 3.0 * PI / 4.0, pose(100.0, 0.0, 0.0)),
+                    (Some(0), tri, -3.0 * PI / 4.0, pose(700.0, 0.0, 0.0)),
+                ],
+            ),
+            (
+                "circle-line",
+                400_000,
+                &circle,
+                Saturation::default(),
+                vec![
+                    lead(pose(390.0, 290.0, h - 0.1)),
+                    (Some(0), 100.0, h, pose(280.0, 270.0, h - 0.2)),
+                    (Some(0), 100.0, -h, pose(530.0, 280.0, h + 0.2)),
+                ],
+            ),
+            (
+                "circle-triangle",
+                400_000,
+                &circle,
+                Saturation::default(),
+                vec![
+                    lead(pose(390.0, 290.0, h - 0.1)),
+                    (Some(0), small, 3.0 * PI / 4.0, pose(290.0, 180.0, h - 0.2)),
+                    (Some(0), small, -3.0 * PI / 4.0, pose(520.0, 190.0, h + 0.2)),
+                ],
+            ),
+            ("chain-10", 300_000, &line, sat, chain),
+        ];
+        for (name, steps, path, saturation, rows) in cases {
+            let spec = resolve(name, &Overrides::default()).unwrap().spec;
+            assert_eq!(spec.steps, steps, "{name}");
+            assert_eq!(spec.robots(), rows.len(), "{name}");
+            let got: Vec<Row> = (0..spec.robots())
+                .map(|i| {
+                    let (l, phi) = spec.slots()[i].unwrap_or((0.0, 0.0));
+                    (spec.parents()[i], l, phi, spec.plant.initial[i])
+                })
+                .collect();
+            // Exact: the file's expressions evaluate as Rust evaluates the same formulas.
+            assert_eq!(format!("{got:?}"), format!("{rows:?}"), "{name}");
+            for (i, a) in spec.agents.iter().enumerate() {
+                assert_eq!(a.saturation, saturation, "{name}");
+                let f = if i % 2 == 0 { 1.5 } else { 0.5 };
+                assert_eq!((a.m_hat0, a.i_hat0), (f * 10.0, f * 2000.0), "{name}");
+                if let Role::Leader { path: p, .. } = &a.role {
+                    assert_eq!(p, path, "{name}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_chain_shorthand_with_an_offset_reproduces_chain_10_to_1e_9() {
+        let ov = Overrides {
+            followers: Some(9),
+            ..Overrides::default()
+        };
+        let short = resolve("chain-100", &ov).unwrap().spec;
+        let long = resolve("chain-10", &Overrides::default()).unwrap().spec;
+        assert_eq!(short.robots(), 10);
+        assert_eq!(short.parents(), long.parents());
+        assert_eq!(short.slots(), long.slots());
+        for (a, b) in short.plant.initial.iter().zip(&long.plant.initial) {
+            assert_relative_eq!(a.x, b.x, epsilon = 1e-9);
+            assert_relative_eq!(a.y, b.y, epsilon = 1e-9);
+            assert_relative_eq!(a.theta, b.theta, epsilon = 1e-9);
+        }
+        assert_eq!(short.agents[3].saturation, long.agents[3].saturation);
+        assert_eq!(short.steps, long.steps);
+    }
+
+    #[test]
+    fn the_chain_shorthand_makes_each_robot_follow_the_one_before() {
+        let spec = resolve("chain-100", &Overrides::default()).unwrap().spec;
+        assert_eq!(spec.robots(), 100);
+        for (i, p) in spec.parents().into_iter().enumerate().skip(1) {
+            assert_eq!(p, Some(i as u32 - 1));
+        }
+    }
+
+    #[test]
+    fn the_star_shorthand_cycles_its_bearings_and_starts_in_the_slots() {
+        let text = r#"
+[leader]
+pose = [0, 0, 0]
+[formation]
+kind = "star"
+followers = 3
+l_d = 50
+phi_d = ["pi/2", "-pi/2"]
+"#;
+        let spec = load(text).unwrap().spec;
+        assert_eq!(spec.parents(), vec![None, Some(0), Some(0), Some(0)]);
+        let phis: Vec<f64> = spec.slots().iter().skip(1).map(|s| s.unwrap().1).collect();
+        assert_eq!(phis, vec![PI / 2.0, -PI / 2.0, PI / 2.0]);
+        let p = spec.plant.initial[2];
+        assert_relative_eq!(p.x, 0.0, epsilon = 1e-12);
+        assert_relative_eq!(p.y, -50.0, epsilon = 1e-12);
+    }
+
+    // --- defaults --------------------------------------------------------------------------
+
+    #[test]
+    fn a_leader_alone_gets_every_default() {
+        let spec = load("followers = []\n").unwrap().spec;
+        assert_eq!(spec.name, "t");
+        assert_eq!(spec.robots(), 1);
+        assert_eq!((spec.steps, spec.dt, spec.seed), (200_000, 0.0005, 0));
+        assert_eq!(spec.plant.level, Level::Dynamic);
+        assert_eq!(spec.plant.initial[0], Pose::default());
+        assert_eq!((spec.settle_l_frac, spec.settle_phi), (0.01, 0.01));
+        let a = &spec.agents[0];
+        assert_eq!(a.mrac, MracParams::default());
+        assert_eq!(
+            a.role,
+            Role::Leader {
+                path: Path::Line {
+                    x0: 0.0,
+                    y0: 0.0,
+                    theta0: 0.0,
+                    v: 5.0
+                },
+                gains: KanayamaGains::default(),
+            }
+        );
+    }
+
+    #[test]
+    fn a_follower_without_a_pose_starts_in_its_slot_and_one_without_a_slot_keeps_its_start() {
+        let text = r#"
+[leader]
+pose = [400, 300, "pi/2"]
+
+[[followers]]
+parent = 2          # a parent later in the file is fine
+l_d = 60
+phi_d = "pi"
+
+[[followers]]
+parent = 0
+pose = [300, 300, 1]
+"#;
+        let spec = load(text).unwrap().spec;
+        let (l, phi) = spec.slots()[2].unwrap();
+        assert_relative_eq!(l, 100.0, epsilon = 1e-12);
+        assert_relative_eq!(phi, PI / 2.0, epsilon = 1e-12);
+        // Robot 1 sits 60 px behind robot 2, which starts at (300, 300) heading 1 rad.
+        let p = spec.plant.initial[1];
+        assert_relative_eq!(p.x, 300.0 - 60.0 * 1f64.cos(), epsilon = 1e-9);
+        assert_relative_eq!(p.y, 300.0 - 60.0 * 1f64.sin(), epsilon = 1e-9);
+        assert_eq!(p.theta, 1.0);
+    }
+
+    #[test]
+    fn a_leader_without_a_pose_starts_on_its_path() {
+        let text = r#"
+followers = []
+[leader]
+path = { kind = "circle", x0 = 10, y0 = 20, theta0 = 1, w = 0.1 }
+"#;
+        let spec = load(text).unwrap().spec;
+        assert_eq!(spec.plant.initial[0], pose(10.0, 20.0, 1.0));
+    }
+
+    #[test]
+    fn per_robot_bodies_and_estimate_factors_apply() {
+        let text = r"
+[leader]
+mass = 20
+[[followers]]
+parent = 0
+l_d = 10
+phi_d = 0
+inertia_estimate = 7
+[robot]
+inertia = 100
+estimate_factors = [2]
+";
+        let spec = load(text).unwrap().spec;
+        assert_eq!(spec.plant.bodies[0].mass, 20.0);
+        assert_eq!(spec.plant.bodies[1].mass, 10.0);
+        assert_eq!(spec.plant.bodies[1].inertia, 100.0);
+        assert_eq!(
+            (spec.agents[0].m_hat0, spec.agents[0].i_hat0),
+            (40.0, 200.0)
+        );
+        assert_eq!((spec.agents[1].m_hat0, spec.agents[1].i_hat0), (20.0, 7.0));
+    }
+
+    #[test]
+    fn gains_lay_over_the_defaults_of_section_12() {
+        let text = r"
+followers = []
+[gains.unified]
+c1 = 3
+use_dbeta = true
+[gains.mrac]
+tau_f = 0.1
+";
+        let spec = load(text).unwrap().spec;
+        assert_eq!(spec.agents[0].mrac.tau_f, 0.1);
+        assert_eq!(spec.agents[0].mrac.t_v, 10.0);
+        let text =
+            "[leader]\n[[followers]]\nparent = 0\nl_d = 1\nphi_d = 0\n[gains.unified]\nc1 = 3\n";
+        match load(text).unwrap().spec.agents[1].role {
+            Role::Follower { gains, .. } => {
+                assert_eq!(gains.unified.c1, 3.0);
+                assert_eq!(gains.unified.c2, 0.04);
+                assert_eq!(gains.c2, C2Gains::default());
+            }
+            Role::Leader { .. } => panic!("robot 1 follows"),
+        }
+    }
+
+    // --- numbers ---------------------------------------------------------------------------
+
+    #[test]
+    fn expressions_evaluate_as_rust_does_bit_for_bit() {
+        let cases = [
+            ("pi/2", PI / 2.0),
+            ("3*pi/4", 3.0 * PI / 4.0),
+            ("-3*pi/4", -3.0 * PI / 4.0),
+            ("300*sqrt(2)", 300.0 * 2f64.sqrt()),
+            ("pi/2 + 0.3", PI / 2.0 + 0.3),
+            (" pi / 2 - 0.1 ", PI / 2.0 - 0.1),
+            ("1 + 2 * 3", 7.0),
+            ("(1 + 2) * 3", 9.0),
+            ("8 / 4 / 2", 1.0),
+            ("2 - -1", 3.0),
+            ("2.5e-3", 0.0025),
+            ("1E2", 100.0),
+            ("sqrt(sqrt(16))", 2.0),
+            ("42", 42.0),
+        ];
+        for (text, want) in cases {
+            assert_eq!(eval(text).unwrap().to_bits(), want.to_bits(), "{text}");
+        }
+    }
+
+    #[test]
+    fn bad_expressions_say_what_was_expected_and_where() {
+        for (text, says) in [
+            (
+                "pi/",
+                "expected a number, `pi`, `sqrt(..)` or `(` at character 4",
+            ),
+            (
+                "2pi",
+                "expected an operator (+ - * /) or the end at character 2",
+            ),
+            ("(1 + 2", "expected `)` at character 7"),
+            ("tau", "unknown name `tau`"),
+            ("sqrt 2", "expected `(` after `sqrt`"),
+            ("", "at character 1"),
+        ] {
+            let e = eval(text).unwrap_err();
+            assert!(e.contains(says), "{text:?}: {e:?}");
+        }
+        let deep = "(".repeat(1000) + "1" + &")".repeat(1000);
+        assert!(eval(&deep).unwrap_err().contains("nested too deeply"));
+    }
+
+    // --- errors ----------------------------------------------------------------------------
+
+    #[test]
+    fn an_error_reads_file_line_column_field_and_what_is_allowed() {
+        let text = r#"[leader]
+pose = [400, 300, "pi/2"]
+
+[[followers]]
+parent = 0
+l_d = 100
+phi_d = "pi/2"
+pose = [100, 0, "pi/2"]
+
+[[followers]]
+parent = 0
+mass = -3
+l_d = 100
+phi_d = "-pi/2"
+"#;
+        let e = load(text).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "t.toml:12:8: followers[1].mass: must be positive and finite, got -3"
+        );
+    }
+
+    #[test]
+    fn an_unknown_field_is_named_with_its_table() {
+        assert_error(
+            "followers = []\n[leader]\nspeed = 3\n",
+            3,
+            "leader.speed",
+            "unknown field `speed`",
+        );
+        assert_error(
+            "followers = []\n[leader]\npath = { kind = \"line\", speed = 3 }\n",
+            3,
+            "leader.path.speed",
+            "unknown field `speed`",
+        );
+        assert_error(
+            "followers = []\n[gains.c2]\nc4 = 1\n",
+            3,
+            "gains.c2.c4",
+            "expected one of",
+        );
+        assert_error("followers = []\nlenght = 3\n", 2, "lenght", "unknown field");
+    }
+
+    #[test]
+    fn a_wrong_type_is_named_with_what_is_expected() {
+        assert_error(
+            "followers = []\ndt = true\n",
+            2,
+            "dt",
+            "a number or a string expression",
+        );
+        assert_error(
+            "[leader]\n[[followers]]\nparent = 0\nl_d = 10\nphi_d = 0\npose = [1, 2]\n",
+            6,
+            "followers[0].pose",
+            "invalid length 2",
+        );
+        assert_error(
+            "followers = []\n[leader]\npose = [0, \"x\", 0]\n",
+            3,
+            "leader.pose[1]",
+            "unknown name `x`",
+        );
+    }
+
+    #[test]
+    fn bodies_must_be_positive() {
+        for field in ["mass", "inertia", "wheel_radius", "half_track"] {
+            let text = format!("followers = []\n[robot]\n{field} = 0\n");
+            assert_error(
+                &text,
+                3,
+                &format!("robot.{field}"),
+                "must be positive and finite, got 0",
+            );
+        }
+        assert_error(
+            "followers = []\n[leader]\ninertia = -1\n",
+            3,
+            "leader.inertia",
+            "got -1",
+        );
+        assert_error(
+            "followers = []\n[robot]\nestimate_factors = []\n",
+            3,
+            "robot.estimate_factors",
+            "at least one",
+        );
+    }
+
+    #[test]
+    fn duration_and_step_must_be_positive() {
+        assert_error(
+            "followers = []\ndt = 0\n",
+            2,
+            "dt",
+            "must be positive and finite, got 0",
+        );
+        assert_error(
+            "followers = []\nduration = -5\n",
+            2,
+            "duration",
+            "must be positive and finite, got -5",
+        );
+        assert_error(
+            "followers = []\nduration = 0.0001\n",
+            2,
+            "duration",
+            "at least half a step",
+        );
+    }
+
+    #[test]
+    fn nan_and_infinity_are_rejected_wherever_they_come_from() {
+        assert_error(
+            "[leader]\n[[followers]]\nparent = 0\nl_d = \"sqrt(-1)\"\n",
+            4,
+            "followers[0].l_d",
+            "must be a finite number, got NaN",
+        );
+        assert_error("followers = []\ndt = nan\n", 2, "dt", "finite");
+        assert_error(
+            "followers = []\n[saturation]\nv_max = inf\n",
+            3,
+            "saturation.v_max",
+            "finite",
+        );
+        assert_error(
+            "followers = []\n[gains.leader]\nk1 = \"1/0\"\n",
+            3,
+            "gains.leader.k1",
+            "got inf",
+        );
+    }
+
+    #[test]
+    fn a_parent_must_exist() {
+        let text = "[leader]\n[[followers]]\nparent = 5\nl_d = 1\nphi_d = 0\n";
+        assert_error(text, 3, "followers[0].parent", "must be a robot id 0 ..= 1");
+        let text = "[leader]\n[[followers]]\nparent = -1\nl_d = 1\nphi_d = 0\n";
+        assert_error(text, 3, "followers[0].parent", "got -1");
+        let text = "[leader]\n[[followers]]\nparent = 1.0\nl_d = 1\nphi_d = 0\n";
+        assert_error(text, 3, "followers[0].parent", "got a float");
+        let text = "[leader]\n[[followers]]\nparent = 1\nl_d = 1\nphi_d = 0\n";
+        assert_error(text, 3, "followers[0].parent", "cannot follow itself");
+    }
+
+    #[test]
+    fn a_second_leader_is_rejected() {
+        let text = "[leader]\n[[followers]]\nl_d = 1\nphi_d = 0\n";
+        assert_error(
+            text,
+            2,
+            "followers[0].parent",
+            "missing; every follower needs a parent",
+        );
+        let text = "[leader]\n[[followers]]\nparent = \"none\"\nl_d = 1\nphi_d = 0\n";
+        assert_error(text, 3, "followers[0].parent", "cannot be a second leader");
+    }
+
+    #[test]
+    fn a_cycle_of_parents_is_detected() {
+        let text = r"[leader]
+[[followers]]
+parent = 0
+l_d = 1
+phi_d = 0
+[[followers]]
+parent = 3
+l_d = 1
+phi_d = 0
+[[followers]]
+parent = 2
+l_d = 1
+phi_d = 0
+";
+        assert_error(
+            text,
+            7,
+            "followers[1].parent",
+            "robots 2 -> 3 -> 2 follow each other in a cycle",
+        );
+        assert_eq!(find_cycle(&[0, 0, 1, 2]), None);
+        assert_eq!(find_cycle(&[0, 3, 1, 2]), Some(vec![1, 3, 2]));
+        assert_eq!(find_cycle(&[0, 0, 3, 4, 2]), Some(vec![2, 3, 4]));
+    }
+
+    #[test]
+    fn a_slot_needs_a_positive_separation() {
+        let text = "[leader]\n[[followers]]\nparent = 0\nl_d = 0\nphi_d = 0\n";
+        assert_error(
+            text,
+            4,
+            "followers[0].l_d",
+            "must be positive and finite, got 0",
+        );
+        let text = "[leader]\n[[followers]]\nparent = 0\n";
+        assert_error(
+            text,
+            2,
+            "followers[0]",
+            "needs `pose`, or both `l_d` and `phi_d`",
+        );
+        let text = "[leader]\npose = [1, 1, 0]\n[[followers]]\nparent = 0\npose = [1, 1, 0]\n";
+        assert_error(
+            text,
+            3,
+            "followers[0].l_d",
+            "the robot starts on its parent",
+        );
+        let text = "[leader]\n[formation]\nkind = \"chain\"\nfollowers = 2\nl_d = -60\nphi_d = 0\n";
+        assert_error(text, 5, "formation.l_d", "must be positive");
+    }
+
+    #[test]
+    fn bad_path_parameters_are_reported_at_the_parameter() {
+        let cases = [
+            (
+                "{ kind = \"circle\", v = 5, w = 0 }",
+                "leader.path.w",
+                "non-zero",
+            ),
+            (
+                "{ kind = \"circle\", v = 5 }",
+                "leader.path.w",
+                "missing; a circle path needs it",
+            ),
+            (
+                "{ kind = \"line\", v = -5 }",
+                "leader.path.v",
+                "must be positive and finite, got -5",
+            ),
+            (
+                "{ kind = \"figure-eight\", a = -1, period = 10 }",
+                "leader.path.a",
+                "got -1",
+            ),
+            (
+                "{ kind = \"polyline\", points = [[0, 0]], v = 1 }",
+                "leader.path.points",
+                "at least two points",
+            ),
+            (
+                "{ kind = \"line\", w = 1 }",
+                "leader.path.w",
+                "is not a parameter of a line path",
+            ),
+            (
+                "{ kind = \"spiral\" }",
+                "leader.path.kind",
+                "must be one of line, circle, figure-eight, polyline",
+            ),
+        ];
+        for (path, field, says) in cases {
+            let text = format!("followers = []\n[leader]\npath = {path}\n");
+            assert_error(&text, 3, field, says);
+        }
+    }
+
+    #[test]
+    fn an_unknown_scheme_or_level_lists_the_allowed_names() {
+        assert_error(
+            "followers = []\nlevel = \"fast\"\n",
+            2,
+            "level",
+            "must be one of kinematic, dynamic",
+        );
+        assert_error(
+            "followers = []\nscheme = \"mine\"\n",
+            2,
+            "scheme",
+            "paper, corrected, unified",
+        );
+        let text = "[leader]\n[[followers]]\nparent = 0\nl_d = 1\nphi_d = 0\nscheme = \"U\"\n";
+        assert_error(
+            text,
+            6,
+            "followers[0].scheme",
+            "must be one of paper, corrected, unified",
+        );
+    }
+
+    #[test]
+    fn followers_and_formation_exclude_each_other() {
+        let text = "followers = []\n[formation]\nkind = \"chain\"\n";
+        assert_error(text, 2, "formation", "not both");
+        let e = load("[leader]\n").unwrap_err().to_string();
+        assert!(
+            e.starts_with("t.toml: followers: a scenario needs its followers"),
+            "{e}"
+        );
+        let text = "[formation]\nkind = \"ring\"\n";
+        assert_error(text, 2, "formation.kind", "must be one of chain, star");
+        let text = "[formation]\nkind = \"chain\"\nfollowers = 3\nl_d = 3\n";
+        assert_error(text, 1, "formation.phi_d", "missing");
+    }
+
+    #[test]
+    fn a_toml_syntax_error_has_a_position() {
+        let e = load("followers = []\ndt = \n").unwrap_err().to_string();
+        assert!(e.starts_with("t.toml:2:"), "{e}");
+        let e = load("followers = []\nfollowers = []\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("t.toml:2:1: "), "{e}");
+    }
+
+    #[test]
+    fn invalid_overrides_are_the_command_lines_fault() {
+        let text = builtin_text("paper-line");
+        let try_ov = |ov: Overrides| load_str(LABEL, text, &ov).unwrap_err().to_string();
+        assert_eq!(
+            try_ov(Overrides {
+                dt: Some(-1.0),
+                ..Overrides::default()
+            }),
+            "command line: --dt: must be positive and finite, got -1"
+        );
+        assert_eq!(
+            try_ov(Overrides {
+                duration: Some(f64::NAN),
+                ..Overrides::default()
+            }),
+            "command line: --duration: must be positive and finite, got NaN"
+        );
+        assert!(
+            try_ov(Overrides {
+                followers: Some(4),
+                ..Overrides::default()
+            })
+            .starts_with(
+                "command line: --followers: only applies to a scenario with a [formation] table"
+            )
+        );
+        assert!(
+            try_ov(Overrides {
+                seed: Some(u64::MAX),
+                ..Overrides::default()
+            })
+            .starts_with("command line: --seed: must be at most")
+        );
+        let chain = builtin_text("chain-100");
+        let e = load_str(
+            LABEL,
+            chain,
+            &Overrides {
+                followers: Some(0),
+                ..Overrides::default()
+            },
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "command line: --followers: must be 1 ..= 9999, got 0"
+        );
+    }
+
+    // --- overrides and the resolved file ---------------------------------------------------
+
+    #[test]
+    fn overrides_replace_the_file_values() {
+        let ov = Overrides {
+            duration: Some(10.0),
+            dt: Some(0.001),
+            scheme: Some(Scheme::Paper),
+            level: Some(Level::Kinematic),
+            seed: Some(7),
+            followers: None,
+        };
+        let spec = resolve("paper-line", &ov).unwrap().spec;
+        assert_eq!((spec.steps, spec.dt, spec.seed), (10_000, 0.001, 7));
+        assert_eq!(spec.plant.level, Level::Kinematic);
+        assert_eq!(spec.plant.dt, 0.001);
+        for a in &spec.agents {
+            assert_eq!((a.dt, a.level), (0.001, Level::Kinematic));
+        }
+        assert!(spec.agents.iter().skip(1).all(|a| matches!(
+            a.role,
+            Role::Follower {
+                scheme: Scheme::Paper,
+                ..
+            }
+        )));
+        let ov = Overrides {
+            followers: Some(3),
+            ..Overrides::default()
+        };
+        assert_eq!(resolve("chain-100", &ov).unwrap().spec.robots(), 4);
+        let uncounted = "[formation]\nkind = \"chain\"\nl_d = 60\nphi_d = \"pi\"\n";
+        assert_eq!(load_str(LABEL, uncounted, &ov).unwrap().spec.robots(), 4);
+        assert_error(
+            uncounted,
+            1,
+            "formation.followers",
+            "missing; the number of followers",
+        );
+    }
+
+    #[test]
+    fn the_resolved_toml_loads_back_to_the_same_run_bit_for_bit() {
+        let overridden = Overrides {
+            duration: Some(12.5),
+            dt: Some(0.001),
+            scheme: Some(Scheme::Corrected),
+            level: Some(Level::Kinematic),
+            seed: Some(99),
+            followers: None,
+        };
+        let star = r#"
+[leader]
+pose = [1, 2, 3]
+[formation]
+kind = "star"
+followers = 5
+l_d = 7
+phi_d = ["pi/3", "-pi/3", 0.1]
+offset = [1, -2, 0.3]
+"#;
+        let sparse = r#"
+[leader]
+path = { kind = "figure-eight", a = 30, period = 9 }
+[[followers]]
+parent = 2
+l_d = 5
+phi_d = 1
+[[followers]]
+parent = 0
+pose = [-3, 4, -0.0]
+mass_estimate = 1
+[saturation]
+w_max = 0.5
+[gains.unified]
+use_dbeta = true
+"#;
+        let texts: Vec<(&str, &str)> = builtin()
+            .iter()
+            .map(|b| (b.0, b.2))
+            .chain([
+                ("alone", "followers = []\n"),
+                ("star", star),
+                ("sparse", sparse),
+            ])
+            .collect();
+        for (name, text) in texts {
+            for ov in [&Overrides::default(), &overridden] {
+                let first = load_str(&format!("{name}.toml"), text, ov).unwrap();
+                let again = load_str("again.toml", &first.resolved_toml, &Overrides::default())
+                    .unwrap_or_else(|e| panic!("{name}: {e}\n{}", first.resolved_toml));
+                assert_same_bits(&first.spec, &again.spec);
+                let third =
+                    load_str("again.toml", &again.resolved_toml, &Overrides::default()).unwrap();
+                assert_eq!(
+                    again.resolved_toml, third.resolved_toml,
+                    "{name}: resolving is idempotent"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_resolved_toml_states_every_default() {
+        let text = load("followers = []\n").unwrap().resolved_toml;
+        for needle in [
+            "name = \"t\"",
+            "dt = 0.0005",
+            "duration = 100.0",
+            "level = \"dynamic\"",
+            "scheme = \"unified\"",
+            "[leader.path]",
+            "kind = \"line\"",
+            "[gains.mrac]",
+            "gamma4 = 20000.0",
+            "estimate_factors = [1.5, 0.5]",
+            "settle_phi = 0.01",
+        ] {
+            assert!(text.contains(needle), "{needle:?} missing from\n{text}");
+        }
+    }
+
+    // --- files -----------------------------------------------------------------------------
+
+    #[test]
+    fn resolve_reads_a_file_and_names_what_it_cannot_find() {
+        let dir =
+            std::env::temp_dir().join(format!("formation-scenario-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("mine.toml");
+        std::fs::write(&file, "followers = []\n").unwrap();
+        let loaded = resolve(file.to_str().unwrap(), &Overrides::default()).unwrap();
+        assert_eq!(loaded.spec.name, "mine");
+        std::fs::remove_dir_all(&dir).unwrap();
+
+        let e = resolve("no-such-scenario", &Overrides::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("no-such-scenario") && e.contains("paper-line, paper-triangle"),
+            "{e}"
+        );
+        let e = load_file(FsPath::new("/nonexistent/x.toml"), &Overrides::default()).unwrap_err();
+        assert!(matches!(e, ScenarioError::Io { .. }));
+        assert!(
+            e.to_string()
+                .starts_with("cannot read scenario file /nonexistent/x.toml: "),
+            "{e}"
+        );
+    }
 }

@@ -1,0 +1,429 @@
+//! Network impairments on a follower's subscription to its parent's state: fixed delay, jitter,
+//! loss (Bernoulli or Gilbert-Elliott bursts), in-order delivery or reordering; and what the
+//! follower does without fresh data (hold the last state, or dead-reckon it forward).
+//!
+//! Every step k the parent's state of step k is "sent" on the link. Its fate is decided at once,
+//! from draws of a counter-based generator keyed by `(seed, link, step, stream)`, so a run with
+//! impairments is bit-identical across repetitions and between the in-process and multi-process
+//! runs, and no draw depends on the wall clock or on the order processes run in:
+//!
+//! ```text
+//! dropped   <=> u_loss(k) < p_loss(state_k)                 (Gilbert-Elliott: state_k from a Markov chain)
+//! delivered at d_k = k + max(0, round(delay + jitter(k)))   (capped at k + max_delay)
+//! in order: d_k = max(d_k, d_{k-1})                         (a message never overtakes an earlier one)
+//! ```
+//! The follower holds the newest state (by send step) delivered so far; its age is `k - sent`.
+
+use ipc_types::plant_to_agents::RobotState;
+use serde::{Deserialize, Serialize};
+
+/// Sentinel fate of a dropped message.
+pub const DROPPED: u64 = u64::MAX;
+
+/// Random extra delay of each message, in steps, added to the fixed delay; the total delay is
+/// truncated at zero.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Jitter {
+    /// No jitter.
+    #[default]
+    None,
+    /// Uniform on `[0, max]` steps.
+    Uniform {
+        /// Largest extra delay [steps].
+        max: f64,
+    },
+    /// Normal with mean 0 and standard deviation `std` steps (total delay truncated at zero).
+    Normal {
+        /// Standard deviation [steps].
+        std: f64,
+    },
+    /// Pareto (Lomax, heavy tail) `scale ((1-u)^(-1/shape) - 1)` steps, mean `scale/(shape-1)`.
+    Pareto {
+        /// Scale [steps].
+        scale: f64,
+        /// Tail index (> 1 for a finite mean).
+        shape: f64,
+    },
+}
+
+/// Which messages are lost.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Loss {
+    /// Nothing is lost.
+    #[default]
+    None,
+    /// Each message is lost independently with probability `p`.
+    Bernoulli {
+        /// Loss probability.
+        p: f64,
+    },
+    /// Gilbert-Elliott burst loss: a good and a bad state with their own loss rates; per message
+    /// the state moves good to bad with probability `p_gb` and bad to good with `p_bg`.
+    /// Stationary P(bad) = p_gb/(p_gb + p_bg); mean bad sojourn 1/p_bg messages.
+    GilbertElliott {
+        /// P(good -> bad) per message.
+        p_gb: f64,
+        /// P(bad -> good) per message.
+        p_bg: f64,
+        /// Loss probability in the good state.
+        loss_good: f64,
+        /// Loss probability in the bad state.
+        loss_bad: f64,
+    },
+}
+
+/// What a follower does with a parent state that is not fresh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stale {
+    /// Use the last received state as it is.
+    #[default]
+    Hold,
+    /// Predict the parent forward over the state's age from its pose and velocities (unicycle
+    /// arc at constant v, w).
+    Predict,
+}
+
+/// The impairments of one link, as plain data.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkModel {
+    /// Fixed delay [steps].
+    pub delay: u64,
+    /// Random extra delay.
+    pub jitter: Jitter,
+    /// Loss model.
+    pub loss: Loss,
+    /// Allow a message to overtake an earlier one (false: in-order delivery).
+    pub reorder: bool,
+    /// No message is delayed more than this [steps] (bounds the receive buffer).
+    pub max_delay: u64,
+}
+
+impl LinkModel {
+    /// True when the link changes nothing (no delay, jitter or loss).
+    pub fn is_ideal(&self) -> bool {
+        self.delay == 0 && self.jitter == Jitter::None && self.loss == Loss::None
+    }
+}
+
+/// SplitMix64's finaliser: a bijective 64-bit mix with full avalanche.
+#[inline]
+fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// A uniform draw in [0, 1) keyed by `(seed, link, step, stream)`: a counter-based generator, so
+/// every draw is a pure function of its key.
+#[inline]
+pub fn uniform(seed: u64, link: u64, step: u64, stream: u64) -> f64 {
+    let mut h = mix(seed ^ 0x9e37_79b9_7f4a_7c15);
+    h = mix(h ^ link.wrapping_mul(0xd6e8_feb8_6659_fd93));
+    h = mix(h ^ step);
+    h = mix(h ^ stream.wrapping_mul(0xa076_1d64_78bd_642f));
+    (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+const STREAM_LOSS: u64 = 1;
+const STREAM_STATE: u64 = 2;
+const STREAM_JITTER: u64 = 3;
+const STREAM_JITTER2: u64 = 4;
+
+/// A standard normal draw (Box-Muller on two keyed uniforms).
+fn normal(seed: u64, link: u64, step: u64) -> f64 {
+    let u1 = 1.0 - uniform(seed, link, step, STREAM_JITTER);
+    let u2 = uniform(seed, link, step, STREAM_JITTER2);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The receiving end of one link: decides each message's fate and holds the newest delivered.
+#[derive(Debug, Clone)]
+pub struct LinkReceiver {
+    model: LinkModel,
+    seed: u64,
+    link: u64,
+    /// Ring of the newest message per delivery step: `(deliver, sent, state)`.
+    ring: Vec<(u64, u64, RobotState)>,
+    held: Option<(u64, RobotState)>,
+    bad: bool,
+    last_deliver: u64,
+}
+
+impl LinkReceiver {
+    /// The receiver of link `link` (the follower's robot id) for a run with `seed`.
+    pub fn new(model: LinkModel, seed: u64, link: u64) -> Self {
+        let cap = (model.delay.max(model.max_delay) + 1) as usize;
+        Self {
+            model,
+            seed,
+            link,
+            ring: vec![(DROPPED, 0, RobotState::default()); cap],
+            held: None,
+            bad: false,
+            last_deliver: 0,
+        }
+    }
+
+    /// The fate of the message sent at step `k`: its delivery step, or [`DROPPED`].
+    #[inline]
+    pub fn fate(&mut self, k: u64) -> u64 {
+        let m = &self.model;
+        let p = match m.loss {
+            Loss::None => 0.0,
+            Loss::Bernoulli { p } => p,
+            Loss::GilbertElliott {
+                p_gb,
+                p_bg,
+                loss_good,
+                loss_bad,
+            } => {
+                let u = uniform(self.seed, self.link, k, STREAM_STATE);
+                self.bad = if self.bad { u >= p_bg } else { u < p_gb };
+                if self.bad { loss_bad } else { loss_good }
+            }
+        };
+        if p > 0.0 && uniform(self.seed, self.link, k, STREAM_LOSS) < p {
+            return DROPPED;
+        }
+        let extra = match m.jitter {
+            Jitter::None => 0.0,
+            Jitter::Uniform { max } => max * uniform(self.seed, self.link, k, STREAM_JITTER),
+            Jitter::Normal { std } => std * normal(self.seed, self.link, k),
+            Jitter::Pareto { scale, shape } => {
+                let u = uniform(self.seed, self.link, k, STREAM_JITTER);
+                scale * ((1.0 - u).powf(-1.0 / shape) - 1.0)
+            }
+        };
+        let cap = (self.ring.len() - 1) as f64;
+        let delay = (m.delay as f64 + extra).round().clamp(0.0, cap) as u64;
+        let mut d = k + delay;
+        if !m.reorder {
+            d = d.max(self.last_deliver);
+        }
+        self.last_deliver = d;
+        d
+    }
+
+    /// Sends the parent's state of step `k` and returns the state the follower holds at step
+    /// `k`, its age in steps, and the fate of the message just sent.
+    #[inline]
+    pub fn step(&mut self, k: u64, parent: &RobotState) -> (RobotState, u64, u64) {
+        if self.held.is_none() {
+            // Before anything arrives the follower knows its parent's initial state.
+            self.held = Some((k, *parent));
+        }
+        let fate = self.fate(k);
+        let cap = self.ring.len() as u64;
+        if fate != DROPPED {
+            let slot = &mut self.ring[(fate % cap) as usize];
+            if slot.0 != fate || slot.1 < k {
+                *slot = (fate, k, *parent);
+            }
+        }
+        let slot = self.ring[(k % cap) as usize];
+        if slot.0 == k {
+            if self.held.is_none_or(|(sent, _)| slot.1 >= sent) {
+                self.held = Some((slot.1, slot.2));
+            }
+            self.ring[(k % cap) as usize].0 = DROPPED;
+        }
+        let (sent, s) = self.held.expect("set above");
+        (s, k - sent, fate)
+    }
+}
+
+/// The parent's state predicted `age` steps of `dt` [s] forward along a unicycle arc at its
+/// held `(v, w)`.
+#[inline]
+pub fn predict(s: &RobotState, age: u64, dt: f64) -> RobotState {
+    if age == 0 {
+        return *s;
+    }
+    let tau = age as f64 * dt;
+    let th1 = s.theta + s.w * tau;
+    let (x, y) = if s.w.abs() > 1e-9 {
+        let r = s.v / s.w;
+        (
+            s.x + r * (th1.sin() - s.theta.sin()),
+            s.y - r * (th1.cos() - s.theta.cos()),
+        )
+    } else {
+        (s.x + s.v * tau * s.theta.cos(), s.y + s.v * tau * s.theta.sin())
+    };
+    RobotState {
+        x,
+        y,
+        theta: crate::wrap(th1),
+        ..*s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn run(model: LinkModel, seed: u64, n: u64) -> Vec<u64> {
+        let mut r = LinkReceiver::new(model, seed, 7);
+        (0..n).map(|k| r.fate(k)).collect()
+    }
+
+    /// Half-width of a two-sided 99.9 % normal-approximation interval: z = 3.29.
+    const Z999: f64 = 3.29;
+
+    #[test]
+    fn bernoulli_loss_rate_is_within_its_binomial_interval() {
+        let n = 100_000u64;
+        for p in [0.01, 0.1, 0.3] {
+            let fates = run(
+                LinkModel {
+                    loss: Loss::Bernoulli { p },
+                    ..LinkModel::default()
+                },
+                42,
+                n,
+            );
+            let lost = fates.iter().filter(|&&f| f == DROPPED).count() as f64;
+            let half = Z999 * (p * (1.0 - p) / n as f64).sqrt();
+            let rate = lost / n as f64;
+            assert!((rate - p).abs() < half, "p = {p}: rate {rate} outside +-{half}");
+        }
+    }
+
+    #[test]
+    fn gilbert_elliott_bursts_and_stationary_loss_match_theory() {
+        // loss only in the bad state: loss bursts are the bad sojourns, geometric with mean 1/p_bg.
+        let (p_gb, p_bg) = (0.02, 0.25);
+        let n = 400_000u64;
+        let fates = run(
+            LinkModel {
+                loss: Loss::GilbertElliott {
+                    p_gb,
+                    p_bg,
+                    loss_good: 0.0,
+                    loss_bad: 1.0,
+                },
+                ..LinkModel::default()
+            },
+            3,
+            n,
+        );
+        let lost = fates.iter().filter(|&&f| f == DROPPED).count() as f64;
+        let pi_bad = p_gb / (p_gb + p_bg);
+        let rate = lost / n as f64;
+        // Bursts make samples correlated: the variance of the mean is inflated by about
+        // (1 + rho)/(1 - rho) with rho = 1 - p_gb - p_bg; the interval below accounts for it.
+        let rho = 1.0 - p_gb - p_bg;
+        let half = Z999 * (pi_bad * (1.0 - pi_bad) / n as f64 * (1.0 + rho) / (1.0 - rho)).sqrt();
+        assert!((rate - pi_bad).abs() < half, "stationary loss {rate} vs {pi_bad} +- {half}");
+        let mut bursts = Vec::new();
+        let mut run_len = 0u64;
+        for &f in &fates {
+            if f == DROPPED {
+                run_len += 1;
+            } else if run_len > 0 {
+                bursts.push(run_len as f64);
+                run_len = 0;
+            }
+        }
+        let m = bursts.len() as f64;
+        let mean = bursts.iter().sum::<f64>() / m;
+        let want = 1.0 / p_bg;
+        // Geometric: variance (1-p)/p^2.
+        let half = Z999 * ((1.0 - p_bg) / (p_bg * p_bg) / m).sqrt();
+        assert!((mean - want).abs() < half, "mean burst {mean} vs {want} +- {half}");
+    }
+
+    #[test]
+    fn fixed_delay_is_exact_in_steps() {
+        let mut r = LinkReceiver::new(
+            LinkModel {
+                delay: 40,
+                ..LinkModel::default()
+            },
+            1,
+            1,
+        );
+        for k in 0..1000u64 {
+            let s = RobotState {
+                x: k as f64,
+                ..RobotState::default()
+            };
+            let (held, age, fate) = r.step(k, &s);
+            assert_eq!(fate, k + 40);
+            if k >= 40 {
+                assert_eq!(age, 40);
+                assert_eq!(held.x, (k - 40) as f64);
+            } else {
+                assert_eq!(held.x, 0.0);
+            }
+        }
+    }
+
+    #[test]
+    fn a_different_seed_gives_a_different_realisation_and_the_same_seed_the_same() {
+        let m = LinkModel {
+            loss: Loss::Bernoulli { p: 0.3 },
+            jitter: Jitter::Normal { std: 5.0 },
+            delay: 10,
+            max_delay: 100,
+            ..LinkModel::default()
+        };
+        assert_eq!(run(m, 1, 5000), run(m, 1, 5000));
+        assert_ne!(run(m, 1, 5000), run(m, 2, 5000));
+    }
+
+    #[test]
+    fn dead_reckoning_follows_the_arc() {
+        let s = RobotState {
+            x: 400.0,
+            y: 300.0,
+            theta: std::f64::consts::FRAC_PI_2,
+            v: 5.0,
+            w: 0.025,
+            ..RobotState::default()
+        };
+        // Half a circle of radius 200: from (400, 300) heading +y to (0, 300).
+        let steps = (std::f64::consts::PI / 0.025 / 0.0005).round() as u64;
+        let p = predict(&s, steps, 0.0005);
+        assert!((p.x - 0.0).abs() < 1e-2 && (p.y - 300.0).abs() < 1e-2, "{p:?}");
+    }
+
+    proptest! {
+        /// No message is delivered before it was sent, none twice, and in-order links never
+        /// deliver an older message after a newer one.
+        #[test]
+        fn link_never_delivers_early_or_twice(
+            seed in 0u64..1000, delay in 0u64..50, std in 0.0f64..30.0, p in 0.0f64..0.5, reorder: bool,
+        ) {
+            let m = LinkModel {
+                delay,
+                jitter: Jitter::Normal { std },
+                loss: Loss::Bernoulli { p },
+                reorder,
+                max_delay: 200,
+            };
+            let mut r = LinkReceiver::new(m, seed, 3);
+            let mut last_sent_held = 0u64;
+            let mut prev_fate = 0u64;
+            for k in 0..2000u64 {
+                let s = RobotState { x: k as f64, ..RobotState::default() };
+                let (held, age, fate) = r.step(k, &s);
+                prop_assert!(fate == DROPPED || fate >= k);
+                if fate != DROPPED && !reorder {
+                    prop_assert!(fate >= prev_fate);
+                    prev_fate = fate;
+                }
+                let sent = held.x as u64;
+                prop_assert_eq!(sent + age, k);
+                // The held message only moves forward in send time.
+                prop_assert!(sent >= last_sent_held);
+                last_sent_held = sent;
+            }
+        }
+    }
+}
