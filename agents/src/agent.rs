@@ -4,6 +4,7 @@
 
 use crate::follower::{Follower, FollowerGains, Scheme, Slot, mode};
 use crate::leader::KanayamaGains;
+use crate::link::{LinkModel, LinkReceiver, Stale, predict};
 use crate::reference::{Path, PathError, Sampler};
 use crate::torque::{MracParams, Mrac, RateFilter};
 use ipc_types::agents_to_plant::Command;
@@ -75,6 +76,15 @@ pub struct AgentConfig {
     pub m_hat0: f64,
     /// Initial inertia estimate I^0 [kg px^2].
     pub i_hat0: f64,
+    /// Impairments of the link from the parent (followers only; ideal by default).
+    #[serde(default)]
+    pub link: LinkModel,
+    /// What the follower does with a parent state that is not fresh.
+    #[serde(default)]
+    pub stale: Stale,
+    /// Seed of the link's random draws (the run seed).
+    #[serde(default)]
+    pub seed: u64,
 }
 
 /// Errors of [`Agent::new`].
@@ -93,7 +103,13 @@ pub enum AgentError {
 #[derive(Debug, Clone)]
 enum Outer {
     Leader { path: Sampler, gains: KanayamaGains },
-    Follower { parent: u32, law: Follower },
+    Follower {
+        parent: u32,
+        law: Follower,
+        /// `None` for an ideal link (every state delivered at once).
+        link: Option<LinkReceiver>,
+        stale: Stale,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -132,6 +148,9 @@ impl Agent {
                 gains,
             } => Outer::Follower {
                 parent: *parent,
+                link: (!cfg.link.is_ideal())
+                    .then(|| LinkReceiver::new(cfg.link, cfg.seed, u64::from(cfg.robot))),
+                stale: cfg.stale,
                 law: Follower::new(
                     Slot {
                         l_d: *l_d,
@@ -177,8 +196,34 @@ impl Agent {
     #[inline]
     pub fn step(&mut self, k: Step, states: &[RobotState]) -> Command {
         let own = states[self.robot as usize];
-        let parent = self.parent().map(|p| (&states[p as usize], 0));
-        self.command(k, &own, parent)
+        match &mut self.outer {
+            Outer::Leader { .. } => self.command(k, &own, None),
+            Outer::Follower {
+                parent,
+                link: None,
+                ..
+            } => {
+                let p = states[*parent as usize];
+                let mut c = self.command(k, &own, Some((&p, 0)));
+                c.link_fate = k;
+                c
+            }
+            Outer::Follower {
+                parent,
+                link: Some(link),
+                stale,
+                ..
+            } => {
+                let (held, age, fate) = link.step(k, &states[*parent as usize]);
+                let view = match stale {
+                    Stale::Hold => held,
+                    Stale::Predict => predict(&held, age, self.dt),
+                };
+                let mut c = self.command(k, &own, Some((&view, age)));
+                c.link_fate = fate;
+                c
+            }
+        }
     }
 
     /// The command of step `k` from the robot's own state at step `k` and, for a follower, the

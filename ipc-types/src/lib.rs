@@ -108,6 +108,9 @@ pub mod agents_to_plant {
         pub i_hat: f64,
         /// Age in steps of the parent state this command was computed from (0 = fresh).
         pub parent_age: u64,
+        /// Fate of the parent state sent on this follower's link at this step: the step it is
+        /// delivered at, or `u64::MAX` when it is dropped (0 for the leader).
+        pub link_fate: u64,
     }
 
     impl Command {
