@@ -365,15 +365,19 @@ pub(crate) mod tests {
             theta0: FRAC_PI_2,
             v: 5.0,
         };
-        let agent = |robot: u32, role: Role| AgentConfig {
-            robot,
-            dt,
-            level,
-            role,
-            saturation: agents::Saturation::default(),
-            mrac: MracParams::default(),
-            m_hat0: 15.0,
-            i_hat0: 1000.0,
+        // Through serde, so that the fields with defaults (link model, ...) take them.
+        let agent = |robot: u32, role: Role| -> AgentConfig {
+            serde_json::from_value(serde_json::json!({
+                "robot": robot,
+                "dt": dt,
+                "level": level,
+                "role": role,
+                "saturation": agents::Saturation::default(),
+                "mrac": MracParams::default(),
+                "m_hat0": 15.0,
+                "i_hat0": 1000.0,
+            }))
+            .expect("an agent config")
         };
         RunSpec {
             name: "unit".into(),
@@ -418,6 +422,8 @@ pub(crate) mod tests {
             ],
             settle_l_frac: 0.05,
             settle_phi: 0.05,
+            band_l_frac: 0.05,
+            band_phi: 0.05,
         }
     }
 

@@ -6,12 +6,13 @@
 //! * `errors`: `l - l_d` [px] and `wrap(phi - phi_d)` [rad] of every follower against time, with
 //!   the settling band; beyond [`ERROR_LINES`] followers only the first ones are drawn, plus a grey
 //!   band for the largest |error| over all of them;
-//! * `estimates` (dynamic level only): the mass and inertia estimates `m^`, `I^` of every robot
-//!   against time, the true values dashed.
+//! * `estimates` (dynamic level only): the mass and inertia estimates `m_hat` [kg], `I_hat`
+//!   [kg px^2] of every robot against time, the true values dashed.
 //!
 //! The log is streamed record by record and every series is thinned to at most [`MAX_POINTS`]
 //! points by keeping every n-th record (always the last one); the error envelope takes its
-//! maximum over every record, so no peak between kept points is lost.
+//! maximum over every record, so no peak between kept points is lost. When drawn, a line keeps
+//! only points at least 2 px apart.
 //!
 //! Text is rendered with the bundled DejaVu Sans (`assets/`), so no system font is needed.
 
@@ -203,8 +204,8 @@ struct Traces {
     /// Keep one record in `stride`.
     stride: u64,
     max_points: usize,
-    /// Records seen so far.
-    seen: u64,
+    /// Records to pass over before the next kept one.
+    skip: u64,
     /// Time of each sample [s].
     t: Vec<f64>,
     /// `(x [px], y [px], theta [rad])` per sample and robot.
@@ -214,7 +215,7 @@ struct Traces {
     /// Largest `(|l - l_d|, |phi - phi_d|)` over every follower and every record from this
     /// sample to the next.
     env: Vec<[f64; 2]>,
-    /// `(m^ [kg], I^ [kg px^2])` per sample and robot (NaN where a record has no command).
+    /// `(m_hat [kg], I_hat [kg px^2])` per sample and robot (NaN where a record has no command).
     est: Vec<[f64; 2]>,
 }
 
@@ -227,12 +228,16 @@ impl Traces {
             .zip(&h.slots)
             .enumerate()
             .filter_map(|(i, (p, s))| match (p, s) {
-                (Some(p), Some((l_d, phi_d))) => Some((i, *p as usize, *l_d, *phi_d)),
+                // A parent outside the fleet (a corrupt header) is left out, not indexed.
+                (Some(p), Some((l_d, phi_d))) if (*p as usize) < robots => {
+                    Some((i, *p as usize, *l_d, *phi_d))
+                }
                 _ => None,
             })
             .collect();
         let every = h.log_every.max(1);
-        let records = h.steps / every + 1 + u64::from(h.steps % every != 0);
+        // Steps 0, every, 2 every, ... and the last one.
+        let records = h.steps.div_ceil(every) + 1;
         // Even, so that halving keeps the newest sample (see `add`).
         let max_points = (POINT_BUDGET / robots.max(1)).clamp(MIN_POINTS, MAX_POINTS) & !1;
         Self {
@@ -242,7 +247,7 @@ impl Traces {
             dynamic,
             stride: records.div_ceil(max_points as u64).max(1),
             max_points,
-            seen: 0,
+            skip: 0,
             t: Vec::new(),
             pose: Vec::new(),
             err: Vec::new(),
@@ -257,8 +262,7 @@ impl Traces {
 
     /// Takes one record; returns whether it was kept as a sample.
     fn add(&mut self, rec: &StepRecord, dt: f64) -> bool {
-        let keep = self.seen % self.stride == 0;
-        self.seen += 1;
+        let keep = self.skip == 0;
         if keep {
             self.push_sample(rec, dt);
             if self.samples() > self.max_points {
@@ -266,7 +270,9 @@ impl Traces {
                 // the sample just pushed sits at an even position and stays.
                 self.halve();
             }
+            self.skip = self.stride - 1;
         } else {
+            self.skip -= 1;
             let env = self.errors(rec, false);
             if let Some(last) = self.env.last_mut() {
                 *last = [max_nan(last[0], env[0]), max_nan(last[1], env[1])];
@@ -924,7 +930,7 @@ impl Figure {
                         legend_line(s, col, 2);
                     }
                 }
-                Ok(c == 0)
+                Ok(c == 0 && nf > 0)
             })?;
         }
         Ok(())
