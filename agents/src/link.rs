@@ -198,6 +198,8 @@ impl LinkReceiver {
                 scale * ((1.0 - u).powf(-1.0 / shape) - 1.0)
             }
         };
+        // A degenerate distribution (scale 0 with an infinite tail) must not erase the delay.
+        let extra = if extra.is_finite() { extra } else { 0.0 };
         let cap = (self.ring.len() - 1) as f64;
         let delay = (m.delay as f64 + extra).round().clamp(0.0, cap) as u64;
         let mut d = k + delay;

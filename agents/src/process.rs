@@ -7,6 +7,7 @@
 
 use crate::{Agent, AgentConfig};
 use anyhow::{Context, Result, bail};
+use iceoryx2::port::listener::ListenerWaitError;
 use ipc_types::iox::{self, Services};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -31,6 +32,7 @@ const WAIT: Duration = Duration::from_millis(100);
 pub fn main() -> std::process::ExitCode {
     let parent = std::env::var(iox::PARENT_PID_ENV).ok().and_then(|p| p.parse().ok());
     iox::die_with_parent(parent);
+    iox::pin_from_env();
     let job = std::io::read_to_string(std::io::stdin())
         .context("read the job from standard input")
         .and_then(|s| serde_json::from_str::<AgentJob>(&s).context("parse the job"));
@@ -98,8 +100,11 @@ pub fn run(job: AgentJob) -> Result<()> {
             ntf.notify().map_err(iox::err("notify commands"))?;
             next = h.step + 1;
         }
-        if lst.timed_wait(|_| {}, WAIT).is_err() {
-            bail!("terminated at step {next}");
+        // A signal (a debugger attaching, SIGSTOP/SIGCONT) interrupts the wait harmlessly; the
+        // orchestrator ends agents with SIGKILL, never by a signal they must handle.
+        match lst.timed_wait(|_| {}, WAIT) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => bail!("waiting for step {next}: {e:?}"),
         }
     }
 }

@@ -227,3 +227,26 @@ pub fn die_with_parent(parent: Option<i32>) {
 pub const PARENT_PID_ENV: &str = "FORMATION_PARENT_PID";
 /// Environment variable carrying the run's iceoryx2 prefix to the processes it starts.
 pub const PREFIX_ENV: &str = "FORMATION_IOX_PREFIX";
+
+/// Environment variable naming the CPU a process of the run is pinned to (unset: not pinned).
+pub const CPU_ENV: &str = "FORMATION_CPU";
+
+/// Pins the calling thread (and the threads it starts later) to CPU `cpu`. Returns false when
+/// the system refuses.
+pub fn pin_to_cpu(cpu: usize) -> bool {
+    #[allow(unsafe_code)]
+    // SAFETY: the cpu_set_t is zero-initialised and only written through the libc macros;
+    // sched_setaffinity reads it by pointer with its true size.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &raw const set) == 0
+    }
+}
+
+/// Pins this process to the CPU named by [`CPU_ENV`], if any.
+pub fn pin_from_env() {
+    if let Some(cpu) = std::env::var(CPU_ENV).ok().and_then(|c| c.parse().ok()) {
+        pin_to_cpu(cpu);
+    }
+}

@@ -4,7 +4,7 @@
 //! Absolute figures on a shared 2-core VM swing about 3x from hour to hour, so the table states
 //! the ratio to the baseline measured in the same run, interleaved repetition by repetition.
 
-use crate::multi::{ProcessOptions, run_multi_process};
+use crate::multi::{Placement, ProcessOptions, run_multi_process};
 use crate::run::{RunOptions, run_in_process};
 use crate::scenario::{self, Overrides};
 use clap::Args;
@@ -35,6 +35,9 @@ pub struct BenchArgs {
     /// Robots hosted per agent process.
     #[arg(long, default_value_t = 1)]
     pub agents_per_process: usize,
+    /// Where the processes run.
+    #[arg(long, value_enum, default_value_t = Placement::Auto)]
+    pub placement: Placement,
 }
 
 fn chain_toml(n: usize, seconds: f64) -> String {
@@ -129,6 +132,7 @@ pub fn main(a: &BenchArgs) -> ExitCode {
                 agents_per_process: a.agents_per_process,
                 timing_path: Some(timing.clone()),
                 step_deadline: Duration::from_secs(5),
+                placement: a.placement,
                 ..ProcessOptions::default()
             };
             match run_multi_process(&loaded, &opts, &popts, &|| false) {

@@ -33,6 +33,9 @@ Examples:
   formation run chain-10 --in-process --quiet    the 10-robot chain in one process
   formation run my.toml --duration 20 --out /tmp/r
   formation scenarios                            list the shipped scenarios
+  formation run triangle-lossy                   50 ms latency, jitter, 20 % loss, dead reckoning
+  formation run paper-line --latency 100ms --loss 0.3 --stale predict
+  formation sweep paper-triangle --latency 0,20,50,100ms --loss 0,0.1,0.3 --seeds 3
   formation export runs/paper-line --csv --every 100
   formation bench                                steps/s multi-process vs in-process vs plain iceoryx2";
 
@@ -46,6 +49,8 @@ pub enum Cmd {
     Scenarios,
     /// Export a run's log.
     Export(ExportArgs),
+    /// Run a grid of latency x loss x seed and plot how the formation error grows.
+    Sweep(crate::sweep::SweepArgs),
     /// Measure steps/s of the multi-process lockstep beside the in-process run and the plain
     /// iceoryx2 baseline.
     Bench(crate::bench::BenchArgs),
@@ -82,6 +87,27 @@ pub struct RunArgs {
     /// Override the number of followers of a `[formation]` (chain or star) scenario.
     #[arg(long)]
     pub followers: Option<usize>,
+    /// Fixed delay of every follower's link from its parent, e.g. 20ms, 0.02s, "40 steps" (a
+    /// bare number is ms); applied in whole steps, round(latency / dt).
+    #[arg(long, value_name = "DURATION")]
+    pub latency: Option<String>,
+    /// Random extra delay of every link, e.g. 5ms: the scale of the --jitter-dist distribution.
+    #[arg(long, value_name = "DURATION")]
+    pub jitter: Option<String>,
+    /// Distribution of --jitter: uniform (on [0, jitter]), normal (std = jitter; the default) or
+    /// pareto (heavy tail, scale = jitter, shape 2.5).
+    #[arg(long, value_name = "DIST", value_parser = ["uniform", "normal", "pareto"])]
+    pub jitter_dist: Option<String>,
+    /// Probability that a message on any link is lost (Bernoulli), in [0, 1].
+    #[arg(long, value_name = "P")]
+    pub loss: Option<f64>,
+    /// Let messages on every link overtake earlier ones (default: in-order delivery).
+    #[arg(long)]
+    pub reorder: bool,
+    /// What every follower does without fresh data from its parent: hold (use the last state
+    /// received) or predict (dead-reckon it forward over its age).
+    #[arg(long, value_name = "POLICY", value_parser = ["hold", "predict"])]
+    pub stale: Option<String>,
     /// Write every K-th step to the log (metrics always use every step).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub log_every: u64,
@@ -120,6 +146,12 @@ fn overrides(a: &RunArgs) -> Overrides {
         level: a.level,
         seed: a.seed,
         followers: a.followers,
+        latency: a.latency.clone(),
+        jitter: a.jitter.clone(),
+        jitter_dist: a.jitter_dist.clone(),
+        loss: a.loss,
+        reorder: a.reorder,
+        stale: a.stale.clone(),
     }
 }
 
@@ -175,7 +207,7 @@ fn run(a: &RunArgs) -> ExitCode {
             bin_dir: None,
             step_deadline: Duration::from_millis(a.step_deadline_ms),
             agents_per_process: a.agents_per_process as usize,
-            timing_path: None,
+            ..ProcessOptions::default()
         };
         run_multi_process(&loaded, &opts, &popts, &stop)
     };
@@ -232,5 +264,6 @@ pub fn main() -> ExitCode {
             }
         }
         Cmd::Bench(a) => crate::bench::main(&a),
+        Cmd::Sweep(a) => crate::sweep::main(&a),
     }
 }

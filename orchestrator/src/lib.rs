@@ -13,3 +13,5 @@ pub mod run;
 pub mod scenario;
 pub mod sink;
 pub mod spec;
+pub mod sweep;
+pub mod sweep_plots;

@@ -35,6 +35,29 @@ pub struct Summary {
     pub followers: Vec<FollowerSummary>,
     /// The leader's tracking of its reference path.
     pub leader: LeaderSummary,
+    /// Every leader-to-follower link, in follower order: what the network did.
+    pub links: Vec<LinkSummary>,
+}
+
+/// What one link (parent state to follower) delivered over the run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct LinkSummary {
+    /// The follower at the receiving end.
+    pub follower: u32,
+    /// The parent at the sending end.
+    pub parent: u32,
+    /// Messages sent (one per step) [messages].
+    pub sent: u64,
+    /// Messages dropped [messages].
+    pub dropped: u64,
+    /// Fraction of messages dropped.
+    pub loss_rate: f64,
+    /// Mean delay of the delivered messages [s].
+    pub mean_delay_s: f64,
+    /// Largest delay of a delivered message [s].
+    pub max_delay_s: f64,
+    /// Longest time between two deliveries of a newer parent state [s].
+    pub longest_outage_s: f64,
 }
 
 /// One robot at the end of the run.
@@ -70,6 +93,11 @@ pub struct FollowerSummary {
     /// Time from which the follower stays inside the settling band to the end [s]: 0 if it never
     /// left it, `None` (JSON `null`) if it was outside at the last step.
     pub settling_time_s: Option<f64>,
+    /// Once inside the formation band (`[metrics] band_l_frac`, `band_phi`), the follower never
+    /// left it again (false if it never got inside).
+    pub within_band: bool,
+    /// Fraction of the steps spent inside the formation band.
+    pub time_in_band: f64,
 }
 
 /// How well the leader tracked its reference path.
@@ -101,6 +129,69 @@ struct FollowerAcc {
     violated: bool,
     /// First step of the current uninterrupted stretch inside the band.
     in_band_since: Option<u64>,
+    /// Formation band on |err_l| [px] and |err_phi| [rad].
+    fband: (f64, f64),
+    /// Entered the formation band at least once / left it after entering.
+    fband_entered: bool,
+    fband_left: bool,
+    fband_steps: u64,
+    link: LinkAcc,
+}
+
+/// Link statistics from the commands' `link_fate` and `parent_age`.
+#[derive(Debug, Clone, Default)]
+struct LinkAcc {
+    sent: u64,
+    dropped: u64,
+    delay_sum: u64,
+    delay_max: u64,
+    last_sent_held: Option<u64>,
+    since_delivery: u64,
+    longest_gap: u64,
+}
+
+impl LinkAcc {
+    #[inline]
+    fn push(&mut self, step: u64, cmd: &ipc_types::agents_to_plant::Command) {
+        self.sent += 1;
+        if cmd.link_fate == agents::link::DROPPED {
+            self.dropped += 1;
+        } else {
+            let d = cmd.link_fate.saturating_sub(step);
+            self.delay_sum += d;
+            self.delay_max = self.delay_max.max(d);
+        }
+        let held = step - cmd.parent_age.min(step);
+        if self.last_sent_held == Some(held) {
+            self.since_delivery += 1;
+            self.longest_gap = self.longest_gap.max(self.since_delivery);
+        } else {
+            self.last_sent_held = Some(held);
+            self.since_delivery = 0;
+        }
+    }
+
+    fn finish(&self, id: u32, parent: u32, dt: f64) -> LinkSummary {
+        let delivered = self.sent - self.dropped;
+        LinkSummary {
+            follower: id,
+            parent,
+            sent: self.sent,
+            dropped: self.dropped,
+            loss_rate: if self.sent == 0 {
+                0.0
+            } else {
+                self.dropped as f64 / self.sent as f64
+            },
+            mean_delay_s: if delivered == 0 {
+                0.0
+            } else {
+                self.delay_sum as f64 / delivered as f64 * dt
+            },
+            max_delay_s: self.delay_max as f64 * dt,
+            longest_outage_s: self.longest_gap as f64 * dt,
+        }
+    }
 }
 
 /// The largest of `m` and `x`, where a NaN `x` sticks: a run that blew up must not report a
@@ -129,6 +220,12 @@ impl FollowerAcc {
             self.violated = true;
             self.in_band_since = None;
         }
+        if e_l.abs() < self.fband.0 && e_phi.abs() < self.fband.1 {
+            self.fband_entered = true;
+            self.fband_steps += 1;
+        } else if self.fband_entered {
+            self.fband_left = true;
+        }
     }
 
     fn finish(&self, n: u64, dt: f64) -> FollowerSummary {
@@ -149,6 +246,12 @@ impl FollowerAcc {
             } else {
                 Some(0.0)
             },
+            within_band: self.fband_entered && !self.fband_left,
+            time_in_band: if n == 0 {
+                0.0
+            } else {
+                self.fband_steps as f64 / n as f64
+            },
         }
     }
 }
@@ -167,6 +270,8 @@ pub struct Metrics {
     final_poses: Vec<Pose>,
     last_step: u64,
     pushed: u64,
+    /// The run's last step, which carries no command.
+    steps: u64,
 }
 
 impl Metrics {
@@ -205,6 +310,11 @@ impl Metrics {
                     sum_sq_phi: 0.0,
                     violated: false,
                     in_band_since: None,
+                    fband: (spec.band_l_frac * l_d, spec.band_phi),
+                    fband_entered: false,
+                    fband_left: false,
+                    fband_steps: 0,
+                    link: LinkAcc::default(),
                 }),
             }
         }
@@ -219,6 +329,7 @@ impl Metrics {
             final_poses: spec.plant.initial.clone(),
             last_step: 0,
             pushed: 0,
+            steps: spec.steps,
         }
     }
 
@@ -231,6 +342,9 @@ impl Metrics {
         assert_eq!(entries.len(), self.parents.len(), "one log entry per robot");
         for f in &mut self.followers {
             f.push(step, &entries[f.id as usize], &entries[f.parent]);
+            if step < self.steps {
+                f.link.push(step, &entries[f.id as usize].cmd);
+            }
         }
         if let Some((i, path)) = &self.leader {
             let r = path.at(step as f64 * self.dt);
@@ -278,6 +392,11 @@ impl Metrics {
                 final_tracking_err: self.final_track,
                 max_tracking_err: self.max_track,
             },
+            links: self
+                .followers
+                .iter()
+                .map(|f| f.link.finish(f.id, f.parent as u32, self.dt))
+                .collect(),
         }
     }
 }

@@ -30,6 +30,34 @@ pub struct ProcessOptions {
     pub agents_per_process: usize,
     /// Have the plant time its steps into this file (benchmarks).
     pub timing_path: Option<PathBuf>,
+    /// Where the processes run.
+    pub placement: Placement,
+}
+
+/// Where the plant and agent processes run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Placement {
+    /// Let the OS place them.
+    Os,
+    /// The plant and every agent on the last CPU, the orchestrator and its log writer on the
+    /// others: a wake-up on the same core costs about 3 us, across cores about 60 us here.
+    OneCore,
+    /// `one-core` up to 16 agent processes, `os` above (measured on 2 cores; see README).
+    #[default]
+    Auto,
+}
+
+impl Placement {
+    /// The CPU to pin the plant and agents to, if any, for `procs` agent processes.
+    pub fn cpu(self, procs: usize) -> Option<usize> {
+        let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+        let pin = match self {
+            Placement::Os => false,
+            Placement::OneCore => true,
+            Placement::Auto => procs <= 16,
+        };
+        (pin && cpus >= 2).then_some(cpus - 1)
+    }
 }
 
 impl Default for ProcessOptions {
@@ -39,6 +67,7 @@ impl Default for ProcessOptions {
             step_deadline: Duration::from_secs(1),
             agents_per_process: 1,
             timing_path: None,
+            placement: Placement::default(),
         }
     }
 }
@@ -171,8 +200,12 @@ fn bin_dir(opts: &ProcessOptions) -> Result<PathBuf, RunError> {
         .unwrap_or_default())
 }
 
-fn spawn(bin: &PathBuf, prefix: &str, what: String) -> Result<Proc, RunError> {
-    let child = Command::new(bin)
+fn spawn(bin: &PathBuf, prefix: &str, what: String, cpu: Option<usize>) -> Result<Proc, RunError> {
+    let mut cmd = Command::new(bin);
+    if let Some(c) = cpu {
+        cmd.env(iox::CPU_ENV, c.to_string());
+    }
+    let child = cmd
         .env(iox::PARENT_PID_ENV, std::process::id().to_string())
         .env(iox::PREFIX_ENV, prefix)
         .stdin(Stdio::piped())
@@ -308,7 +341,8 @@ pub fn run_multi_process(
             .as_ref()
             .map(|p| p.to_string_lossy().into_owned()),
     };
-    let mut plant = spawn(&plant_bin, &prefix, "plant".into())?;
+    let cpu = popts.placement.cpu(groups.len());
+    let mut plant = spawn(&plant_bin, &prefix, "plant".into(), cpu)?;
     let mut stdin = plant.child.stdin.take().expect("piped stdin");
     let job = serde_json::to_string(&plant_job).expect("a job always serialises");
     running.procs.push(plant);
@@ -321,7 +355,7 @@ pub fn run_multi_process(
         } else {
             format!("agent of robots {}..={}", ids[0], ids[ids.len() - 1])
         };
-        let mut p = spawn(&agent_bin, &prefix, what)?;
+        let mut p = spawn(&agent_bin, &prefix, what, cpu)?;
         let job = AgentJob {
             prefix: prefix.clone(),
             process: i,

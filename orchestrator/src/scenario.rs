@@ -29,19 +29,32 @@
 //! l_d = "300*sqrt(2)"
 //! phi_d = "3*pi/4"
 //! pose = [100, 0, "pi/2"]
+//! link = { latency = "80ms" }    # this follower's link, laid over [network] field by field
+//!
+//! [network]                      # every follower's link from its parent (the leader has none)
+//! latency = "50ms"               # "20ms" | "0.02s" | "40 steps" | 20 (ms); whole steps
+//! jitter = { kind = "normal", std = "10ms" }
+//! loss = { kind = "bernoulli", p = 0.2 }
+//! stale = "predict"              # "hold" | "predict" (dead reckoning)
 //!
 //! [saturation]
 //! v_max = 30
 //! ```
 //! Instead of `[[followers]]`, a `[formation]` table describes a chain or a star of `followers`
 //! robots in one go. `[robot]` holds the bodies, `[gains]` the control gains (defaults from
-//! control-laws.md section 12), `[metrics]` the settling band. The fields, their units and their
-//! defaults are documented on the raw structs of this module.
+//! control-laws.md section 12), `[network]` the link impairments, `[metrics]` the settling band
+//! and the formation band. The fields, their units and their defaults are documented on the raw
+//! structs of this module.
 //!
 //! **Numbers.** Wherever a number is expected, a string holding an expression may stand instead:
 //! numbers, `pi`, `sqrt(..)`, `+ - * /` and parentheses, e.g. `"3*pi/4"` or `"300*sqrt(2)"`.
 //! Evaluation follows Rust's order of operations, so `"pi/2"` is `PI / 2.0` bit for bit. Every
 //! number must be finite.
+//!
+//! **Durations** (link latency, jitter, `max_delay`) are a bare number of milliseconds or a
+//! string holding an expression and a unit: `ms`, `s` or `steps` (`"20ms"`, `"0.02 s"`,
+//! `"40 steps"`, `"1/30 s"`); a string without a unit is in milliseconds too. A link runs in whole
+//! steps of `dt`: the latency is `round(seconds / dt)` steps, jitter scales stay fractional.
 
 use std::f64::consts::PI;
 use std::fmt;
@@ -52,6 +65,7 @@ use agents::follower::{
     C2Gains, Case1Gains, FollowerGains, PaperTanhGains, SwitchParams, UnifiedGains,
 };
 use agents::leader::KanayamaGains;
+use agents::link::{Jitter, LinkModel, Loss, Stale};
 use agents::reference::{Path, PathError};
 use agents::torque::MracParams;
 use agents::{AgentConfig, Role, Saturation, Scheme};
@@ -72,13 +86,17 @@ const DEFAULT_DT: f64 = 0.0005;
 const DEFAULT_SPEED: f64 = 5.0;
 const DEFAULT_FACTORS: [f64; 2] = [1.5, 0.5];
 const DEFAULT_SETTLE: f64 = 0.01;
+const DEFAULT_BAND: f64 = 0.1;
+const DEFAULT_PARETO_SHAPE: f64 = 2.5;
 
 // ---------------------------------------------------------------------------------------------
 // Public API
 // ---------------------------------------------------------------------------------------------
 
 /// Command-line overrides of common fields. Each replaces the file's value (or its default) and
-/// is checked like it.
+/// is checked like it. The link overrides replace their field of every follower's link, after
+/// `[network]` and the followers' own `link`s; when `latency` or `jitter` is given, every link's
+/// `max_delay` is recomputed for the new link (the file's was sized for the old one).
 #[derive(Debug, Clone, Default)]
 pub struct Overrides {
     /// `--duration`: simulated time in seconds, positive.
@@ -94,6 +112,20 @@ pub struct Overrides {
     /// `--followers`: number of followers of a `[formation]` scenario (an error for a scenario
     /// that lists its followers).
     pub followers: Option<usize>,
+    /// `--latency`: fixed delay of **every** follower's link, a duration (`"20ms"`, `"0.02s"`,
+    /// `"40 steps"`, `"20"` = ms).
+    pub latency: Option<String>,
+    /// `--jitter`: scale of every link's jitter, a duration; its distribution is `jitter_dist`.
+    pub jitter: Option<String>,
+    /// `--jitter-dist`: `"uniform"` (on `[0, jitter]`), `"normal"` (std = jitter; the default) or
+    /// `"pareto"` (scale = jitter, shape 2.5). Needs `jitter`.
+    pub jitter_dist: Option<String>,
+    /// `--loss`: Bernoulli loss probability of every link, in [0, 1].
+    pub loss: Option<f64>,
+    /// `--reorder`: let messages overtake earlier ones on every link (false: keep the file's).
+    pub reorder: bool,
+    /// `--stale`: what every follower does without fresh data, `"hold"` or `"predict"`.
+    pub stale: Option<String>,
 }
 
 /// A scenario ready to run.
@@ -219,6 +251,11 @@ const BUILTIN: &[(&str, &str, &str)] = &[
         "triangle-h0",
         "paper-triangle with both followers starting at heading 0 instead of pi/2.",
         include_str!("../../scenarios/triangle-h0.toml"),
+    ),
+    (
+        "triangle-lossy",
+        "paper-triangle with 50 ms latency, 10 ms jitter, 20 % loss; followers predict.",
+        include_str!("../../scenarios/triangle-lossy.toml"),
     ),
     (
         "circle-line",
@@ -349,6 +386,103 @@ impl<'de> Deserialize<'de> for NumList {
                     out.push(n.0);
                 }
                 Ok(NumList(out))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// The unit a [`Dur`] was written in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Unit {
+    Ms,
+    S,
+    Steps,
+}
+
+/// A duration as written: a bare number of milliseconds, or a string `"<expression> <unit>"`
+/// with the unit `ms`, `s` or `steps` (milliseconds without a unit).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Dur {
+    value: f64,
+    unit: Unit,
+}
+
+const DUR_EXPECTED: &str = "a duration: a number of milliseconds, or a string with a unit such as \
+                            \"20ms\", \"0.02 s\" or \"40 steps\"";
+
+impl Dur {
+    /// Parses `"20ms"`, `"0.02 s"`, `"40 steps"`, `"1/30 s"`, `"20"` (ms).
+    fn parse(text: &str) -> Result<Dur, String> {
+        let t = text.trim_end();
+        let (expr, unit) = t.split_at(t.trim_end_matches(|c: char| c.is_ascii_alphabetic()).len());
+        let unit = match unit {
+            "" | "ms" => Unit::Ms,
+            "s" => Unit::S,
+            "step" | "steps" => Unit::Steps,
+            other => {
+                return Err(format!(
+                    "unknown unit `{other}` in {text:?}; a duration's unit is `ms`, `s` or `steps` \
+                     (a bare number is ms)"
+                ));
+            }
+        };
+        let value = eval(expr)?;
+        if !value.is_finite() {
+            return Err(format!(
+                "must be a finite duration, got {value} (from {text:?})"
+            ));
+        }
+        Ok(Dur { value, unit })
+    }
+
+    /// The duration in steps of `dt` [s], not rounded.
+    fn steps(self, dt: f64) -> f64 {
+        match self.unit {
+            Unit::Ms => self.value / 1000.0 / dt,
+            Unit::S => self.value / dt,
+            Unit::Steps => self.value,
+        }
+    }
+}
+
+impl fmt::Display for Dur {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        let unit = match self.unit {
+            Unit::Ms => "ms",
+            Unit::S => "s",
+            Unit::Steps => "steps",
+        };
+        write!(f, "{} {unit}", self.value)
+    }
+}
+
+impl<'de> Deserialize<'de> for Dur {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl Visitor<'_> for V {
+            type Value = Dur;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(DUR_EXPECTED)
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Dur, E> {
+                self.visit_f64(v as f64)
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Dur, E> {
+                self.visit_f64(v as f64)
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Dur, E> {
+                if v.is_finite() {
+                    Ok(Dur {
+                        value: v,
+                        unit: Unit::Ms,
+                    })
+                } else {
+                    Err(E::custom(format!("must be a finite duration, got {v}")))
+                }
+            }
+            fn visit_str<E: de::Error>(self, s: &str) -> Result<Dur, E> {
+                Dur::parse(s).map_err(E::custom)
             }
         }
         d.deserialize_any(V)
@@ -594,7 +728,11 @@ struct RawScenario {
     /// Bounds on every robot's commanded velocities. Default: unbounded.
     #[serde(default)]
     saturation: RawSaturation,
-    /// The band within which a follower counts as settled.
+    /// The impairments of every follower's link from its parent. Default: ideal links.
+    #[serde(default)]
+    network: RawLink,
+    /// The band within which a follower counts as settled, and the band the formation should
+    /// stay within.
     #[serde(default)]
     metrics: RawMetrics,
 }
@@ -684,6 +822,82 @@ struct RawFollower {
     mass_estimate: Option<Spanned<Num>>,
     /// Initial inertia estimate I^0 [kg px^2], positive. Default: `f_i * inertia`.
     inertia_estimate: Option<Spanned<Num>>,
+    /// This follower's link from its parent, an inline table or `[followers.link]`; each field
+    /// given replaces the one of `[network]`. Default: `[network]`.
+    link: Option<RawLink>,
+}
+
+/// `[network]` (every follower's link) and `followers[k].link` (one follower's, laid over
+/// `[network]` field by field): the impairments of the link on which a follower receives its
+/// parent's state (see `agents::link`). The leader has no link: its reference is never impaired.
+///
+/// Durations are a number [ms] or a string with a unit, `"20ms"`, `"0.02s"`, `"40 steps"`.
+/// Links run in steps of `dt`; a delay longer than the run is cut to the run's length plus one
+/// step (such a message never arrives either way).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "link")]
+struct RawLink {
+    /// Fixed delay, zero or positive, in whole steps: `round(latency / dt)`. Default: 0.
+    latency: Option<Spanned<Dur>>,
+    /// Random extra delay of each message, added to the latency (the total truncated at zero).
+    /// Default: `{ kind = "none" }`.
+    jitter: Option<Spanned<RawJitter>>,
+    /// Which messages are lost. Default: `{ kind = "none" }`.
+    loss: Option<Spanned<RawLoss>>,
+    /// Let a message overtake an earlier one (false: in-order delivery, a late message holds
+    /// back those after it). Default: false.
+    reorder: Option<bool>,
+    /// What the follower does without fresh data: `"hold"` (use the last state received as it
+    /// is) or `"predict"` (dead-reckon it forward over its age along a unicycle arc at its
+    /// `v`, `w`). Default: `"hold"`.
+    stale: Option<Spanned<String>>,
+    /// Cap on any message's delay, at least `latency`, rounded up to whole steps; it sizes the
+    /// follower's receive buffer. Default: `ceil(latency + J)`, J = 0 without jitter, `max` for
+    /// uniform, `6 std` for normal, `scale (1000^(1/shape) - 1)` for pareto (its 99.9 %
+    /// quantile): tight, since every follower holds a buffer of `max_delay + 1` states.
+    max_delay: Option<Spanned<Dur>>,
+}
+
+/// `link.jitter`: the random extra delay. `kind` selects the distribution, and each kind takes
+/// only its own fields.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "jitter")]
+struct RawJitter {
+    /// `"none"`, `"uniform"`, `"normal"` or `"pareto"`. *Required*.
+    kind: Option<Spanned<String>>,
+    /// uniform: largest extra delay, a duration, zero or positive (uniform on `[0, max]`).
+    /// *Required* for uniform.
+    max: Option<Spanned<Dur>>,
+    /// normal: standard deviation, a duration, zero or positive (mean 0). *Required* for normal.
+    std: Option<Spanned<Dur>>,
+    /// pareto: scale, a duration, zero or positive (Lomax: `scale ((1-u)^(-1/shape) - 1)`, mean
+    /// `scale / (shape - 1)`). *Required* for pareto.
+    scale: Option<Spanned<Dur>>,
+    /// pareto: tail index, positive (> 1 for a finite mean, > 2 for a finite variance).
+    /// Default: 2.5.
+    shape: Option<Spanned<Num>>,
+}
+
+/// `link.loss`: which messages are lost. `kind` selects the model, and each kind takes only its
+/// own fields. Every probability is in [0, 1].
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "loss")]
+struct RawLoss {
+    /// `"none"`, `"bernoulli"` or `"gilbert-elliott"`. *Required*.
+    kind: Option<Spanned<String>>,
+    /// bernoulli: probability that a message is lost, independently of the others. *Required*
+    /// for bernoulli.
+    p: Option<Spanned<Num>>,
+    /// gilbert-elliott: P(good -> bad) per message; stationary P(bad) = p_gb / (p_gb + p_bg).
+    /// *Required* for gilbert-elliott.
+    p_gb: Option<Spanned<Num>>,
+    /// gilbert-elliott: P(bad -> good) per message; mean bad sojourn 1 / p_bg messages.
+    /// *Required* for gilbert-elliott.
+    p_bg: Option<Spanned<Num>>,
+    /// gilbert-elliott: loss probability in the good state. Default: 0.
+    loss_good: Option<Spanned<Num>>,
+    /// gilbert-elliott: loss probability in the bad state. Default: 1.
+    loss_bad: Option<Spanned<Num>>,
 }
 
 /// `[formation]`: a regular formation in one table, instead of `[[followers]]`.
@@ -739,14 +953,20 @@ struct RawSaturation {
 }
 
 /// `[metrics]`: a follower is settled while `|l - l_d| < settle_l_frac l_d` and
-/// `|phi - phi_d| < settle_phi`.
+/// `|phi - phi_d| < settle_phi`; it is in the formation band while `|l - l_d| < band_l_frac l_d`
+/// and `|phi - phi_d| < band_phi` (the wider band the formation should stay within, under link
+/// impairments too).
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, rename = "metrics")]
 struct RawMetrics {
-    /// Separation band, a fraction of l_d, positive. Default: 0.01.
+    /// Settling separation band, a fraction of l_d, positive. Default: 0.01.
     settle_l_frac: Option<Spanned<Num>>,
-    /// Bearing band [rad], positive. Default: 0.01.
+    /// Settling bearing band [rad], positive. Default: 0.01.
     settle_phi: Option<Spanned<Num>>,
+    /// Formation separation band, a fraction of l_d, positive. Default: 0.1.
+    band_l_frac: Option<Spanned<Num>>,
+    /// Formation bearing band [rad], positive. Default: 0.1.
+    band_phi: Option<Spanned<Num>>,
 }
 
 /// `[gains]`: the gains of every law. Each table and field is optional; a missing one keeps the
@@ -984,6 +1204,50 @@ struct ResolvedFollower {
     inertia: f64,
     mass_estimate: f64,
     inertia_estimate: f64,
+    link: ResolvedLink,
+}
+
+/// A follower's link in steps, every field written: `"40 steps"`, `"10.5 steps"` (each f64
+/// printed shortest-round-trip, so it reads back bit for bit at any `dt`).
+#[derive(Debug, Serialize)]
+struct ResolvedLink {
+    latency: String,
+    reorder: bool,
+    stale: Stale,
+    max_delay: String,
+    jitter: ResolvedJitter,
+    loss: Loss,
+}
+
+#[derive(Debug, Serialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+enum ResolvedJitter {
+    None,
+    Uniform { max: String },
+    Normal { std: String },
+    Pareto { scale: String, shape: f64 },
+}
+
+impl ResolvedLink {
+    fn new(link: &LinkModel, stale: Stale) -> Self {
+        let steps = |v: f64| format!("{v} steps");
+        Self {
+            latency: format!("{} steps", link.delay),
+            reorder: link.reorder,
+            stale,
+            max_delay: format!("{} steps", link.max_delay),
+            jitter: match link.jitter {
+                Jitter::None => ResolvedJitter::None,
+                Jitter::Uniform { max } => ResolvedJitter::Uniform { max: steps(max) },
+                Jitter::Normal { std } => ResolvedJitter::Normal { std: steps(std) },
+                Jitter::Pareto { scale, shape } => ResolvedJitter::Pareto {
+                    scale: steps(scale),
+                    shape,
+                },
+            },
+            loss: link.loss,
+        }
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -1010,6 +1274,8 @@ struct ResolvedGains {
 struct ResolvedMetrics {
     settle_l_frac: f64,
     settle_phi: f64,
+    band_l_frac: f64,
+    band_phi: f64,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1023,6 +1289,8 @@ enum Rule {
     Positive,
     /// Zero or greater.
     NonNegative,
+    /// In [0, 1].
+    Probability,
 }
 
 impl Rule {
@@ -1030,6 +1298,7 @@ impl Rule {
         let (ok, what) = match self {
             Rule::Positive => (v > 0.0, "must be positive and finite"),
             Rule::NonNegative => (v >= 0.0, "must be zero or positive"),
+            Rule::Probability => ((0.0..=1.0).contains(&v), "must be a probability in [0, 1]"),
         };
         if ok && v.is_finite() {
             Ok(v)
@@ -1323,6 +1592,9 @@ struct Follow {
     l_d: f64,
     phi_d: f64,
     scheme: Scheme,
+    /// The link from the parent [steps].
+    link: LinkModel,
+    stale: Stale,
 }
 
 /// A robot's own body fields, each overriding `[robot]`.
@@ -1632,6 +1904,424 @@ impl RawPath {
     }
 }
 
+// ---------------------------------------------------------------------------------------------
+// Links
+// ---------------------------------------------------------------------------------------------
+
+/// The step a run's links count in, and the longest delay worth keeping.
+#[derive(Debug, Clone, Copy)]
+struct Clock {
+    /// Step [s].
+    dt: f64,
+    /// Longest delay kept [steps]: the run's length plus one, since a message delayed more
+    /// never arrives within the run either.
+    limit: u64,
+}
+
+impl Clock {
+    /// `d` in whole steps: `round(d / dt)`, cut at `limit`. `d` must not be negative.
+    fn round(self, d: Dur) -> u64 {
+        self.cut(d.steps(self.dt).round())
+    }
+
+    /// `d` in whole steps, rounded up, cut at `limit`. `d` must not be negative.
+    fn ceil(self, d: Dur) -> u64 {
+        self.cut(d.steps(self.dt).ceil())
+    }
+
+    fn cut(self, steps: f64) -> u64 {
+        if steps >= self.limit as f64 {
+            self.limit
+        } else {
+            steps as u64
+        }
+    }
+}
+
+/// `ceil(latency + J)` steps, J the jitter's bound (see [`RawLink::max_delay`]), at least the
+/// latency and cut at `limit`.
+fn default_max_delay(latency: u64, jitter: Jitter, limit: u64) -> u64 {
+    let tail = match jitter {
+        Jitter::None => 0.0,
+        Jitter::Uniform { max } => max,
+        Jitter::Normal { std } => 6.0 * std,
+        Jitter::Pareto { scale, shape } => scale * (1000f64.powf(1.0 / shape) - 1.0),
+    };
+    let m = (latency as f64 + tail).ceil();
+    if m >= limit as f64 {
+        limit.max(latency)
+    } else {
+        // NaN (a zero scale with an infinite quantile) casts to 0: no tail.
+        (m as u64).max(latency)
+    }
+}
+
+fn check_dur(cx: &Cx, v: &Spanned<Dur>, field: &str) -> Result<Dur, ScenarioError> {
+    let d = *v.get_ref();
+    if d.value >= 0.0 {
+        Ok(d)
+    } else {
+        Err(cx.at(
+            v.span(),
+            field,
+            format!("must be zero or positive, got {d}"),
+        ))
+    }
+}
+
+fn parse_stale(s: &str) -> Result<Stale, String> {
+    match s {
+        "hold" => Ok(Stale::Hold),
+        "predict" => Ok(Stale::Predict),
+        other => Err(format!("must be one of hold, predict; got {other:?}")),
+    }
+}
+
+/// The `kind` of a tagged table (jitter, loss), checked: given, one of `kinds` (each with the
+/// fields it takes), and every `present` field taken by it.
+fn check_kind<'a>(
+    cx: &Cx,
+    span: &Range<usize>,
+    at: &str,
+    what: &str,
+    kind: Option<&'a Spanned<String>>,
+    kinds: &[(&str, &[&str])],
+    present: &[(&str, Range<usize>)],
+) -> Result<&'a str, ScenarioError> {
+    let names: Vec<&str> = kinds.iter().map(|k| k.0).collect();
+    let Some(kind) = kind else {
+        return Err(cx.at(
+            span.clone(),
+            join(at, "kind"),
+            format!("missing; one of {}", names.join(", ")),
+        ));
+    };
+    let Some((_, takes)) = kinds.iter().find(|k| k.0 == kind.get_ref()) else {
+        return Err(cx.at(
+            kind.span(),
+            join(at, "kind"),
+            format!(
+                "must be one of {}; got {:?}",
+                names.join(", "),
+                kind.get_ref()
+            ),
+        ));
+    };
+    if let Some((name, field_span)) = present.iter().find(|(n, _)| !takes.contains(n)) {
+        let takes = if takes.is_empty() {
+            "no parameters".to_owned()
+        } else {
+            takes.join(", ")
+        };
+        return Err(cx.at(
+            field_span.clone(),
+            join(at, name),
+            format!(
+                "is not a parameter of a {} {what}, which takes {takes}",
+                kind.get_ref()
+            ),
+        ));
+    }
+    Ok(kind.get_ref().as_str())
+}
+
+impl RawJitter {
+    fn resolve(
+        &self,
+        cx: &Cx,
+        span: &Range<usize>,
+        at: &str,
+        clock: Clock,
+    ) -> Result<Jitter, ScenarioError> {
+        let durs = [
+            ("max", &self.max),
+            ("std", &self.std),
+            ("scale", &self.scale),
+        ];
+        let mut present: Vec<_> = durs
+            .iter()
+            .filter_map(|(n, v)| v.as_ref().map(|v| (*n, v.span())))
+            .collect();
+        if let Some(v) = &self.shape {
+            present.push(("shape", v.span()));
+        }
+        let kinds: &[(&str, &[&str])] = &[
+            ("none", &[]),
+            ("uniform", &["max"]),
+            ("normal", &["std"]),
+            ("pareto", &["scale", "shape"]),
+        ];
+        let kind = check_kind(cx, span, at, "jitter", self.kind.as_ref(), kinds, &present)?;
+        let need = |v: &Option<Spanned<Dur>>, name: &str| {
+            let field = join(at, name);
+            let v = v.as_ref().ok_or_else(|| {
+                cx.at(
+                    span.clone(),
+                    &field,
+                    format!("missing; a {kind} jitter needs it"),
+                )
+            })?;
+            Ok::<_, ScenarioError>(check_dur(cx, v, &field)?.steps(clock.dt))
+        };
+        Ok(match kind {
+            "none" => Jitter::None,
+            "uniform" => Jitter::Uniform {
+                max: need(&self.max, "max")?,
+            },
+            "normal" => Jitter::Normal {
+                std: need(&self.std, "std")?,
+            },
+            _ => Jitter::Pareto {
+                scale: need(&self.scale, "scale")?,
+                shape: cx.opt(
+                    self.shape.as_ref(),
+                    &join(at, "shape"),
+                    Rule::Positive,
+                    DEFAULT_PARETO_SHAPE,
+                )?,
+            },
+        })
+    }
+}
+
+impl RawLoss {
+    fn resolve(&self, cx: &Cx, span: &Range<usize>, at: &str) -> Result<Loss, ScenarioError> {
+        let nums = [
+            ("p", &self.p),
+            ("p_gb", &self.p_gb),
+            ("p_bg", &self.p_bg),
+            ("loss_good", &self.loss_good),
+            ("loss_bad", &self.loss_bad),
+        ];
+        let present: Vec<_> = nums
+            .iter()
+            .filter_map(|(n, v)| v.as_ref().map(|v| (*n, v.span())))
+            .collect();
+        let kinds: &[(&str, &[&str])] = &[
+            ("none", &[]),
+            ("bernoulli", &["p"]),
+            (
+                "gilbert-elliott",
+                &["p_gb", "p_bg", "loss_good", "loss_bad"],
+            ),
+        ];
+        let kind = check_kind(cx, span, at, "loss", self.kind.as_ref(), kinds, &present)?;
+        let need = |v: &Option<Spanned<Num>>, name: &str| {
+            let field = join(at, name);
+            let v = v.as_ref().ok_or_else(|| {
+                cx.at(
+                    span.clone(),
+                    &field,
+                    format!("missing; a {kind} loss needs it"),
+                )
+            })?;
+            cx.num(v, &field, Rule::Probability)
+        };
+        let opt = |v: &Option<Spanned<Num>>, name: &str, default: f64| {
+            cx.opt(v.as_ref(), &join(at, name), Rule::Probability, default)
+        };
+        Ok(match kind {
+            "none" => Loss::None,
+            "bernoulli" => Loss::Bernoulli {
+                p: need(&self.p, "p")?,
+            },
+            _ => Loss::GilbertElliott {
+                p_gb: need(&self.p_gb, "p_gb")?,
+                p_bg: need(&self.p_bg, "p_bg")?,
+                loss_good: opt(&self.loss_good, "loss_good", 0.0)?,
+                loss_bad: opt(&self.loss_bad, "loss_bad", 1.0)?,
+            },
+        })
+    }
+}
+
+/// One link's fields as written, checked and in steps, before defaults; a follower's own are
+/// laid over `[network]` field by field.
+#[derive(Debug, Clone, Default)]
+struct LinkFields {
+    latency: Option<u64>,
+    jitter: Option<Jitter>,
+    loss: Option<Loss>,
+    reorder: Option<bool>,
+    stale: Option<Stale>,
+    /// With its span and field path, for the error when it is below the latency.
+    max_delay: Option<(u64, Range<usize>, String)>,
+}
+
+impl RawLink {
+    fn resolve(&self, cx: &Cx, at: &str, clock: Clock) -> Result<LinkFields, ScenarioError> {
+        let latency = self
+            .latency
+            .as_ref()
+            .map(|v| check_dur(cx, v, &join(at, "latency")).map(|d| clock.round(d)))
+            .transpose()?;
+        let jitter = self
+            .jitter
+            .as_ref()
+            .map(|j| {
+                j.get_ref()
+                    .resolve(cx, &j.span(), &join(at, "jitter"), clock)
+            })
+            .transpose()?;
+        let loss = self
+            .loss
+            .as_ref()
+            .map(|l| l.get_ref().resolve(cx, &l.span(), &join(at, "loss")))
+            .transpose()?;
+        let stale = self
+            .stale
+            .as_ref()
+            .map(|s| {
+                parse_stale(s.get_ref()).map_err(|what| cx.at(s.span(), join(at, "stale"), what))
+            })
+            .transpose()?;
+        let max_delay = self
+            .max_delay
+            .as_ref()
+            .map(|v| {
+                let field = join(at, "max_delay");
+                check_dur(cx, v, &field).map(|d| (clock.ceil(d), v.span(), field))
+            })
+            .transpose()?;
+        Ok(LinkFields {
+            latency,
+            jitter,
+            loss,
+            reorder: self.reorder,
+            stale,
+            max_delay,
+        })
+    }
+}
+
+/// The command line's link overrides, checked and in steps.
+#[derive(Debug, Clone, Default)]
+struct LinkOverrides {
+    latency: Option<u64>,
+    jitter: Option<Jitter>,
+    loss: Option<Loss>,
+    reorder: bool,
+    stale: Option<Stale>,
+}
+
+impl LinkOverrides {
+    fn new(ov: &Overrides, clock: Clock) -> Result<Self, ScenarioError> {
+        let bad = |flag, what| ScenarioError::Override { flag, what };
+        let dur = |flag: &'static str, text: &str| {
+            let d = Dur::parse(text).map_err(|what| bad(flag, what))?;
+            if d.value >= 0.0 {
+                Ok(d)
+            } else {
+                Err(bad(flag, format!("must be zero or positive, got {d}")))
+            }
+        };
+        let latency = ov
+            .latency
+            .as_deref()
+            .map(|t| dur("latency", t).map(|d| clock.round(d)))
+            .transpose()?;
+        let jitter = match (&ov.jitter, &ov.jitter_dist) {
+            (None, None) => None,
+            (None, Some(_)) => {
+                return Err(bad(
+                    "jitter-dist",
+                    "needs --jitter, the scale of the distribution".to_owned(),
+                ));
+            }
+            (Some(t), dist) => {
+                let scale = dur("jitter", t)?.steps(clock.dt);
+                Some(match dist.as_deref().unwrap_or("normal") {
+                    "uniform" => Jitter::Uniform { max: scale },
+                    "normal" => Jitter::Normal { std: scale },
+                    "pareto" => Jitter::Pareto {
+                        scale,
+                        shape: DEFAULT_PARETO_SHAPE,
+                    },
+                    other => {
+                        return Err(bad(
+                            "jitter-dist",
+                            format!("must be one of uniform, normal, pareto; got {other:?}"),
+                        ));
+                    }
+                })
+            }
+        };
+        let loss = ov
+            .loss
+            .map(|p| {
+                Rule::Probability
+                    .check(p)
+                    .map(|p| Loss::Bernoulli { p })
+                    .map_err(|what| bad("loss", what))
+            })
+            .transpose()?;
+        let stale = ov
+            .stale
+            .as_deref()
+            .map(|s| parse_stale(s).map_err(|what| bad("stale", what)))
+            .transpose()?;
+        Ok(Self {
+            latency,
+            jitter,
+            loss,
+            reorder: ov.reorder,
+            stale,
+        })
+    }
+}
+
+/// How a run's links resolve: its clock, `[network]` and the command line's overrides.
+struct Net {
+    clock: Clock,
+    default: LinkFields,
+    ov: LinkOverrides,
+}
+
+impl Net {
+    /// Robot `id`'s link and stale policy: its own fields laid over `[network]`, the command
+    /// line over both, then the defaults.
+    fn link(
+        &self,
+        cx: &Cx,
+        id: usize,
+        own: &LinkFields,
+    ) -> Result<(LinkModel, Stale), ScenarioError> {
+        let (d, ov) = (&self.default, &self.ov);
+        let delay = ov.latency.or(own.latency).or(d.latency).unwrap_or(0);
+        let jitter = ov.jitter.or(own.jitter).or(d.jitter).unwrap_or_default();
+        let loss = ov.loss.or(own.loss).or(d.loss).unwrap_or_default();
+        let reorder = ov.reorder || own.reorder.or(d.reorder).unwrap_or(false);
+        let stale = ov.stale.or(own.stale).or(d.stale).unwrap_or_default();
+        let written = own
+            .max_delay
+            .as_ref()
+            .or(d.max_delay.as_ref())
+            .filter(|_| ov.latency.is_none() && ov.jitter.is_none());
+        let max_delay = match written {
+            Some((m, _, _)) if *m >= delay => *m,
+            Some((m, span, field)) => {
+                return Err(cx.at(
+                    span.clone(),
+                    field,
+                    format!(
+                        "must be at least the latency; robot {id} has {delay} steps of latency \
+                         and {m} steps of max_delay"
+                    ),
+                ));
+            }
+            None => default_max_delay(delay, jitter, self.clock.limit),
+        };
+        let link = LinkModel {
+            delay,
+            jitter,
+            loss,
+            reorder,
+            max_delay,
+        };
+        Ok((link, stale))
+    }
+}
+
 /// Checks the overrides on their own, so that a bad one is reported as the command line's.
 fn check_overrides(ov: &Overrides) -> Result<(), ScenarioError> {
     let bad = |flag, what| ScenarioError::Override { flag, what };
@@ -1693,6 +2383,8 @@ struct Scenario {
     saturation: Saturation,
     settle_l_frac: f64,
     settle_phi: f64,
+    band_l_frac: f64,
+    band_phi: f64,
 }
 
 /// Checks the raw file and the overrides, filling in every default.
@@ -1798,6 +2490,28 @@ fn validate(cx: &Cx, raw: &RawScenario, ov: &Overrides) -> Result<Scenario, Scen
         Rule::Positive,
         DEFAULT_SETTLE,
     )?;
+    let band_l_frac = cx.opt(
+        m.band_l_frac.as_ref(),
+        "metrics.band_l_frac",
+        Rule::Positive,
+        DEFAULT_BAND,
+    )?;
+    let band_phi = cx.opt(
+        m.band_phi.as_ref(),
+        "metrics.band_phi",
+        Rule::Positive,
+        DEFAULT_BAND,
+    )?;
+
+    let clock = Clock {
+        dt,
+        limit: steps + 1,
+    };
+    let net = Net {
+        clock,
+        default: raw.network.resolve(cx, "network", clock)?,
+        ov: LinkOverrides::new(ov, clock)?,
+    };
 
     let (path, leader) = resolve_leader(cx, raw.leader.as_ref(), &defaults)?;
     let mut robots = vec![leader];
@@ -1829,10 +2543,10 @@ fn validate(cx: &Cx, raw: &RawScenario, ov: &Overrides) -> Result<Scenario, Scen
                     ),
                 });
             }
-            listed_followers(cx, list, &defaults, scheme, ov.scheme, &mut robots)?;
+            listed_followers(cx, list, &defaults, scheme, ov.scheme, &net, &mut robots)?;
         }
         (None, Some(f)) => {
-            formation_followers(cx, f, ov.followers, &defaults, scheme, &mut robots)?;
+            formation_followers(cx, f, ov.followers, &defaults, scheme, &net, &mut robots)?;
         }
     }
 
@@ -1852,6 +2566,8 @@ fn validate(cx: &Cx, raw: &RawScenario, ov: &Overrides) -> Result<Scenario, Scen
         saturation,
         settle_l_frac,
         settle_phi,
+        band_l_frac,
+        band_phi,
     })
 }
 
@@ -1923,6 +2639,9 @@ impl Scenario {
                 mrac: self.gains.mrac,
                 m_hat0: r.m_hat0,
                 i_hat0: r.i_hat0,
+                link: r.follow.map_or_else(LinkModel::default, |f| f.link),
+                stale: r.follow.map_or_else(Stale::default, |f| f.stale),
+                seed: self.seed,
             })
             .collect();
         RunSpec {
@@ -1939,6 +2658,8 @@ impl Scenario {
             agents,
             settle_l_frac: self.settle_l_frac,
             settle_phi: self.settle_phi,
+            band_l_frac: self.band_l_frac,
+            band_phi: self.band_phi,
         }
     }
 
@@ -1976,6 +2697,7 @@ impl Scenario {
                         inertia: r.body.inertia,
                         mass_estimate: r.m_hat0,
                         inertia_estimate: r.i_hat0,
+                        link: ResolvedLink::new(&f.link, f.stale),
                     })
                 })
                 .collect(),
@@ -1999,6 +2721,8 @@ impl Scenario {
             metrics: ResolvedMetrics {
                 settle_l_frac: self.settle_l_frac,
                 settle_phi: self.settle_phi,
+                band_l_frac: self.band_l_frac,
+                band_phi: self.band_phi,
             },
         };
         // Seeds are checked to fit an i64 and every number is finite, so this cannot fail.
@@ -2019,6 +2743,7 @@ fn listed_followers(
     defaults: &RobotDefaults,
     scheme: Scheme,
     scheme_override: Option<Scheme>,
+    net: &Net,
     robots: &mut Vec<Robot>,
 ) -> Result<(), ScenarioError> {
     let list = list.get_ref();
@@ -2165,6 +2890,13 @@ fn listed_followers(
             inertia_estimate: raw.inertia_estimate.as_ref(),
         };
         let (body, m_hat0, i_hat0) = defaults.robot(cx, id, &field, own)?;
+        let own_link = raw
+            .link
+            .as_ref()
+            .map(|l| l.resolve(cx, &join(&field, "link"), net.clock))
+            .transpose()?
+            .unwrap_or_default();
+        let (link, stale) = net.link(cx, id, &own_link)?;
         robots.push(Robot {
             pose: poses[id].expect("every robot reaches the leader"),
             body,
@@ -2175,6 +2907,8 @@ fn listed_followers(
                 l_d: slots[id].0,
                 phi_d: slots[id].1,
                 scheme: scheme_override.or(own_scheme).unwrap_or(scheme),
+                link,
+                stale,
             }),
         });
     }
@@ -2188,6 +2922,7 @@ fn formation_followers(
     count_override: Option<usize>,
     defaults: &RobotDefaults,
     scheme: Scheme,
+    net: &Net,
     robots: &mut Vec<Robot>,
 ) -> Result<(), ScenarioError> {
     let span = f.span();
@@ -2250,6 +2985,8 @@ fn formation_followers(
     }
     let phis = &phis.get_ref().0;
     let offset = f.offset.as_ref().map_or(Pose::default(), pose_of);
+    // Every follower of a formation has the [network] link.
+    let (link, stale) = net.link(cx, 1, &LinkFields::default())?;
 
     let mut nominal = vec![robots[0].pose];
     for id in 1..=n {
@@ -2273,6 +3010,8 @@ fn formation_followers(
                 l_d,
                 phi_d,
                 scheme,
+                link,
+                stale,
             }),
         });
     }
@@ -2583,6 +3322,7 @@ phi_d = ["pi/2", "-pi/2"]
         assert_eq!(spec.plant.level, Level::Dynamic);
         assert_eq!(spec.plant.initial[0], Pose::default());
         assert_eq!((spec.settle_l_frac, spec.settle_phi), (0.01, 0.01));
+        assert_eq!((spec.band_l_frac, spec.band_phi), (0.1, 0.1));
         let a = &spec.agents[0];
         assert_eq!(a.mrac, MracParams::default());
         assert_eq!(
@@ -3097,6 +3837,554 @@ phi_d = 0
         );
     }
 
+    // --- links -----------------------------------------------------------------------------
+
+    /// A leader at the origin and two followers, then `extra` (tables such as `[network]`).
+    fn two_followers(f1: &str, f2: &str, extra: &str) -> String {
+        format!(
+            "[leader]\n[[followers]]\nparent = 0\nl_d = 10\nphi_d = 1\n{f1}\n\
+             [[followers]]\nparent = 0\nl_d = 10\nphi_d = 2\n{f2}\n{extra}"
+        )
+    }
+
+    fn links(spec: &RunSpec) -> Vec<(LinkModel, Stale)> {
+        spec.agents.iter().map(|a| (a.link, a.stale)).collect()
+    }
+
+    #[test]
+    fn a_network_table_gives_every_follower_its_link_in_exact_steps() {
+        let net = r#"[network]
+latency = "20ms"
+jitter = { kind = "normal", std = "5ms" }
+loss = { kind = "bernoulli", p = 0.1 }
+stale = "predict"
+"#;
+        let text = format!("seed = 5\n{}", two_followers("", "", net));
+        let spec = load(&text).unwrap().spec;
+        let want = LinkModel {
+            delay: 40,
+            jitter: Jitter::Normal { std: 10.0 },
+            loss: Loss::Bernoulli { p: 0.1 },
+            reorder: false,
+            max_delay: 100,
+        };
+        assert_eq!(
+            links(&spec),
+            vec![
+                (LinkModel::default(), Stale::Hold),
+                (want, Stale::Predict),
+                (want, Stale::Predict),
+            ],
+            "the leader has no link"
+        );
+        assert!(spec.agents.iter().all(|a| a.seed == 5));
+        for a in &spec.agents {
+            Agent::new(a).unwrap();
+        }
+        // A formation's followers all get the [network] link.
+        let text = "[formation]\nkind = \"star\"\nfollowers = 3\nl_d = 9\nphi_d = 1\n\
+                    [network]\nlatency = \"40 steps\"\nreorder = true\n";
+        let spec = load(text).unwrap().spec;
+        assert!(spec.agents[1..].iter().all(|a| a.link
+            == LinkModel {
+                delay: 40,
+                reorder: true,
+                max_delay: 40,
+                ..LinkModel::default()
+            }));
+        assert!(spec.agents[0].link.is_ideal());
+    }
+
+    #[test]
+    fn durations_are_read_in_ms_s_or_steps_and_latency_is_rounded_to_whole_steps() {
+        for latency in [
+            "20",
+            "20.0",
+            "\"20ms\"",
+            "\"20 ms\"",
+            "\"20\"",
+            "\"0.02s\"",
+            "\"0.02 s\"",
+            "\"1/50 s\"",
+            "\"40 steps\"",
+            "\"40steps\"",
+            "\"39.6 steps\"",
+            "\"19.9ms\"",
+        ] {
+            let text = two_followers("", "", &format!("[network]\nlatency = {latency}\n"));
+            let spec = load(&text)
+                .unwrap_or_else(|e| panic!("{latency}: {e}"))
+                .spec;
+            assert_eq!(spec.agents[1].link.delay, 40, "{latency}");
+        }
+        // Jitter scales stay fractional.
+        let text = two_followers(
+            "",
+            "",
+            "[network]\njitter = { kind = \"uniform\", max = \"10.5 steps\" }\n",
+        );
+        let link = load(&text).unwrap().spec.agents[2].link;
+        assert_eq!(link.jitter, Jitter::Uniform { max: 10.5 });
+        assert_eq!(link.max_delay, 11);
+    }
+
+    #[test]
+    fn max_delay_defaults_to_a_tight_bound_and_may_be_given() {
+        let max_delay = |net: &str| {
+            let text = two_followers("", "", &format!("[network]\n{net}\n"));
+            load(&text)
+                .unwrap_or_else(|e| panic!("{net}: {e}"))
+                .spec
+                .agents[1]
+                .link
+                .max_delay
+        };
+        assert_eq!(max_delay("latency = \"10 steps\""), 10);
+        assert_eq!(
+            max_delay(
+                "latency = \"10 steps\"\njitter = { kind = \"uniform\", max = \"2.5 steps\" }"
+            ),
+            13
+        );
+        assert_eq!(
+            max_delay(
+                "latency = \"10 steps\"\njitter = { kind = \"normal\", std = \"1.5 steps\" }"
+            ),
+            19
+        );
+        // Pareto: the 99.9 % quantile, scale (1000^(1/shape) - 1).
+        let q = 4.0 * (1000f64.powf(1.0 / 2.5) - 1.0);
+        assert_eq!(
+            max_delay("jitter = { kind = \"pareto\", scale = \"4 steps\" }"),
+            q.ceil() as u64
+        );
+        assert_eq!(
+            max_delay(
+                "latency = \"10 steps\"\njitter = { kind = \"normal\", std = 5 }\nmax_delay = \"12.2 steps\""
+            ),
+            13
+        );
+        // A delay longer than the run is cut to the run's length plus one step.
+        let net = "[network]\nlatency = \"1 s\"\n\
+                   jitter = { kind = \"pareto\", scale = 1, shape = 0.01 }\n";
+        let text = format!("duration = 0.01\n{}", two_followers("", "", net));
+        let spec = load(&text).unwrap().spec;
+        assert_eq!(spec.steps, 20);
+        assert_eq!(
+            (spec.agents[1].link.delay, spec.agents[1].link.max_delay),
+            (21, 21)
+        );
+    }
+
+    #[test]
+    fn a_followers_link_overrides_the_network_field_by_field() {
+        let text = two_followers(
+            r#"link = { latency = "5ms", loss = { kind = "none" } }"#,
+            r#"[followers.link]
+jitter = { kind = "uniform", max = "2ms" }
+reorder = true
+stale = "hold"
+"#,
+            r#"[network]
+latency = "20ms"
+loss = { kind = "gilbert-elliott", p_gb = 0.01, p_bg = 0.3 }
+stale = "predict"
+"#,
+        );
+        let spec = load(&text).unwrap().spec;
+        let ge = Loss::GilbertElliott {
+            p_gb: 0.01,
+            p_bg: 0.3,
+            loss_good: 0.0,
+            loss_bad: 1.0,
+        };
+        assert_eq!(
+            links(&spec)[1..],
+            [
+                (
+                    LinkModel {
+                        delay: 10,
+                        max_delay: 10,
+                        ..LinkModel::default()
+                    },
+                    Stale::Predict
+                ),
+                (
+                    LinkModel {
+                        delay: 40,
+                        jitter: Jitter::Uniform { max: 4.0 },
+                        loss: ge,
+                        reorder: true,
+                        max_delay: 44,
+                    },
+                    Stale::Hold
+                ),
+            ]
+        );
+    }
+
+    #[test]
+    fn command_line_link_overrides_win_over_the_file() {
+        let text = two_followers(
+            r#"link = { latency = "5ms", max_delay = "100ms", stale = "predict" }"#,
+            "",
+            "[network]\nlatency = \"20ms\"\nloss = { kind = \"bernoulli\", p = 0.5 }\n",
+        );
+        let ov = Overrides {
+            latency: Some("10ms".into()),
+            jitter: Some("1ms".into()),
+            jitter_dist: Some("uniform".into()),
+            loss: Some(0.3),
+            reorder: true,
+            stale: Some("hold".into()),
+            ..Overrides::default()
+        };
+        let spec = load_str(LABEL, &text, &ov).unwrap().spec;
+        let want = LinkModel {
+            delay: 20,
+            jitter: Jitter::Uniform { max: 2.0 },
+            loss: Loss::Bernoulli { p: 0.3 },
+            reorder: true,
+            // Recomputed for the new link: the file's 100 ms cap was sized for the old one.
+            max_delay: 22,
+        };
+        assert_eq!(
+            links(&spec)[1..],
+            [(want, Stale::Hold), (want, Stale::Hold)]
+        );
+        assert!(spec.agents[0].link.is_ideal());
+        // Without --jitter-dist the jitter is normal; pareto has shape 2.5.
+        for (dist, want) in [
+            (None, Jitter::Normal { std: 6.0 }),
+            (
+                Some("pareto"),
+                Jitter::Pareto {
+                    scale: 6.0,
+                    shape: 2.5,
+                },
+            ),
+        ] {
+            let ov = Overrides {
+                jitter: Some("3ms".into()),
+                jitter_dist: dist.map(Into::into),
+                ..Overrides::default()
+            };
+            let spec = load_str(LABEL, &text, &ov).unwrap().spec;
+            assert_eq!(spec.agents[1].link.jitter, want);
+            assert_eq!(spec.agents[1].link.delay, 10, "the file's latency stays");
+            assert_eq!(spec.agents[2].link.loss, Loss::Bernoulli { p: 0.5 });
+        }
+    }
+
+    #[test]
+    fn every_builtin_but_triangle_lossy_has_ideal_links() {
+        for (name, ..) in builtin() {
+            let spec = resolve(name, &Overrides::default()).unwrap().spec;
+            if *name == "triangle-lossy" {
+                let want = LinkModel {
+                    delay: 100,
+                    jitter: Jitter::Normal { std: 20.0 },
+                    loss: Loss::Bernoulli { p: 0.2 },
+                    reorder: false,
+                    max_delay: 220,
+                };
+                assert_eq!(
+                    links(&spec)[1..],
+                    [(want, Stale::Predict), (want, Stale::Predict)]
+                );
+            } else {
+                assert!(spec.agents.iter().all(|a| a.link.is_ideal()), "{name}");
+            }
+        }
+    }
+
+    #[test]
+    fn invalid_links_are_reported_at_the_field() {
+        let net = |body: &str| two_followers("", "", &format!("[network]\n{body}\n"));
+        // Each body starts on line 13, below `[network]`.
+        let cases = [
+            (
+                "latency = -5",
+                "network.latency",
+                "must be zero or positive, got -5 ms",
+            ),
+            (
+                "latency = \"-0.1 s\"",
+                "network.latency",
+                "must be zero or positive, got -0.1 s",
+            ),
+            (
+                "latency = \"5 sec\"",
+                "network.latency",
+                "unknown unit `sec`",
+            ),
+            (
+                "latency = \"5 min\"",
+                "network.latency",
+                "`ms`, `s` or `steps`",
+            ),
+            ("latency = nan", "network.latency", "finite"),
+            (
+                "latency = \"sqrt(-1) ms\"",
+                "network.latency",
+                "finite duration, got NaN",
+            ),
+            ("latency = true", "network.latency", "a duration"),
+            (
+                "max_delay = \"-1ms\"",
+                "network.max_delay",
+                "must be zero or positive",
+            ),
+            (
+                "max_delay = 5\nlatency = 10",
+                "network.max_delay",
+                "must be at least the latency; robot 1 has 20 steps",
+            ),
+            (
+                "loss = { kind = \"bernoulli\", p = 1.5 }",
+                "network.loss.p",
+                "must be a probability in [0, 1], got 1.5",
+            ),
+            (
+                "loss = { kind = \"bernoulli\", p = -0.1 }",
+                "network.loss.p",
+                "got -0.1",
+            ),
+            (
+                "loss = { kind = \"bernoulli\", p = nan }",
+                "network.loss.p",
+                "finite",
+            ),
+            (
+                "loss = { kind = \"bernoulli\" }",
+                "network.loss.p",
+                "missing; a bernoulli loss needs it",
+            ),
+            (
+                "loss = { kind = \"burst\" }",
+                "network.loss.kind",
+                "must be one of none, bernoulli, gilbert-elliott; got \"burst\"",
+            ),
+            (
+                "loss = { p = 0.1 }",
+                "network.loss.kind",
+                "missing; one of none, bernoulli",
+            ),
+            (
+                "loss = { kind = \"gilbert-elliott\", p_gb = 0.1 }",
+                "network.loss.p_bg",
+                "missing",
+            ),
+            (
+                "loss = { kind = \"gilbert-elliott\", p_gb = 0.1, p_bg = 0.1, loss_bad = 2 }",
+                "network.loss.loss_bad",
+                "must be a probability in [0, 1], got 2",
+            ),
+            (
+                "loss = { kind = \"none\", p = 0.1 }",
+                "network.loss.p",
+                "is not a parameter of a none loss, which takes no parameters",
+            ),
+            (
+                "jitter = { kind = \"gauss\", std = 1 }",
+                "network.jitter.kind",
+                "must be one of none, uniform, normal, pareto",
+            ),
+            (
+                "jitter = { kind = \"normal\", max = 1 }",
+                "network.jitter.max",
+                "is not a parameter of a normal jitter, which takes std",
+            ),
+            (
+                "jitter = { kind = \"normal\" }",
+                "network.jitter.std",
+                "missing; a normal jitter needs it",
+            ),
+            (
+                "jitter = { kind = \"uniform\", max = \"-2ms\" }",
+                "network.jitter.max",
+                "got -2 ms",
+            ),
+            (
+                "jitter = { kind = \"pareto\", scale = 1, shape = 0 }",
+                "network.jitter.shape",
+                "must be positive and finite, got 0",
+            ),
+            (
+                "jitter = { kind = \"pareto\", scale = 1, shape = -2 }",
+                "network.jitter.shape",
+                "got -2",
+            ),
+            (
+                "jitter = { kind = \"normal\", std = \"3 parsecs\" }",
+                "network.jitter.std",
+                "unknown unit",
+            ),
+            (
+                "stale = \"guess\"",
+                "network.stale",
+                "must be one of hold, predict; got \"guess\"",
+            ),
+            ("delay = 3", "network.delay", "unknown field `delay`"),
+        ];
+        for (body, field, says) in cases {
+            assert_error(&net(body), 13, field, says);
+        }
+        // In a follower's own link, at its own line.
+        let text = two_followers(
+            "",
+            "link = { loss = { kind = \"gilbert-elliott\", p_gb = 2, p_bg = 0.1 } }",
+            "",
+        );
+        assert_error(&text, 11, "followers[1].link.loss.p_gb", "got 2");
+        let text = two_followers("[followers.link]\nlatency = \"1 fortnight\"", "", "");
+        assert_error(
+            &text,
+            7,
+            "followers[0].link.latency",
+            "unknown unit `fortnight`",
+        );
+        let text = two_followers("link = { lag = 1 }", "", "");
+        assert_error(&text, 6, "followers[0].link.lag", "unknown field `lag`");
+        // A [network] cap below a follower's own latency names the follower.
+        let text = two_followers("", "link = { latency = 30 }", "[network]\nmax_delay = 20\n");
+        assert_error(
+            &text,
+            13,
+            "network.max_delay",
+            "robot 2 has 60 steps of latency",
+        );
+        let text = two_followers("", "", "[metrics]\nband_phi = 0\n");
+        assert_error(&text, 13, "metrics.band_phi", "must be positive");
+    }
+
+    #[test]
+    fn invalid_link_overrides_are_the_command_lines_fault() {
+        let text = builtin_text("paper-line");
+        let try_ov = |ov: Overrides| load_str(LABEL, text, &ov).unwrap_err().to_string();
+        let cases = [
+            (
+                Overrides {
+                    latency: Some("5 parsecs".into()),
+                    ..Overrides::default()
+                },
+                "command line: --latency: unknown unit `parsecs`",
+            ),
+            (
+                Overrides {
+                    latency: Some("-1ms".into()),
+                    ..Overrides::default()
+                },
+                "command line: --latency: must be zero or positive, got -1 ms",
+            ),
+            (
+                Overrides {
+                    jitter: Some("1/0 ms".into()),
+                    ..Overrides::default()
+                },
+                "command line: --jitter: must be a finite duration, got inf",
+            ),
+            (
+                Overrides {
+                    jitter_dist: Some("uniform".into()),
+                    ..Overrides::default()
+                },
+                "command line: --jitter-dist: needs --jitter",
+            ),
+            (
+                Overrides {
+                    jitter: Some("1ms".into()),
+                    jitter_dist: Some("cauchy".into()),
+                    ..Overrides::default()
+                },
+                "command line: --jitter-dist: must be one of uniform, normal, pareto",
+            ),
+            (
+                Overrides {
+                    loss: Some(1.5),
+                    ..Overrides::default()
+                },
+                "command line: --loss: must be a probability in [0, 1], got 1.5",
+            ),
+            (
+                Overrides {
+                    loss: Some(f64::NAN),
+                    ..Overrides::default()
+                },
+                "command line: --loss: must be a probability in [0, 1], got NaN",
+            ),
+            (
+                Overrides {
+                    stale: Some("guess".into()),
+                    ..Overrides::default()
+                },
+                "command line: --stale: must be one of hold, predict",
+            ),
+        ];
+        for (ov, says) in cases {
+            let e = try_ov(ov);
+            assert!(e.starts_with(says), "{e:?} does not start with {says:?}");
+        }
+    }
+
+    #[test]
+    fn durations_parse_with_their_unit() {
+        let d = |t: &str| Dur::parse(t).unwrap();
+        assert_eq!(
+            d("20ms"),
+            Dur {
+                value: 20.0,
+                unit: Unit::Ms
+            }
+        );
+        assert_eq!(
+            d(" 2 * 10 ms "),
+            Dur {
+                value: 20.0,
+                unit: Unit::Ms
+            }
+        );
+        assert_eq!(
+            d("1e-3s"),
+            Dur {
+                value: 0.001,
+                unit: Unit::S
+            }
+        );
+        assert_eq!(
+            d("1 step"),
+            Dur {
+                value: 1.0,
+                unit: Unit::Steps
+            }
+        );
+        assert_eq!(
+            d("sqrt(4)"),
+            Dur {
+                value: 2.0,
+                unit: Unit::Ms
+            }
+        );
+        assert!(Dur::parse("ms").unwrap_err().contains("at character 1"));
+        assert!(
+            Dur::parse("2*pi")
+                .unwrap_err()
+                .contains("unknown unit `pi`")
+        );
+        // Written back as "<shortest round-trip f64> steps", a duration reads back bit for bit.
+        for v in [
+            0.1f64 + 0.2,
+            1.0 / 3.0,
+            20.000000000000004,
+            1e-300,
+            1e300,
+            -0.0,
+        ] {
+            let back = d(&format!("{v} steps"));
+            assert_eq!(back.value.to_bits(), v.to_bits(), "{v}");
+        }
+    }
+
     // --- overrides and the resolved file ---------------------------------------------------
 
     #[test]
@@ -3107,7 +4395,7 @@ phi_d = 0
             scheme: Some(Scheme::Paper),
             level: Some(Level::Kinematic),
             seed: Some(7),
-            followers: None,
+            ..Overrides::default()
         };
         let spec = resolve("paper-line", &ov).unwrap().spec;
         assert_eq!((spec.steps, spec.dt, spec.seed), (10_000, 0.001, 7));
@@ -3146,7 +4434,13 @@ phi_d = 0
             scheme: Some(Scheme::Corrected),
             level: Some(Level::Kinematic),
             seed: Some(99),
-            followers: None,
+            latency: Some("7.3ms".into()),
+            jitter: Some("0.3 ms".into()),
+            jitter_dist: Some("pareto".into()),
+            loss: Some(0.05),
+            reorder: true,
+            stale: Some("predict".into()),
+            ..Overrides::default()
         };
         let star = r#"
 [leader]
@@ -3174,6 +4468,38 @@ w_max = 0.5
 [gains.unified]
 use_dbeta = true
 "#;
+        // Durations that are no whole number of steps, and every kind of jitter and loss.
+        let lossy = r#"
+dt = 0.0007
+[leader]
+[[followers]]
+parent = 0
+l_d = 5
+phi_d = 1
+link = { jitter = { kind = "pareto", scale = "1/3 ms", shape = 1.7 }, reorder = true }
+[[followers]]
+parent = 1
+l_d = 5
+phi_d = 2
+[followers.link]
+latency = "0.0123 s"
+loss = { kind = "gilbert-elliott", p_gb = 0.01, p_bg = 0.3, loss_good = 0.001 }
+jitter = { kind = "uniform", max = "2.2 steps" }
+max_delay = 90
+[[followers]]
+parent = 2
+l_d = 5
+phi_d = 3
+[network]
+latency = 13.3
+jitter = { kind = "normal", std = "0.1ms" }
+loss = { kind = "bernoulli", p = "1/3" }
+stale = "predict"
+[metrics]
+band_l_frac = "1/7"
+band_phi = 0.2
+"#;
+        let net_star = format!("{star}[network]\nlatency = \"1ms\"\nstale = \"predict\"\n");
         let texts: Vec<(&str, &str)> = builtin()
             .iter()
             .map(|b| (b.0, b.2))
@@ -3181,6 +4507,8 @@ use_dbeta = true
                 ("alone", "followers = []\n"),
                 ("star", star),
                 ("sparse", sparse),
+                ("lossy", lossy),
+                ("net-star", net_star.as_str()),
             ])
             .collect();
         for (name, text) in texts {
@@ -3214,9 +4542,30 @@ use_dbeta = true
             "gamma4 = 20000.0",
             "estimate_factors = [1.5, 0.5]",
             "settle_phi = 0.01",
+            "band_phi = 0.1",
         ] {
             assert!(text.contains(needle), "{needle:?} missing from\n{text}");
         }
+    }
+
+    #[test]
+    fn the_resolved_toml_writes_each_followers_link_in_steps() {
+        let text = resolve("triangle-lossy", &Overrides::default())
+            .unwrap()
+            .resolved_toml;
+        for needle in [
+            "[followers.link]",
+            "latency = \"100 steps\"",
+            "max_delay = \"220 steps\"",
+            "stale = \"predict\"",
+            "reorder = false",
+            "[followers.link.jitter]\nkind = \"normal\"\nstd = \"20 steps\"",
+            "[followers.link.loss]\nkind = \"bernoulli\"\np = 0.2",
+        ] {
+            let n = text.matches(needle).count();
+            assert_eq!(n, 2, "{needle:?} once per follower in\n{text}");
+        }
+        assert!(!text.contains("[network]"), "{text}");
     }
 
     // --- files -----------------------------------------------------------------------------

@@ -28,6 +28,11 @@ pub struct RunSpec {
     pub settle_l_frac: f64,
     /// ... and |phi - phi_d| < `settle_phi` [rad].
     pub settle_phi: f64,
+    /// Formation band, the one the formation should stay within (under link impairments too):
+    /// |l - l_d| < `band_l_frac` l_d ...
+    pub band_l_frac: f64,
+    /// ... and |phi - phi_d| < `band_phi` [rad].
+    pub band_phi: f64,
 }
 
 impl RunSpec {

@@ -16,11 +16,13 @@
 //! Euler. The two therefore differ by O(h); each test prints the measured difference and asserts
 //! a tolerance a few times larger (run with `--nocapture` to see the figures).
 
+use agents::Role;
+use agents::reference::Path;
 use ipc_types::Level;
-use orchestrator::log::LogReader;
+use orchestrator::log::{LogReader, StepRecord};
 use orchestrator::metrics::Summary;
 use orchestrator::run::{RunOptions, run_in_process};
-use orchestrator::scenario::{Loaded, Overrides, resolve};
+use orchestrator::scenario::{Overrides, resolve};
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::PathBuf;
 
@@ -48,8 +50,8 @@ const GAMMA: [f64; 4] = [0.5, 5.0, 2e3, 2e4];
 const PROJ: (f64, f64) = (0.1, 10.0);
 /// Settling band of the metrics: |l - l_d| < 1 % of l_d and |phi - phi_d| < 0.01 rad.
 const BAND: f64 = 0.01;
-/// Log every 0.1 s: the trajectory is compared at these steps.
-const LOG_EVERY: u64 = 200;
+/// The trajectories are compared every 0.1 s [s].
+const SAMPLE_PERIOD: f64 = 0.1;
 
 fn wrap(a: f64) -> f64 {
     a.sin().atan2(a.cos())
@@ -65,18 +67,32 @@ enum RefPath {
     Line { x0: f64, y0: f64, th0: f64, v: f64 },
     /// Section 4: theta_R = theta0 + w t, x_R = x0 + (v/w)(sin theta_R - sin theta0),
     /// y_R = y0 - (v/w)(cos theta_R - cos theta0).
-    Circle { x0: f64, y0: f64, th0: f64, v: f64, w: f64 },
+    Circle {
+        x0: f64,
+        y0: f64,
+        th0: f64,
+        v: f64,
+        w: f64,
+    },
 }
 
 impl RefPath {
     /// `(x_R, y_R, theta_R, v_R, w_R)` at time t.
     fn at(self, t: f64) -> (f64, f64, f64, f64, f64) {
         match self {
-            RefPath::Line { x0, y0, th0, v } => (x0 + v * t * th0.cos(), y0 + v * t * th0.sin(), th0, v, 0.0),
+            RefPath::Line { x0, y0, th0, v } => {
+                (x0 + v * t * th0.cos(), y0 + v * t * th0.sin(), th0, v, 0.0)
+            }
             RefPath::Circle { x0, y0, th0, v, w } => {
                 let th = th0 + w * t;
                 let r = v / w;
-                (x0 + r * (th.sin() - th0.sin()), y0 - r * (th.cos() - th0.cos()), th, v, w)
+                (
+                    x0 + r * (th.sin() - th0.sin()),
+                    y0 - r * (th.cos() - th0.cos()),
+                    th,
+                    v,
+                    w,
+                )
             }
         }
     }
@@ -181,7 +197,10 @@ fn kanayama(path: RefPath, t: f64, x: f64, y: f64, th: f64) -> (f64, f64) {
     let xe = c * dx + s * dy;
     let ye = -s * dx + c * dy;
     let the = wrap(thr - th);
-    (vr * the.cos() + LK.0 * xe, wr + LK.1 * vr * ye + LK.2 * vr * the.sin())
+    (
+        vr * the.cos() + LK.0 * xe,
+        wr + LK.1 * vr * ye + LK.2 * vr * the.sin(),
+    )
 }
 
 /// What a robot's children see of it at one stage: pose and actual velocities.
@@ -204,7 +223,15 @@ fn body_frame(p: &Seen, x: f64, y: f64) -> (f64, f64) {
 /// Law U with w_r = w_L. `beta` is the held slot-velocity direction: it is used while
 /// v_r < v_rmin (a parent nearly at rest, the first milliseconds at the dynamic level) and
 /// refreshed when `refresh` (the first RK4 stage of a step) and v_r >= v_rmin.
-fn law_u(d: &RobotDef, p: &Seen, x: f64, y: f64, th: f64, beta: &mut f64, refresh: bool) -> (f64, f64) {
+fn law_u(
+    d: &RobotDef,
+    p: &Seen,
+    x: f64,
+    y: f64,
+    th: f64,
+    beta: &mut f64,
+    refresh: bool,
+) -> (f64, f64) {
     let (lx, ly) = body_frame(p, x, y);
     let (lxd, lyd) = (d.l_d * d.phi_d.cos(), d.l_d * d.phi_d.sin());
     let (xe, ye) = (lxd - lx, lyd - ly);
@@ -225,7 +252,10 @@ fn law_u(d: &RobotDef, p: &Seen, x: f64, y: f64, th: f64, beta: &mut f64, refres
     let pp = xe * c + ye * s;
     let q = -xe * s + ye * c;
     let g = 1.0 / (1.0 + (xe * xe + ye * ye) / (U_RHO * U_RHO)).sqrt();
-    (vr * psi.cos() + U_C1 * g * pp, p.w + U_C2 * vr * g * q - U_C3 * psi.sin())
+    (
+        vr * psi.cos() + U_C1 * g * pp,
+        p.w + U_C2 * vr * g * q - U_C3 * psi.sin(),
+    )
 }
 
 /// Section 10 projection: no derivative that pushes a parameter further past its band.
@@ -258,6 +288,8 @@ mod dyn_ix {
 struct RefSim {
     sc: Scenario,
     level: Level,
+    /// RK4 step [s].
+    h: f64,
     /// Numbers per robot: 5 (kinematic) or 13 (dynamic).
     stride: usize,
     state: Vec<f64>,
@@ -271,7 +303,7 @@ impl RefSim {
     /// Section 11 initialisation: robots at their poses (at rest at the dynamic level, with
     /// m^0 = f_i m, I^0 = f_i I, f = 1.5, 0.5, ...), then the t = 0 commands evaluated in index
     /// order with the filter states set to them.
-    fn new(sc: Scenario, level: Level) -> Self {
+    fn new(sc: Scenario, level: Level, h: f64) -> Self {
         let n = sc.robots.len();
         let stride = match level {
             Level::Kinematic => 5,
@@ -291,6 +323,7 @@ impl RefSim {
         let mut sim = Self {
             sc,
             level,
+            h,
             stride,
             state,
             init,
@@ -321,7 +354,15 @@ impl RefSim {
                         let (lxd, lyd) = (d.l_d * d.phi_d.cos(), d.l_d * d.phi_d.sin());
                         self.beta[i] = (parent.w * lxd).atan2(parent.v - parent.w * lyd);
                     }
-                    law_u(&d, &parent, x, y, th, &mut self.beta[i], stage == Stage::First)
+                    law_u(
+                        &d,
+                        &parent,
+                        x,
+                        y,
+                        th,
+                        &mut self.beta[i],
+                        stage == Stage::First,
+                    )
                 }
             };
             // No saturation in the compared scenarios (section 13a: "saturation none").
@@ -333,7 +374,13 @@ impl RefSim {
                         q[4] = w_d;
                     }
                     let (r_v, r_w) = ((v_d - q[3]) / TAU_F, (w_d - q[4]) / TAU_F);
-                    self.seen[i] = Seen { x, y, th, v: v_d, w: w_d };
+                    self.seen[i] = Seen {
+                        x,
+                        y,
+                        th,
+                        v: v_d,
+                        w: w_d,
+                    };
                     dq.copy_from_slice(&[v_d * th.cos(), v_d * th.sin(), w_d, r_v, r_w]);
                 }
                 Level::Dynamic => {
@@ -371,8 +418,12 @@ impl RefSim {
     /// One classical RK4 step of the whole state from t to t + h. The stage states are
     /// scratch copies, so `deriv` never touches the state itself here.
     fn step(&mut self, t: f64, ws: &mut Work) {
+        let h = self.h;
         let mut s = std::mem::take(&mut self.state);
-        let Work { tmp, k: [k1, k2, k3, k4] } = ws;
+        let Work {
+            tmp,
+            k: [k1, k2, k3, k4],
+        } = ws;
         let at = |tmp: &mut Vec<f64>, s: &[f64], a: f64, k: &[f64]| {
             for ((x, s), k) in tmp.iter_mut().zip(s).zip(k) {
                 *x = s + a * k;
@@ -380,14 +431,14 @@ impl RefSim {
         };
         tmp.copy_from_slice(&s);
         self.deriv(t, tmp, k1, Stage::First);
-        at(tmp, &s, H / 2.0, k1);
-        self.deriv(t + H / 2.0, tmp, k2, Stage::Later);
-        at(tmp, &s, H / 2.0, k2);
-        self.deriv(t + H / 2.0, tmp, k3, Stage::Later);
-        at(tmp, &s, H, k3);
-        self.deriv(t + H, tmp, k4, Stage::Later);
+        at(tmp, &s, h / 2.0, k1);
+        self.deriv(t + h / 2.0, tmp, k2, Stage::Later);
+        at(tmp, &s, h / 2.0, k2);
+        self.deriv(t + h / 2.0, tmp, k3, Stage::Later);
+        at(tmp, &s, h, k3);
+        self.deriv(t + h, tmp, k4, Stage::Later);
         for (e, x) in s.iter_mut().enumerate() {
-            *x += H / 6.0 * (k1[e] + 2.0 * k2[e] + 2.0 * k3[e] + k4[e]);
+            *x += h / 6.0 * (k1[e] + 2.0 * k2[e] + 2.0 * k3[e] + k4[e]);
         }
         self.state = s;
     }
@@ -431,43 +482,49 @@ struct Work {
     k: [Vec<f64>; 4],
 }
 
-/// What the reference run leaves: poses (and estimates) every `LOG_EVERY` steps, settling times.
+/// Steps between two compared samples: every 0.1 s.
+fn log_every(dt: f64) -> u64 {
+    (SAMPLE_PERIOD / dt).round() as u64
+}
+
+/// What a reference run leaves: poses (and estimates) every 0.1 s, settling times.
 struct RefRun {
-    /// `(step, poses, estimates)` at every logged step.
-    samples: Vec<(u64, Vec<[f64; 3]>, Vec<(f64, f64)>)>,
+    /// `(time [s], poses, estimates (m^, I^))` every 0.1 s and at the end.
+    samples: Vec<(f64, Vec<[f64; 3]>, Vec<(f64, f64)>)>,
     final_poses: Vec<[f64; 3]>,
-    /// Per robot (`None` for the leader, and for a follower outside the band at the end).
+    /// Per robot: `None` for the leader and for a follower outside the band at the end.
     settling: Vec<Option<f64>>,
 }
 
-fn run_reference(sc: Scenario, level: Level) -> RefRun {
-    let steps = (sc.duration / H).round() as u64;
+fn run_reference(sc: Scenario, level: Level, h: f64) -> RefRun {
+    let steps = (sc.duration / h).round() as u64;
+    let every = log_every(h);
     let n = sc.robots.len();
-    let mut sim = RefSim::new(sc, level);
+    let mut sim = RefSim::new(sc, level, h);
     let m = sim.state.len();
     let mut ws = Work {
         tmp: vec![0.0; m],
         k: [vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]],
     };
     let mut samples = Vec::new();
-    // Last step at which each follower was outside the band.
+    // The last step at which each follower was outside the band, as the metrics define it.
     let mut last_out: Vec<Option<u64>> = vec![None; n];
     for k in 0..=steps {
         if k > 0 {
-            sim.step((k - 1) as f64 * H, &mut ws);
+            sim.step((k - 1) as f64 * h, &mut ws);
         }
         for (i, lo) in last_out.iter_mut().enumerate().skip(1) {
             if !sim.in_band(i) {
                 *lo = Some(k);
             }
         }
-        if k % LOG_EVERY == 0 || k == steps {
+        if k % every == 0 || k == steps {
             let poses = (0..n).map(|i| sim.pose(i)).collect();
             let est = match level {
                 Level::Dynamic => (0..n).map(|i| sim.estimates(i)).collect(),
                 Level::Kinematic => Vec::new(),
             };
-            samples.push((k, poses, est));
+            samples.push((k as f64 * h, poses, est));
         }
     }
     let settling = (0..n)
@@ -475,7 +532,7 @@ fn run_reference(sc: Scenario, level: Level) -> RefRun {
             _ if i == 0 => None,
             None => Some(0.0),
             Some(k) if k == steps => None,
-            Some(k) => Some((k + 1) as f64 * H),
+            Some(k) => Some((k + 1) as f64 * h),
         })
         .collect();
     RefRun {
@@ -507,26 +564,29 @@ impl Drop for TempDir {
 }
 
 struct ProjectRun {
+    dt: f64,
     summary: Summary,
-    /// `(step, entries)` of every logged step.
-    records: Vec<orchestrator::log::StepRecord>,
+    /// Every logged step (every 0.1 s and the last).
+    records: Vec<StepRecord>,
 }
 
-fn run_project(name: &str, level: Level) -> (Loaded, ProjectRun) {
+/// The shipped scenario `name` at `level` with step `dt`, run in process.
+fn run_project(name: &str, level: Level, dt: f64) -> ProjectRun {
     let loaded = resolve(
         name,
         &Overrides {
             level: Some(level),
+            dt: Some(dt),
             ..Overrides::default()
         },
     )
     .expect("a shipped scenario");
-    let dir = TempDir::new(&format!("{name}-{level:?}"));
+    let dir = TempDir::new(&format!("{name}-{level:?}-{dt}"));
     let report = run_in_process(
         &loaded,
         &RunOptions {
             out: dir.0.clone(),
-            log_every: LOG_EVERY,
+            log_every: log_every(dt),
             quiet: true,
             plots: false,
         },
@@ -537,109 +597,152 @@ fn run_project(name: &str, level: Level) -> (Loaded, ProjectRun) {
         .expect("the log opens")
         .records()
         .expect("the log reads");
-    (
-        loaded,
-        ProjectRun {
-            summary: report.summary,
-            records,
-        },
-    )
+    ProjectRun {
+        dt,
+        summary: report.summary,
+        records,
+    }
 }
 
-/// The differences between the two runs.
-#[derive(Debug)]
+/// How far the project's run is from the reference.
+#[derive(Debug, Clone, Copy)]
 struct Diff {
-    /// Largest position difference at the final step [px].
+    /// Largest position difference at the final step, over the robots [px].
     final_pos: f64,
     /// Largest heading difference at the final step [rad].
     final_theta: f64,
-    /// Largest position difference over every logged step [px].
+    /// Largest position difference over every 0.1 s sample and robot [px].
     traj_pos: f64,
-    /// Largest settling-time difference [s].
+    /// Time of that largest difference [s].
+    traj_at: f64,
+    /// Largest settling-time difference over the followers [s].
     settling: f64,
-    /// Largest relative difference of m^ and I^ at the last commanded logged step.
+    /// Largest relative difference of m^ or I^, 0.1 s before the end (dynamic level).
     estimates: f64,
 }
 
-fn compare(sc: &Scenario, level: Level) -> Diff {
-    let (loaded, proj) = run_project(sc.name, level);
-    check_spec_matches(&loaded, sc);
-    let reference = run_reference(sc.clone(), level);
-    let n = sc.robots.len();
+fn compare(name: &str, proj: &ProjectRun, reference: &RefRun) -> Diff {
     let mut d = Diff {
         final_pos: 0.0,
         final_theta: 0.0,
         traj_pos: 0.0,
+        traj_at: 0.0,
         settling: 0.0,
         estimates: 0.0,
     };
-    for (i, (pp, rp)) in proj.summary.robots.iter().zip(&reference.final_poses).enumerate() {
-        let pos = (pp.final_pose.x - rp[0]).hypot(pp.final_pose.y - rp[1]);
-        let th = wrap(pp.final_pose.theta - rp[2]).abs();
-        eprintln!(
-            "{} {level:?} robot {i}: final pose project ({:.4}, {:.4}, {:.6}) reference ({:.4}, {:.4}, {:.6}): {pos:.3e} px, {th:.3e} rad",
-            sc.name,
-            pp.final_pose.x,
-            pp.final_pose.y,
-            pp.final_pose.theta,
-            rp[0],
-            rp[1],
-            wrap(rp[2])
-        );
-        d.final_pos = d.final_pos.max(pos);
-        d.final_theta = d.final_theta.max(th);
+    for (pp, rp) in proj.summary.robots.iter().zip(&reference.final_poses) {
+        d.final_pos = d
+            .final_pos
+            .max((pp.final_pose.x - rp[0]).hypot(pp.final_pose.y - rp[1]));
+        d.final_theta = d.final_theta.max(wrap(pp.final_pose.theta - rp[2]).abs());
     }
-    assert_eq!(proj.records.len(), reference.samples.len(), "same logged steps");
-    let last_cmd_step = proj.summary.steps - LOG_EVERY;
-    for (rec, (k, poses, est)) in proj.records.iter().zip(&reference.samples) {
-        assert_eq!(rec.step, *k);
+    assert_eq!(
+        proj.records.len(),
+        reference.samples.len(),
+        "{name}: samples every 0.1 s"
+    );
+    let n = proj.records.len();
+    for (j, (rec, (t, poses, est))) in proj.records.iter().zip(&reference.samples).enumerate() {
+        assert!(
+            (rec.step as f64 * proj.dt - t).abs() < 1e-9,
+            "{name}: sample times"
+        );
         for (e, p) in rec.entries.iter().zip(poses) {
-            d.traj_pos = d.traj_pos.max((e.state.x - p[0]).hypot(e.state.y - p[1]));
+            let dp = (e.state.x - p[0]).hypot(e.state.y - p[1]);
+            if dp > d.traj_pos {
+                (d.traj_pos, d.traj_at) = (dp, *t);
+            }
         }
-        if level == Level::Dynamic && *k == last_cmd_step {
-            for (i, (e, (m, j))) in rec.entries.iter().zip(est).enumerate() {
-                // The logged estimate is the one after the controller's Euler update of this
-                // step, one step (0.5 ms) ahead of the state: well below the tolerance.
-                let rel = ((e.cmd.m_hat - m) / m).abs().max(((e.cmd.i_hat - j) / j).abs());
-                eprintln!(
-                    "{} robot {i} at {:.1} s: m^ project {:.6} reference {m:.6}, I^ project {:.3} reference {j:.3}",
-                    sc.name,
-                    *k as f64 * H,
-                    e.cmd.m_hat,
-                    e.cmd.i_hat
+        // The final record carries no command (its estimates are 0): compare the one before.
+        // The logged estimate is the value after that step's Euler update, half a millisecond
+        // ahead of the state: far below the differences measured.
+        if j + 2 == n {
+            for (e, (m, i)) in rec.entries.iter().zip(est) {
+                d.estimates = d.estimates.max(
+                    ((e.cmd.m_hat - m) / m)
+                        .abs()
+                        .max(((e.cmd.i_hat - i) / i).abs()),
                 );
-                d.estimates = d.estimates.max(rel);
             }
         }
     }
     for f in &proj.summary.followers {
-        let r = reference.settling[f.id as usize];
-        eprintln!("{} {level:?} F{}: settling project {:?} reference {r:?}", sc.name, f.id, f.settling_time_s);
-        let (p, r) = (
-            f.settling_time_s.expect("the project's follower settles"),
-            r.expect("the reference follower settles"),
+        let p = f.settling_time_s.expect("the project's follower settles");
+        let r = reference.settling[f.id as usize].expect("the reference follower settles");
+        eprintln!(
+            "{name}: F{} settles at {p:.4} s (project), {r:.4} s (reference)",
+            f.id
         );
         d.settling = d.settling.max((p - r).abs());
     }
-    let _ = n;
-    eprintln!("{} {level:?}: {d:?}", sc.name);
+    eprintln!("{name}: {d:?}");
     d
 }
 
+/// Runs the project and the reference on one scenario at one level, both at h = 0.5 ms.
+fn project_vs_reference(sc: Scenario, level: Level) -> Diff {
+    let name = format!("{} {level:?}", sc.name);
+    let proj = run_project(sc.name, level, H);
+    let reference = run_reference(sc, level, H);
+    compare(&name, &proj, &reference)
+}
+
+/// The tolerances of one comparison, each a few times the measured difference.
+struct Tol {
+    /// On the largest position difference over the run [px].
+    traj_pos: f64,
+    /// On the largest relative difference of m^ or I^ (0 at the kinematic level, which has none).
+    estimates: f64,
+}
+
+fn assert_close(d: &Diff, tol: &Tol) {
+    // Both runs end exactly in formation behind a leader exactly on its reference, so the final
+    // poses agree to round-off (measured <= 7.8e-12 px and 8.2e-14 rad over the six runs); the
+    // transient is what `traj_pos` checks.
+    assert!(
+        d.final_pos < 1e-9,
+        "final position differs by {} px",
+        d.final_pos
+    );
+    assert!(
+        d.final_theta < 1e-10,
+        "final heading differs by {} rad",
+        d.final_theta
+    );
+    assert!(
+        d.traj_pos < tol.traj_pos,
+        "trajectories differ by {} px at {} s (tolerance {} px)",
+        d.traj_pos,
+        d.traj_at,
+        tol.traj_pos
+    );
+    // Measured <= 1.5 ms (three steps) over the six runs; the band crossings are transversal.
+    assert!(
+        d.settling < 0.01,
+        "settling times differ by {} s",
+        d.settling
+    );
+    assert!(
+        d.estimates <= tol.estimates,
+        "m^ or I^ differ by {} (relative)",
+        d.estimates
+    );
+}
+
 /// The shipped scenario file says what the table of section 13a says.
-fn check_spec_matches(loaded: &Loaded, sc: &Scenario) {
+fn assert_spec_matches_table(sc: &Scenario) {
+    let loaded = resolve(sc.name, &Overrides::default()).expect("a shipped scenario");
     let spec = &loaded.spec;
     assert_eq!(spec.dt, H);
     assert_eq!(spec.steps, (sc.duration / H).round() as u64);
-    assert_eq!(spec.settle_l_frac, BAND);
-    assert_eq!(spec.settle_phi, BAND);
+    assert_eq!((spec.settle_l_frac, spec.settle_phi), (BAND, BAND));
     assert_eq!(spec.robots(), sc.robots.len());
     for (i, (pose, r)) in spec.plant.initial.iter().zip(&sc.robots).enumerate() {
         assert!(
             (pose.x - r.pose[0]).abs() < 1e-9
                 && (pose.y - r.pose[1]).abs() < 1e-9
                 && wrap(pose.theta - r.pose[2]).abs() < 1e-12,
-            "{} robot {i}: pose {pose:?} vs table {:?}",
+            "{} robot {i}: pose {pose:?}, table {:?}",
             sc.name,
             r.pose
         );
@@ -648,18 +751,71 @@ fn check_spec_matches(loaded: &Loaded, sc: &Scenario) {
         if let Some((l_d, phi_d)) = slot {
             assert!(
                 (l_d - r.l_d).abs() < 1e-9 && wrap(phi_d - r.phi_d).abs() < 1e-12,
-                "{} robot {i}: slot ({l_d}, {phi_d}) vs table ({}, {})",
+                "{} robot {i}: slot ({l_d}, {phi_d}), table ({}, {})",
                 sc.name,
                 r.l_d,
                 r.phi_d
             );
         }
     }
-    assert_eq!(spec.parents(), sc.robots.iter().map(|r| r.parent.map(|p| p as u32)).collect::<Vec<_>>());
+    let parents: Vec<_> = sc
+        .robots
+        .iter()
+        .map(|r| r.parent.map(|p| p as u32))
+        .collect();
+    assert_eq!(spec.parents(), parents);
     for (i, a) in spec.agents.iter().enumerate() {
         let f = if i % 2 == 0 { 1.5 } else { 0.5 };
-        assert_eq!((a.m_hat0, a.i_hat0), (f * MASS, f * INERTIA), "robot {i}: initial estimates");
-        assert_eq!((a.saturation.v_max, a.saturation.w_max), (None, None), "robot {i}: saturation");
+        assert_eq!(
+            (a.m_hat0, a.i_hat0),
+            (f * MASS, f * INERTIA),
+            "robot {i}: initial estimates"
+        );
+        assert_eq!(
+            (a.saturation.v_max, a.saturation.w_max),
+            (None, None),
+            "robot {i}: saturation"
+        );
+    }
+    for (i, b) in spec.plant.bodies.iter().enumerate() {
+        assert_eq!((b.mass, b.inertia), (MASS, INERTIA), "robot {i}: body");
+    }
+    let (x0, y0, th0, v, w) = sc.path.at(0.0);
+    match (&spec.agents[0].role, sc.path) {
+        (
+            Role::Leader {
+                path:
+                    Path::Line {
+                        x0: a,
+                        y0: b,
+                        theta0: c,
+                        v: d,
+                    },
+                ..
+            },
+            RefPath::Line { .. },
+        ) => {
+            assert_eq!((*a, *b, *d), (x0, y0, v));
+            assert!(wrap(c - th0).abs() < 1e-12);
+        }
+        (
+            Role::Leader {
+                path:
+                    Path::Circle {
+                        x0: a,
+                        y0: b,
+                        theta0: c,
+                        v: d,
+                        w: e,
+                    },
+                ..
+            },
+            RefPath::Circle { .. },
+        ) => {
+            assert_eq!((*a, *b, *d, *e), (x0, y0, v, w));
+            assert!(wrap(c - th0).abs() < 1e-12);
+        }
+        (other, _) => panic!("{}: leader {other:?}, table path {:?}", sc.name, sc.path),
     }
 }
 
@@ -668,10 +824,133 @@ fn check_spec_matches(loaded: &Loaded, sc: &Scenario) {
 // ------------------------------------------------------------------------------------------------
 
 #[test]
-fn explore() {
+fn shipped_scenarios_match_the_tables_of_section_13a() {
     for sc in [paper_line(), paper_triangle(), circle_line()] {
-        for level in [Level::Kinematic, Level::Dynamic] {
-            compare(&sc, level);
+        assert_spec_matches_table(&sc);
+    }
+}
+
+#[test]
+fn paper_line_matches_the_reference_at_the_kinematic_level() {
+    // Measured: 4.6e-3 px (largest over the trajectory), settling 22.079 s in both.
+    let d = project_vs_reference(paper_line(), Level::Kinematic);
+    assert_close(
+        &d,
+        &Tol {
+            traj_pos: 0.015,
+            estimates: 0.0,
+        },
+    );
+}
+
+#[test]
+fn paper_triangle_matches_the_reference_at_the_kinematic_level() {
+    // Measured: 2.3e-3 px; both followers start in formation and never leave the band.
+    let d = project_vs_reference(paper_triangle(), Level::Kinematic);
+    assert_close(
+        &d,
+        &Tol {
+            traj_pos: 0.007,
+            estimates: 0.0,
+        },
+    );
+}
+
+#[test]
+fn circle_line_matches_the_reference_at_the_kinematic_level() {
+    // Measured: 8.8e-3 px; settling F1 3.9200 / 3.9215 s, F2 4.1085 s in both.
+    let d = project_vs_reference(circle_line(), Level::Kinematic);
+    assert_close(
+        &d,
+        &Tol {
+            traj_pos: 0.03,
+            estimates: 0.0,
+        },
+    );
+}
+
+#[test]
+fn paper_line_matches_the_reference_at_the_dynamic_level() {
+    // Measured: 5.7e-3 px; settling F1 22.2785 / 22.2780 s, F2 22.1100 / 22.1105 s; m^, I^
+    // within 0.29 % (F1 m^ 13.342 vs 13.315).
+    let d = project_vs_reference(paper_line(), Level::Dynamic);
+    assert_close(
+        &d,
+        &Tol {
+            traj_pos: 0.02,
+            estimates: 0.01,
+        },
+    );
+}
+
+#[test]
+fn paper_triangle_matches_the_reference_at_the_dynamic_level() {
+    // Measured: 1.4e-3 px; m^ within 0.08 %, I^ identical (the followers never turn).
+    let d = project_vs_reference(paper_triangle(), Level::Dynamic);
+    assert_close(
+        &d,
+        &Tol {
+            traj_pos: 0.005,
+            estimates: 0.003,
+        },
+    );
+}
+
+#[test]
+fn circle_line_matches_the_reference_at_the_dynamic_level() {
+    // Measured: 9.6e-3 px; settling within 1.5 ms; m^, I^ within 0.38 %.
+    let d = project_vs_reference(circle_line(), Level::Dynamic);
+    assert_close(
+        &d,
+        &Tol {
+            traj_pos: 0.03,
+            estimates: 0.012,
+        },
+    );
+}
+
+#[test]
+fn the_project_converges_to_the_reference_at_first_order_in_dt() {
+    // The discrete controller (held commands, parent seen as measured at the step, Euler
+    // controller states) is a first-order method: halving the project's step halves its distance
+    // to the reference. Measured on circle-line at the dynamic level: 9.63e-3 px at 0.5 ms,
+    // 4.81e-3 px at 0.25 ms (ratio 2.00); m^, I^ 3.8e-3 and 1.9e-3 (ratio 2.0).
+    let reference = run_reference(circle_line(), Level::Dynamic, H);
+    let coarse = compare(
+        "circle-line dt",
+        &run_project("circle-line", Level::Dynamic, H),
+        &reference,
+    );
+    let fine = compare(
+        "circle-line dt/2",
+        &run_project("circle-line", Level::Dynamic, H / 2.0),
+        &reference,
+    );
+    let ratio = coarse.traj_pos / fine.traj_pos;
+    assert!((1.8..2.2).contains(&ratio), "position ratio {ratio}");
+    let ratio = coarse.estimates / fine.estimates;
+    assert!((1.7..2.3).contains(&ratio), "estimate ratio {ratio}");
+}
+
+#[test]
+fn the_reference_is_converged_in_its_own_step() {
+    // Section 11 says h and h/2 agree to < 5e-7 px. Measured here on circle-line at the dynamic
+    // level: 3.0e-10 px and 8.6e-10 (relative) on m^, I^; so the differences measured against
+    // the project (1e-3 px and more) are the project's discretisation, not the reference's.
+    let a = run_reference(circle_line(), Level::Dynamic, H);
+    let b = run_reference(circle_line(), Level::Dynamic, H / 2.0);
+    let mut worst: f64 = 0.0;
+    let mut worst_est: f64 = 0.0;
+    for ((ta, pa, ea), (tb, pb, eb)) in a.samples.iter().zip(&b.samples) {
+        assert!((ta - tb).abs() < 1e-9);
+        for (p, q) in pa.iter().zip(pb) {
+            worst = worst.max((p[0] - q[0]).hypot(p[1] - q[1]));
+        }
+        for (p, q) in ea.iter().zip(eb) {
+            worst_est = worst_est.max(((p.0 - q.0) / p.0).abs().max(((p.1 - q.1) / p.1).abs()));
         }
     }
+    eprintln!("reference h vs h/2: {worst:.3e} px, estimates {worst_est:.3e}");
+    assert!(worst < 3e-9, "{worst} px");
+    assert!(worst_est < 1e-8, "{worst_est}");
 }

@@ -13,6 +13,7 @@
 use crate::{Plant, PlantConfig};
 use anyhow::{Context, Result, bail};
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::*;
 use ipc_types::LogEntry;
 use ipc_types::agents_to_plant::Command;
@@ -58,6 +59,7 @@ pub struct StepTiming {
 pub fn main() -> std::process::ExitCode {
     let parent = std::env::var(iox::PARENT_PID_ENV).ok().and_then(|p| p.parse().ok());
     iox::die_with_parent(parent);
+    iox::pin_from_env();
     match read_job().and_then(run) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -235,8 +237,10 @@ fn collect(
             return Ok(());
         }
         // Drain every pending notification; the subscriber is checked again after each wake.
-        lst.timed_wait(|_| {}, stall)
-            .map_err(iox::err("wait for commands"))?;
+        match lst.timed_wait(|_| {}, stall) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => return Err(iox::err("wait for commands")(e).into()),
+        }
         if since.elapsed() >= stall {
             since = Instant::now();
             let mut report = Stall {

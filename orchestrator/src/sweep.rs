@@ -1,0 +1,349 @@
+//! `formation sweep`: the grid of latency x loss x seed, run as multi-process runs `--jobs` at a
+//! time, into `sweep.csv` and plots.
+//!
+//! Each grid point is an ordinary run (its own folder under `DIR/runs/`), with every
+//! leader-to-follower link given the latency (fixed delay) and Bernoulli loss of the point, and
+//! the seed of the repetition. The rows of `sweep.csv` are one per (run, follower).
+
+use crate::metrics::Summary;
+use crate::multi::{ProcessOptions, run_multi_process};
+use crate::run::{RunOptions, run_in_process};
+use crate::scenario::{self, Overrides};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Mutex;
+use std::time::Duration;
+
+/// Arguments of `formation sweep`.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// A shipped scenario name or a TOML file.
+    pub scenario: String,
+    /// Latencies of the grid, with a unit on the list or on each value: `0,10,50,100ms`.
+    #[arg(long, default_value = "0,10,50,100ms")]
+    pub latency: String,
+    /// Bernoulli loss probabilities of the grid: `0,0.1,0.3`.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.1,0.3")]
+    pub loss: Vec<f64>,
+    /// Repetitions with seeds 0..N at every grid point.
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Runs at a time [default: 1; each multi-process run already uses every core].
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Output folder: sweep.csv, plots, and one folder per run under runs/.
+    #[arg(long, default_value = "runs/sweep")]
+    pub out: PathBuf,
+    /// Override the scenario's duration [s].
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Override every follower's scheme.
+    #[arg(long)]
+    pub scheme: Option<agents::Scheme>,
+    /// What followers do without fresh data: hold or predict.
+    #[arg(long)]
+    pub stale: Option<String>,
+    /// Run each point in-process instead of multi-process (same numbers, faster on 2 cores).
+    #[arg(long)]
+    pub in_process: bool,
+    /// Write every K-th step to each run's log (metrics always use every step).
+    #[arg(long, default_value_t = 100)]
+    pub log_every: u64,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Parses `0,10,50,100ms` (a unit at the end applies to every bare number) into milliseconds.
+pub fn parse_latencies(s: &str) -> Result<Vec<f64>, String> {
+    let s = s.trim();
+    let (body, unit) = if let Some(b) = s.strip_suffix("ms") {
+        (b, 1.0)
+    } else if let Some(b) = s.strip_suffix('s') {
+        (b, 1000.0)
+    } else {
+        (s, 1.0)
+    };
+    body.split(',')
+        .map(|v| {
+            let v = v.trim();
+            let (num, scale) = if let Some(n) = v.strip_suffix("ms") {
+                (n, 1.0)
+            } else if let Some(n) = v.strip_suffix('s') {
+                (n, 1000.0)
+            } else {
+                (v, unit)
+            };
+            num.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x >= 0.0)
+                .map(|x| x * scale)
+                .ok_or_else(|| format!("--latency: {v:?} is not a duration >= 0 (like 10ms or 0.01s)"))
+        })
+        .collect()
+}
+
+/// One grid point's result.
+#[derive(Debug, Clone)]
+pub struct Point {
+    /// Latency [ms].
+    pub latency_ms: f64,
+    /// Loss probability.
+    pub loss: f64,
+    /// Seed.
+    pub seed: u64,
+    /// The run's summary (None when the run failed).
+    pub summary: Option<Summary>,
+    /// Depth of each follower in the formation tree (1 = follows the leader), by follower order.
+    pub depth: Vec<u32>,
+}
+
+fn depths(parents: &[Option<u32>]) -> Vec<u32> {
+    parents
+        .iter()
+        .enumerate()
+        .skip(1)
+        .map(|(mut i, _)| {
+            let mut d = 0;
+            while let Some(p) = parents[i] {
+                d += 1;
+                i = p as usize;
+            }
+            d
+        })
+        .collect()
+}
+
+/// The CSV of a sweep: one row per (grid point, seed, follower).
+pub fn sweep_csv(points: &[Point]) -> String {
+    let mut s = String::from(
+        "latency_ms,loss,seed,follower,depth,rms_err_l,peak_err_l,rms_err_phi,max_err_phi,final_err_l,final_err_phi,settling_time_s,within_band,loss_seen,mean_delay_ms,max_delay_ms,longest_outage_s\n",
+    );
+    for p in points {
+        let Some(sum) = &p.summary else {
+            continue;
+        };
+        for (f, depth) in sum.followers.iter().zip(&p.depth) {
+            let link = sum.links.iter().find(|l| l.follower == f.id);
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                p.latency_ms,
+                p.loss,
+                p.seed,
+                f.id,
+                depth,
+                f.rms_err_l,
+                f.peak_err_l,
+                f.rms_err_phi,
+                f.max_err_phi,
+                f.final_err_l,
+                f.final_err_phi,
+                f.settling_time_s.map_or(String::new(), |t| t.to_string()),
+                f.within_band,
+                link.map_or(String::new(), |l| l.loss_rate.to_string()),
+                link.map_or(String::new(), |l| (l.mean_delay_s * 1e3).to_string()),
+                link.map_or(String::new(), |l| (l.max_delay_s * 1e3).to_string()),
+                link.map_or(String::new(), |l| l.longest_outage_s.to_string()),
+            );
+        }
+    }
+    s
+}
+
+/// Runs the sweep.
+pub fn main(a: &SweepArgs) -> ExitCode {
+    let lat = match parse_latencies(&a.latency) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(p) = a.loss.iter().find(|p| !(0.0..=1.0).contains(*p)) {
+        eprintln!("error: --loss: {p} is not a probability in [0, 1]");
+        return ExitCode::from(2);
+    }
+    let mut grid = Vec::new();
+    for &l in &lat {
+        for &p in &a.loss {
+            for seed in 0..a.seeds {
+                grid.push((l, p, seed));
+            }
+        }
+    }
+    // Check every point's scenario before any process starts.
+    let mut loaded = Vec::with_capacity(grid.len());
+    for &(l, p, seed) in &grid {
+        let ov = Overrides {
+            duration: a.duration,
+            scheme: a.scheme,
+            seed: Some(seed),
+            latency: Some(format!("{l}ms")),
+            loss: Some(p),
+            stale: a.stale.clone(),
+            ..Overrides::default()
+        };
+        match scenario::resolve(&a.scenario, &ov) {
+            Ok(x) => loaded.push(x),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
+        }
+    }
+    if let Err(e) = std::fs::create_dir_all(&a.out) {
+        eprintln!("error: {}: {e}", a.out.display());
+        return ExitCode::FAILURE;
+    }
+    let bar = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(grid.len() as u64);
+        b.set_style(
+            ProgressStyle::with_template("{bar:40.cyan/blue} {pos}/{len} runs  ETA {eta}  {msg}")
+                .expect("a valid template"),
+        );
+        b
+    };
+    let results: Mutex<Vec<Option<Point>>> = Mutex::new(vec![None; grid.len()]);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|s| {
+        for _ in 0..a.jobs.max(1) {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if i >= grid.len() {
+                        break;
+                    }
+                    let (l, p, seed) = grid[i];
+                    let dir = a.out.join("runs").join(format!("lat{l}ms-loss{p}-seed{seed}"));
+                    let opts = RunOptions {
+                        out: dir,
+                        log_every: a.log_every,
+                        quiet: true,
+                        plots: false,
+                    };
+                    let r = if a.in_process {
+                        run_in_process(&loaded[i], &opts, &|| false)
+                    } else {
+                        let popts = ProcessOptions {
+                            step_deadline: Duration::from_secs(5),
+                            ..ProcessOptions::default()
+                        };
+                        run_multi_process(&loaded[i], &opts, &popts, &|| false)
+                    };
+                    let summary = match r {
+                        Ok(r) => Some(r.summary),
+                        Err(e) => {
+                            bar.println(format!("run lat {l} ms, loss {p}, seed {seed} failed: {e}"));
+                            failed.store(true, std::sync::atomic::Ordering::Relaxed);
+                            None
+                        }
+                    };
+                    let depth = depths(&loaded[i].spec.parents());
+                    results.lock().expect("no panics while held")[i] = Some(Point {
+                        latency_ms: l,
+                        loss: p,
+                        seed,
+                        summary,
+                        depth,
+                    });
+                    bar.inc(1);
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let points: Vec<Point> = results
+        .into_inner()
+        .expect("no panics while held")
+        .into_iter()
+        .flatten()
+        .collect();
+    let csv_path = a.out.join("sweep.csv");
+    if let Err(e) = write_atomic(&csv_path, &sweep_csv(&points)) {
+        eprintln!("error: {}: {e}", csv_path.display());
+        return ExitCode::FAILURE;
+    }
+    match crate::sweep_plots::write_sweep_plots(&a.out, &points) {
+        Ok(files) => {
+            if !a.quiet {
+                for f in files {
+                    eprintln!("wrote {}", f.display());
+                }
+            }
+        }
+        Err(e) => {
+            eprintln!("error: sweep plots: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    if !a.quiet {
+        eprintln!("wrote {}", csv_path.display());
+        eprint!("{}", sweep_table(&points));
+    }
+    if failed.load(std::sync::atomic::Ordering::Relaxed) {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+fn write_atomic(path: &Path, text: &str) -> std::io::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(&tmp, path)
+}
+
+/// A short table: mean over seeds and followers of the RMS separation error, latency x loss.
+pub fn sweep_table(points: &[Point]) -> String {
+    let mut lat: Vec<f64> = points.iter().map(|p| p.latency_ms).collect();
+    lat.sort_by(f64::total_cmp);
+    lat.dedup();
+    let mut loss: Vec<f64> = points.iter().map(|p| p.loss).collect();
+    loss.sort_by(f64::total_cmp);
+    loss.dedup();
+    let mut s = String::from("mean RMS |l - l_d| [px] (over seeds and followers)\nlatency \\ loss");
+    for p in &loss {
+        let _ = write!(s, " {p:>9}");
+    }
+    s.push('\n');
+    for l in &lat {
+        let _ = write!(s, "{:>11} ms", l);
+        for p in &loss {
+            let v: Vec<f64> = points
+                .iter()
+                .filter(|x| x.latency_ms == *l && x.loss == *p)
+                .filter_map(|x| x.summary.as_ref())
+                .flat_map(|s| s.followers.iter().map(|f| f.rms_err_l))
+                .collect();
+            let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+            let _ = write!(s, " {m:>9.2}");
+        }
+        s.push('\n');
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latencies_take_a_unit_on_the_list_or_on_each_value() {
+        assert_eq!(parse_latencies("0,10,50,100ms").unwrap(), vec![0.0, 10.0, 50.0, 100.0]);
+        assert_eq!(parse_latencies("0.01s,20ms").unwrap(), vec![10.0, 20.0]);
+        assert!(parse_latencies("-5ms").is_err());
+    }
+
+    #[test]
+    fn depth_counts_the_parents_up_to_the_leader() {
+        assert_eq!(depths(&[None, Some(0), Some(1), Some(2), Some(0)]), vec![1, 2, 3, 1]);
+    }
+}
