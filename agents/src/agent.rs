@@ -6,7 +6,7 @@ use crate::follower::{Follower, FollowerGains, Scheme, Slot, mode};
 use crate::leader::KanayamaGains;
 use crate::link::{LinkModel, LinkReceiver, Stale, predict};
 use crate::reference::{Path, PathError, Sampler};
-use crate::torque::{MracParams, Mrac, RateFilter};
+use crate::torque::{Mrac, MracParams, RateFilter};
 use ipc_types::agents_to_plant::Command;
 use ipc_types::plant_to_agents::RobotState;
 use ipc_types::{Level, Step};
@@ -102,12 +102,15 @@ pub enum AgentError {
 
 #[derive(Debug, Clone)]
 enum Outer {
-    Leader { path: Sampler, gains: KanayamaGains },
+    Leader {
+        path: Sampler,
+        gains: KanayamaGains,
+    },
     Follower {
         parent: u32,
-        law: Follower,
+        law: Box<Follower>,
         /// `None` for an ideal link (every state delivered at once).
-        link: Option<LinkReceiver>,
+        link: Option<Box<LinkReceiver>>,
         stale: Stale,
     },
 }
@@ -149,9 +152,9 @@ impl Agent {
             } => Outer::Follower {
                 parent: *parent,
                 link: (!cfg.link.is_ideal())
-                    .then(|| LinkReceiver::new(cfg.link, cfg.seed, u64::from(cfg.robot))),
+                    .then(|| Box::new(LinkReceiver::new(cfg.link, cfg.seed, u64::from(cfg.robot)))),
                 stale: cfg.stale,
-                law: Follower::new(
+                law: Box::new(Follower::new(
                     Slot {
                         l_d: *l_d,
                         phi_d: *phi_d,
@@ -159,7 +162,7 @@ impl Agent {
                     *scheme,
                     *gains,
                     cfg.dt,
-                ),
+                )),
             },
         };
         let inner = match cfg.level {
@@ -199,9 +202,7 @@ impl Agent {
         match &mut self.outer {
             Outer::Leader { .. } => self.command(k, &own, None),
             Outer::Follower {
-                parent,
-                link: None,
-                ..
+                parent, link: None, ..
             } => {
                 let p = states[*parent as usize];
                 let mut c = self.command(k, &own, Some((&p, 0)));
@@ -233,7 +234,12 @@ impl Agent {
     /// If a follower is given no parent state: the caller always has one (the last received, or
     /// the parent's state at step 0).
     #[inline]
-    pub fn command(&mut self, k: Step, own: &RobotState, parent: Option<(&RobotState, u64)>) -> Command {
+    pub fn command(
+        &mut self,
+        k: Step,
+        own: &RobotState,
+        parent: Option<(&RobotState, u64)>,
+    ) -> Command {
         let t = k as f64 * self.dt;
         let (v, w, mode, age) = match &mut self.outer {
             Outer::Leader { path, gains } => {

@@ -156,8 +156,9 @@ impl Default for Case1Gains {
 pub fn case1_corrected(g: &Case1Gains, e: &Errors) -> (f64, f64) {
     let w = e.w_l;
     let z = e.xe - (g.k1 * e.ye + e.f2) / w;
-    let v = e.f1 + (g.k1 + g.k2) * z + g.k1 * g.k1 * e.ye / w + (g.k1 * e.ye + e.f2) * e.a_wl / (w * w)
-        - e.df2 / w;
+    let v =
+        e.f1 + (g.k1 + g.k2) * z + g.k1 * g.k1 * e.ye / w + (g.k1 * e.ye + e.f2) * e.a_wl / (w * w)
+            - e.df2 / w;
     (v, w - g.k3 * e.the)
 }
 
@@ -483,14 +484,7 @@ impl Follower {
         }
         let sw = self.gains.switching;
         let (w_abs, a_abs) = (e.w_l.abs(), e.a_wl.abs());
-        if !self.started {
-            self.started = true;
-            self.mode = if w_abs >= sw.w_hi {
-                mode::TURNING
-            } else {
-                mode::STRAIGHT
-            };
-        } else {
+        if self.started {
             let next = if self.mode == mode::STRAIGHT {
                 if w_abs > sw.w_hi && a_abs < sw.dw_max {
                     let since = *self.dwell_since.get_or_insert(k);
@@ -519,6 +513,13 @@ impl Follower {
                 self.mode = next;
                 self.dwell_since = None;
             }
+        } else {
+            self.started = true;
+            self.mode = if w_abs >= sw.w_hi {
+                mode::TURNING
+            } else {
+                mode::STRAIGHT
+            };
         }
         let (v, w) = self.law(self.mode, &e);
         let (dv, dw) = self.bump_offset(k);
@@ -614,7 +615,10 @@ mod tests {
     fn unified_matches_hand_computed_values() {
         // Straight parent at v = 5, slot behind (phi_d = pi): f1 = 5, f2 = 0, beta = 0.
         // x_e = 20, y_e = 0, theta_e = 0: p = 20, q = 0, g = 1/sqrt 2.
-        let slot = Slot { l_d: 60.0, phi_d: PI };
+        let slot = Slot {
+            l_d: 60.0,
+            phi_d: PI,
+        };
         let e = errors_at(20.0, 0.0, 0.0, 5.0, 0.0, slot);
         let mut beta = 0.0;
         let (v, w) = UnifiedGains::default().command(&e, &mut beta);

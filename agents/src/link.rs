@@ -254,7 +254,10 @@ pub fn predict(s: &RobotState, age: u64, dt: f64) -> RobotState {
             s.y - r * (th1.cos() - s.theta.cos()),
         )
     } else {
-        (s.x + s.v * tau * s.theta.cos(), s.y + s.v * tau * s.theta.sin())
+        (
+            s.x + s.v * tau * s.theta.cos(),
+            s.y + s.v * tau * s.theta.sin(),
+        )
     };
     RobotState {
         x,
@@ -292,7 +295,10 @@ mod tests {
             let lost = fates.iter().filter(|&&f| f == DROPPED).count() as f64;
             let half = Z999 * (p * (1.0 - p) / n as f64).sqrt();
             let rate = lost / n as f64;
-            assert!((rate - p).abs() < half, "p = {p}: rate {rate} outside +-{half}");
+            assert!(
+                (rate - p).abs() < half,
+                "p = {p}: rate {rate} outside +-{half}"
+            );
         }
     }
 
@@ -321,7 +327,10 @@ mod tests {
         // (1 + rho)/(1 - rho) with rho = 1 - p_gb - p_bg; the interval below accounts for it.
         let rho = 1.0 - p_gb - p_bg;
         let half = Z999 * (pi_bad * (1.0 - pi_bad) / n as f64 * (1.0 + rho) / (1.0 - rho)).sqrt();
-        assert!((rate - pi_bad).abs() < half, "stationary loss {rate} vs {pi_bad} +- {half}");
+        assert!(
+            (rate - pi_bad).abs() < half,
+            "stationary loss {rate} vs {pi_bad} +- {half}"
+        );
         let mut bursts = Vec::new();
         let mut run_len = 0u64;
         for &f in &fates {
@@ -337,7 +346,10 @@ mod tests {
         let want = 1.0 / p_bg;
         // Geometric: variance (1-p)/p^2.
         let half = Z999 * ((1.0 - p_bg) / (p_bg * p_bg) / m).sqrt();
-        assert!((mean - want).abs() < half, "mean burst {mean} vs {want} +- {half}");
+        assert!(
+            (mean - want).abs() < half,
+            "mean burst {mean} vs {want} +- {half}"
+        );
     }
 
     #[test]
@@ -392,7 +404,10 @@ mod tests {
         // Half a circle of radius 200: from (400, 300) heading +y to (0, 300).
         let steps = (std::f64::consts::PI / 0.025 / 0.0005).round() as u64;
         let p = predict(&s, steps, 0.0005);
-        assert!((p.x - 0.0).abs() < 1e-2 && (p.y - 300.0).abs() < 1e-2, "{p:?}");
+        assert!(
+            (p.x - 0.0).abs() < 1e-2 && (p.y - 300.0).abs() < 1e-2,
+            "{p:?}"
+        );
     }
 
     proptest! {

@@ -30,13 +30,15 @@ const WAIT: Duration = Duration::from_millis(100);
 
 /// Entry point of the `agent` binary: reads the job from standard input and runs it.
 pub fn main() -> std::process::ExitCode {
-    let parent = std::env::var(iox::PARENT_PID_ENV).ok().and_then(|p| p.parse().ok());
+    let parent = std::env::var(iox::PARENT_PID_ENV)
+        .ok()
+        .and_then(|p| p.parse().ok());
     iox::die_with_parent(parent);
     iox::pin_from_env();
     let job = std::io::read_to_string(std::io::stdin())
         .context("read the job from standard input")
         .and_then(|s| serde_json::from_str::<AgentJob>(&s).context("parse the job"));
-    match job.and_then(run) {
+    match job.and_then(|j| run(&j)) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("agent: {e:#}");
@@ -46,7 +48,7 @@ pub fn main() -> std::process::ExitCode {
 }
 
 /// Runs the agents' side of the lockstep until the plant publishes the last step.
-pub fn run(job: AgentJob) -> Result<()> {
+pub fn run(job: &AgentJob) -> Result<()> {
     let cfg = iox::config(&job.prefix)?;
     let node = iox::node(&cfg, &format!("agent-{}", job.process))?;
     let sv = Services::open(&node)?;
@@ -91,7 +93,11 @@ pub fn run(job: AgentJob) -> Result<()> {
             }
             let states = s.payload();
             if states.len() != job.n_robots {
-                bail!("states of {} robots, expected {}", states.len(), job.n_robots);
+                bail!(
+                    "states of {} robots, expected {}",
+                    states.len(),
+                    job.n_robots
+                );
             }
             for a in &mut agents {
                 let c = a.step(h.step, states);

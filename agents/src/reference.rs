@@ -433,7 +433,10 @@ mod tests {
             v: 5.0,
             w: 0.0,
         };
-        assert!(matches!(bad.sampler(), Err(PathError::Bad { field: "w", .. })));
+        assert!(matches!(
+            bad.sampler(),
+            Err(PathError::Bad { field: "w", .. })
+        ));
         let bad = Path::Polyline {
             points: vec![[0.0, 0.0]],
             v: 1.0,

@@ -97,13 +97,26 @@ impl Channel {
     /// The torque for demand `d` and measurement `x`, then one Euler step of the channel states.
     /// Returns `(torque, r)`. `gains = (T, gamma_a, gamma_b)`.
     #[inline]
-    pub fn step(&mut self, d: f64, x: f64, p: &MracParams, gains: (f64, f64, f64), dt: f64) -> (f64, f64) {
+    pub fn step(
+        &mut self,
+        d: f64,
+        x: f64,
+        p: &MracParams,
+        gains: (f64, f64, f64),
+        dt: f64,
+    ) -> (f64, f64) {
         let (t, ga, gb) = gains;
         let r = (d - self.filt) / p.tau_f;
         let torque = self.theta1 * r + self.theta2 * (d - x);
         let e = x - self.model;
         let d1 = project(self.theta1, -ga * e * r, self.init.0, p.proj_lo, p.proj_hi);
-        let d2 = project(self.theta2, -gb * e * (d - x), self.init.1, p.proj_lo, p.proj_hi);
+        let d2 = project(
+            self.theta2,
+            -gb * e * (d - x),
+            self.init.1,
+            p.proj_lo,
+            p.proj_hi,
+        );
         self.model += dt * (r + t * (d - self.model));
         self.filt += dt * r;
         self.theta1 += dt * d1;

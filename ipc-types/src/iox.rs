@@ -39,7 +39,8 @@ pub fn err<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> Ipc
 /// runs at once never see each other's resources.
 pub fn config(prefix: &str) -> Result<Config, IpcError> {
     let mut cfg = Config::default();
-    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(err(format!("prefix {prefix:?}")))?;
+    cfg.global.prefix =
+        FileName::new(prefix.as_bytes()).map_err(err(format!("prefix {prefix:?}")))?;
     Ok(cfg)
 }
 

@@ -65,7 +65,10 @@ fn baseline_bin(a: &BenchArgs) -> Option<PathBuf> {
     if !manifest.exists() {
         return None;
     }
-    eprintln!("building the baseline from {} ...", a.baseline_src.display());
+    eprintln!(
+        "building the baseline from {} ...",
+        a.baseline_src.display()
+    );
     let target = bin.parent()?.parent()?.to_path_buf();
     let ok = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
         .args(["build", "--release", "--manifest-path"])
@@ -80,7 +83,10 @@ fn baseline_bin(a: &BenchArgs) -> Option<PathBuf> {
 fn run_baseline(bin: &PathBuf, n: usize, steps: u64) -> Option<f64> {
     let out = std::process::Command::new(bin)
         .args(["lockstep", &n.to_string(), &steps.to_string(), "event"])
-        .env("IOX_STUDY_PREFIX", format!("fmbase_{}_", std::process::id()))
+        .env(
+            "IOX_STUDY_PREFIX",
+            format!("fmbase_{}_", std::process::id()),
+        )
         .output()
         .ok()?;
     let text = String::from_utf8_lossy(&out.stdout);

@@ -226,7 +226,10 @@ fn run(a: &RunArgs) -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(RunError::Interrupted { step }) => {
-            eprintln!("interrupted at step {step}; the log in {} holds steps 0..{step}", opts.out.display());
+            eprintln!(
+                "interrupted at step {step}; the log in {} holds steps 0..{step}",
+                opts.out.display()
+            );
             ExitCode::from(EXIT_INTERRUPTED)
         }
         Err(e) => {

@@ -125,7 +125,10 @@ pub struct LogReader<R: Read> {
 impl LogReader<BufReader<std::fs::File>> {
     /// Opens `path` and reads its header.
     pub fn open(path: &Path) -> Result<Self, LogError> {
-        Self::new(BufReader::with_capacity(1 << 20, std::fs::File::open(path)?))
+        Self::new(BufReader::with_capacity(
+            1 << 20,
+            std::fs::File::open(path)?,
+        ))
     }
 }
 
@@ -138,7 +141,8 @@ impl<R: Read> LogReader<R> {
             return Err(LogError::Magic(magic));
         }
         let mut buf = Vec::new();
-        let header = read_frame(&mut inp, &mut buf)?.ok_or_else(|| LogError::Codec("no header".into()))?;
+        let header =
+            read_frame(&mut inp, &mut buf)?.ok_or_else(|| LogError::Codec("no header".into()))?;
         Ok(Self { inp, buf, header })
     }
 
@@ -157,7 +161,10 @@ impl<R: Read> LogReader<R> {
     }
 }
 
-fn read_frame<R: Read, T: for<'de> Deserialize<'de>>(inp: &mut R, buf: &mut Vec<u8>) -> Result<Option<T>, LogError> {
+fn read_frame<R: Read, T: for<'de> Deserialize<'de>>(
+    inp: &mut R,
+    buf: &mut Vec<u8>,
+) -> Result<Option<T>, LogError> {
     let mut len = [0u8; 4];
     match inp.read_exact(&mut len) {
         Ok(()) => {}
@@ -170,7 +177,8 @@ fn read_frame<R: Read, T: for<'de> Deserialize<'de>>(inp: &mut R, buf: &mut Vec<
     }
     buf.resize(len, 0);
     inp.read_exact(buf)?;
-    let (v, _) = bincode::serde::decode_from_slice(buf, config()).map_err(|e| LogError::Codec(e.to_string()))?;
+    let (v, _) = bincode::serde::decode_from_slice(buf, config())
+        .map_err(|e| LogError::Codec(e.to_string()))?;
     Ok(Some(v))
 }
 
@@ -211,6 +219,9 @@ mod tests {
     #[test]
     fn a_file_that_is_not_a_log_is_refused() {
         let bytes = b"NOTALOG!\0\0\0\0".to_vec();
-        assert!(matches!(LogReader::new(bytes.as_slice()), Err(LogError::Magic(_))));
+        assert!(matches!(
+            LogReader::new(bytes.as_slice()),
+            Err(LogError::Magic(_))
+        ));
     }
 }

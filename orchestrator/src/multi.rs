@@ -270,8 +270,7 @@ pub fn run_multi_process(
     let spec = &loaded.spec;
     let n = spec.robots();
     let k = popts.agents_per_process.clamp(1, n.max(1));
-    let groups: Vec<Vec<agents::AgentConfig>> =
-        spec.agents.chunks(k).map(<[_]>::to_vec).collect();
+    let groups: Vec<Vec<agents::AgentConfig>> = spec.agents.chunks(k).map(<[_]>::to_vec).collect();
     let dir = bin_dir(popts)?;
     let (plant_bin, agent_bin) = (dir.join("plant"), dir.join("agent"));
     for b in [&plant_bin, &agent_bin] {
@@ -415,7 +414,7 @@ pub fn run_multi_process(
             last_stall = Some(*s.payload());
         }
         polls += 1;
-        if polls % 8 == 0
+        if polls.is_multiple_of(8)
             && let Some((i, status)) = running.exited()
         {
             let what = running.procs[i].what.clone();
@@ -469,7 +468,11 @@ pub fn run_multi_process(
                 match p.child.try_wait() {
                     Ok(Some(s)) if !s.success() => {
                         failure.get_or_insert_with(|| {
-                            RunError::Process(format!("{} {} after the run", p.what, describe_exit(s)))
+                            RunError::Process(format!(
+                                "{} {} after the run",
+                                p.what,
+                                describe_exit(s)
+                            ))
                         });
                         break;
                     }

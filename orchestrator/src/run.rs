@@ -111,7 +111,7 @@ pub fn open_run(loaded: &Loaded, opts: &RunOptions) -> Result<LogSink, RunError>
     let header = log_header(&loaded.spec, opts.log_every);
     Ok(LogSink::start(
         &opts.out.join("log.bin"),
-        header,
+        &header,
         Metrics::new(&loaded.spec),
     )?)
 }

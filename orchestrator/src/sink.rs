@@ -25,11 +25,11 @@ pub struct LogSink {
 
 impl LogSink {
     /// Creates the log at `path` and starts the writer thread.
-    pub fn start(path: &Path, header: LogHeader, metrics: Metrics) -> Result<Self, LogError> {
+    pub fn start(path: &Path, header: &LogHeader, metrics: Metrics) -> Result<Self, LogError> {
         let robots = header.parents.len();
         let last = header.steps;
         let every = header.log_every.max(1);
-        let mut writer = LogWriter::create(path, &header)?;
+        let mut writer = LogWriter::create(path, header)?;
         let (tx, rx) = bounded::<StepRecord>(QUEUE);
         let (pool_tx, pool) = bounded::<Vec<LogEntry>>(QUEUE + 2);
         let handle = std::thread::Builder::new()

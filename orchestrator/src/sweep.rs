@@ -82,7 +82,9 @@ pub fn parse_latencies(s: &str) -> Result<Vec<f64>, String> {
                 .ok()
                 .filter(|x| x.is_finite() && *x >= 0.0)
                 .map(|x| x * scale)
-                .ok_or_else(|| format!("--latency: {v:?} is not a duration >= 0 (like 10ms or 0.01s)"))
+                .ok_or_else(|| {
+                    format!("--latency: {v:?} is not a duration >= 0 (like 10ms or 0.01s)")
+                })
         })
         .collect()
 }
@@ -222,7 +224,10 @@ pub fn main(a: &SweepArgs) -> ExitCode {
                         break;
                     }
                     let (l, p, seed) = grid[i];
-                    let dir = a.out.join("runs").join(format!("lat{l}ms-loss{p}-seed{seed}"));
+                    let dir = a
+                        .out
+                        .join("runs")
+                        .join(format!("lat{l}ms-loss{p}-seed{seed}"));
                     let opts = RunOptions {
                         out: dir,
                         log_every: a.log_every,
@@ -241,7 +246,9 @@ pub fn main(a: &SweepArgs) -> ExitCode {
                     let summary = match r {
                         Ok(r) => Some(r.summary),
                         Err(e) => {
-                            bar.println(format!("run lat {l} ms, loss {p}, seed {seed} failed: {e}"));
+                            bar.println(format!(
+                                "run lat {l} ms, loss {p}, seed {seed} failed: {e}"
+                            ));
                             failed.store(true, std::sync::atomic::Ordering::Relaxed);
                             None
                         }
@@ -315,7 +322,7 @@ pub fn sweep_table(points: &[Point]) -> String {
     }
     s.push('\n');
     for l in &lat {
-        let _ = write!(s, "{:>11} ms", l);
+        let _ = write!(s, "{l:>11} ms");
         for p in &loss {
             let v: Vec<f64> = points
                 .iter()
@@ -337,13 +344,19 @@ mod tests {
 
     #[test]
     fn latencies_take_a_unit_on_the_list_or_on_each_value() {
-        assert_eq!(parse_latencies("0,10,50,100ms").unwrap(), vec![0.0, 10.0, 50.0, 100.0]);
+        assert_eq!(
+            parse_latencies("0,10,50,100ms").unwrap(),
+            vec![0.0, 10.0, 50.0, 100.0]
+        );
         assert_eq!(parse_latencies("0.01s,20ms").unwrap(), vec![10.0, 20.0]);
         assert!(parse_latencies("-5ms").is_err());
     }
 
     #[test]
     fn depth_counts_the_parents_up_to_the_leader() {
-        assert_eq!(depths(&[None, Some(0), Some(1), Some(2), Some(0)]), vec![1, 2, 3, 1]);
+        assert_eq!(
+            depths(&[None, Some(0), Some(1), Some(2), Some(0)]),
+            vec![1, 2, 3, 1]
+        );
     }
 }

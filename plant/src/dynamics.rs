@@ -87,11 +87,23 @@ mod tests {
     #[test]
     fn equal_wheel_torques_push_straight() {
         let b = BodyParams::default();
-        let (l, a) = body_forces(&b, WheelTorques { right: 5.0, left: 5.0 });
+        let (l, a) = body_forces(
+            &b,
+            WheelTorques {
+                right: 5.0,
+                left: 5.0,
+            },
+        );
         assert_relative_eq!(l, 2.0, epsilon = 1e-12);
         assert_relative_eq!(a, 0.0, epsilon = 1e-12);
         // Right wheel harder turns left (counter-clockwise): L (1 - 0) / R = 4.
-        let (_, a) = body_forces(&b, WheelTorques { right: 1.0, left: 0.0 });
+        let (_, a) = body_forces(
+            &b,
+            WheelTorques {
+                right: 1.0,
+                left: 0.0,
+            },
+        );
         assert_relative_eq!(a, 4.0, epsilon = 1e-12);
     }
 

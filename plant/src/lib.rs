@@ -188,7 +188,9 @@ pub fn step_robot(
             let q = rk4::step(
                 nalgebra::Vector3::new(s.x, s.y, s.theta),
                 dt,
-                |q: &nalgebra::Vector3<f64>| nalgebra::Vector3::new(v * q.z.cos(), v * q.z.sin(), w),
+                |q: &nalgebra::Vector3<f64>| {
+                    nalgebra::Vector3::new(v * q.z.cos(), v * q.z.sin(), w)
+                },
             );
             RobotState {
                 x: q.x,

@@ -57,10 +57,12 @@ pub struct StepTiming {
 
 /// Entry point of the `plant` binary: reads the job from standard input and runs it.
 pub fn main() -> std::process::ExitCode {
-    let parent = std::env::var(iox::PARENT_PID_ENV).ok().and_then(|p| p.parse().ok());
+    let parent = std::env::var(iox::PARENT_PID_ENV)
+        .ok()
+        .and_then(|p| p.parse().ok());
     iox::die_with_parent(parent);
     iox::pin_from_env();
-    match read_job().and_then(run) {
+    match read_job().and_then(|j| run(&j)) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("plant: {e:#}");
@@ -79,7 +81,7 @@ fn read_job() -> Result<PlantJob> {
 }
 
 /// Runs the plant's side of the lockstep for a whole run.
-pub fn run(job: PlantJob) -> Result<()> {
+pub fn run(job: &PlantJob) -> Result<()> {
     let cfg = iox::config(&job.prefix)?;
     let node = iox::node(&cfg, "plant")?;
     let sv = Services::open(&node)?;
@@ -169,11 +171,11 @@ pub fn run(job: PlantJob) -> Result<()> {
                 *c = Command::idle(k, i as u32);
             }
         } else {
-            collect(k, &cmd_sub, &cmd_lst, &stall_pub, stall, &mut cmds, &mut got)?;
+            collect(
+                k, &cmd_sub, &cmd_lst, &stall_pub, stall, &mut cmds, &mut got,
+            )?;
         }
-        let rec = log_pub
-            .loan_slice_uninit(n)
-            .map_err(iox::err("loan log"))?;
+        let rec = log_pub.loan_slice_uninit(n).map_err(iox::err("loan log"))?;
         let mut rec = rec;
         *rec.user_header_mut() = LogHeader {
             step: k,

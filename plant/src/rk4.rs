@@ -4,7 +4,7 @@
 //! `k3 = f(q + h/2 k2)`, `k4 = f(q + h k3)`. The right-hand side is autonomous because every input
 //! is held over the step (zero-order hold).
 
-use nalgebra::{SVector};
+use nalgebra::SVector;
 
 /// One RK4 step of size `h` [s] of `q' = f(q)`.
 #[inline]

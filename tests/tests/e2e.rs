@@ -22,7 +22,16 @@ fn bin_dir() -> &'static PathBuf {
         let release = dir.file_name().is_some_and(|n| n == "release");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
-        cmd.args(["build", "--bins", "-p", "orchestrator", "-p", "plant", "-p", "agents"]);
+        cmd.args([
+            "build",
+            "--bins",
+            "-p",
+            "orchestrator",
+            "-p",
+            "plant",
+            "-p",
+            "agents",
+        ]);
         if release {
             cmd.arg("--release");
         }
@@ -110,9 +119,8 @@ fn children_of(parent: u32) -> Vec<u32> {
         let Ok(env) = std::fs::read(e.path().join("environ")) else {
             continue;
         };
-        let zombie = std::fs::read_to_string(e.path().join("stat"))
-            .map(|s| s.contains(") Z "))
-            .unwrap_or(true);
+        let zombie =
+            std::fs::read_to_string(e.path().join("stat")).map_or(true, |s| s.contains(") Z "));
         if !zombie && env.split(|b| *b == 0).any(|v| v == needle.as_bytes()) {
             out.push(pid);
         }
@@ -170,7 +178,7 @@ fn short_run(scen: &str, out: &Path, extra: &[&str]) -> Output {
         out.to_str().unwrap(),
     ];
     args.extend_from_slice(extra);
-    run(&args, Duration::from_secs(240))
+    run(&args, Duration::from_mins(4))
 }
 
 #[test]
@@ -184,13 +192,19 @@ fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit() {
         "circle-triangle",
         "chain-10",
     ] {
-        let (a, b) = (tmp.0.join(format!("{name}-mp")), tmp.0.join(format!("{name}-ip")));
+        let (a, b) = (
+            tmp.0.join(format!("{name}-mp")),
+            tmp.0.join(format!("{name}-ip")),
+        );
         let s = scenario(name);
         assert_ok(&short_run(&s, &a, &["--duration", "3"]));
         assert_ok(&short_run(&s, &b, &["--duration", "3", "--in-process"]));
         let (la, lb) = (log_bytes(&a), log_bytes(&b));
         assert!(la.len() > 1000, "{name}: log too short");
-        assert!(la == lb, "{name}: multi-process log differs from the in-process log");
+        assert!(
+            la == lb,
+            "{name}: multi-process log differs from the in-process log"
+        );
     }
 }
 
@@ -201,10 +215,17 @@ fn a_repeated_run_gives_the_same_log_and_hosting_does_not_change_it() {
     let dirs: Vec<PathBuf> = (0..3).map(|i| tmp.0.join(format!("r{i}"))).collect();
     assert_ok(&short_run(&s, &dirs[0], &["--duration", "2"]));
     assert_ok(&short_run(&s, &dirs[1], &["--duration", "2"]));
-    assert_ok(&short_run(&s, &dirs[2], &["--duration", "2", "--agents-per-process", "4"]));
+    assert_ok(&short_run(
+        &s,
+        &dirs[2],
+        &["--duration", "2", "--agents-per-process", "4"],
+    ));
     let first = log_bytes(&dirs[0]);
     assert!(first == log_bytes(&dirs[1]), "a repeated run differs");
-    assert!(first == log_bytes(&dirs[2]), "hosting 4 robots per process changed the log");
+    assert!(
+        first == log_bytes(&dirs[2]),
+        "hosting 4 robots per process changed the log"
+    );
 }
 
 #[test]
@@ -215,7 +236,15 @@ fn two_runs_at_once_both_succeed_with_the_log_of_a_run_alone() {
     assert_ok(&short_run(&s, &alone, &["--duration", "3"]));
     let spawn = |d: &Path| {
         formation()
-            .args(["run", &s, "--quiet", "--no-plots", "--duration", "3", "--out"])
+            .args([
+                "run",
+                &s,
+                "--quiet",
+                "--no-plots",
+                "--duration",
+                "3",
+                "--out",
+            ])
             .arg(d)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -225,8 +254,8 @@ fn two_runs_at_once_both_succeed_with_the_log_of_a_run_alone() {
     let (d1, d2) = (tmp.0.join("one"), tmp.0.join("two"));
     let (c1, c2) = (spawn(&d1), spawn(&d2));
     let (o1, o2) = (
-        wait_with_watchdog(c1, Duration::from_secs(240)),
-        wait_with_watchdog(c2, Duration::from_secs(240)),
+        wait_with_watchdog(c1, Duration::from_mins(4)),
+        wait_with_watchdog(c2, Duration::from_mins(4)),
     );
     assert_ok(&o1);
     assert_ok(&o2);
@@ -237,7 +266,15 @@ fn two_runs_at_once_both_succeed_with_the_log_of_a_run_alone() {
 /// Starts a long run and waits until its agents are up and stepping.
 fn start_long_run(out: &Path) -> Child {
     let child = formation()
-        .args(["run", &scenario("chain-10"), "--quiet", "--no-plots", "--duration", "600", "--out"])
+        .args([
+            "run",
+            &scenario("chain-10"),
+            "--quiet",
+            "--no-plots",
+            "--duration",
+            "600",
+            "--out",
+        ])
         .arg(out)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -245,7 +282,10 @@ fn start_long_run(out: &Path) -> Child {
         .unwrap();
     let start = Instant::now();
     while children_of(child.id()).len() < 11 || !out.join("log.bin").exists() {
-        assert!(start.elapsed() < Duration::from_secs(60), "the run did not start");
+        assert!(
+            start.elapsed() < Duration::from_mins(1),
+            "the run did not start"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
     std::thread::sleep(Duration::from_millis(700));
@@ -270,8 +310,16 @@ fn assert_nothing_left(pid: u32) {
     while !children_of(pid).is_empty() && start.elapsed() < Duration::from_secs(5) {
         std::thread::sleep(Duration::from_millis(50));
     }
-    assert!(children_of(pid).is_empty(), "processes left: {:?}", children_of(pid));
-    assert!(iox_files_of(pid).is_empty(), "files left: {:?}", iox_files_of(pid));
+    assert!(
+        children_of(pid).is_empty(),
+        "processes left: {:?}",
+        children_of(pid)
+    );
+    assert!(
+        iox_files_of(pid).is_empty(),
+        "files left: {:?}",
+        iox_files_of(pid)
+    );
 }
 
 fn signal(pid: u32, sig: &str) {
@@ -295,7 +343,10 @@ fn kill_9_of_an_agent_is_reported_with_its_robot_and_step_and_leaves_nothing() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "stderr: {err}");
     assert!(err.contains("robot 4"), "stderr: {err}");
-    assert!(err.contains("SIGKILL") && err.contains("at step"), "stderr: {err}");
+    assert!(
+        err.contains("SIGKILL") && err.contains("at step"),
+        "stderr: {err}"
+    );
     assert_nothing_left(orch);
     // The log holds every finished step and reads back.
     assert!(log_bytes(&out).len() > 1000);
@@ -331,11 +382,23 @@ fn kill_9_of_the_orchestrator_takes_its_processes_and_the_next_run_starts_clean(
     while !children_of(orch).is_empty() && start.elapsed() < Duration::from_secs(5) {
         std::thread::sleep(Duration::from_millis(50));
     }
-    assert!(children_of(orch).is_empty(), "orphans: {:?}", children_of(orch));
+    assert!(
+        children_of(orch).is_empty(),
+        "orphans: {:?}",
+        children_of(orch)
+    );
     // Its files stay until the next run removes the resources of dead runs.
     let after = tmp.0.join("after");
-    assert_ok(&short_run(&scenario("paper-line"), &after, &["--duration", "0.5"]));
-    assert!(iox_files_of(orch).is_empty(), "stale files: {:?}", iox_files_of(orch));
+    assert_ok(&short_run(
+        &scenario("paper-line"),
+        &after,
+        &["--duration", "0.5"],
+    ));
+    assert!(
+        iox_files_of(orch).is_empty(),
+        "stale files: {:?}",
+        iox_files_of(orch)
+    );
 }
 
 #[test]
@@ -351,7 +414,10 @@ fn a_bad_scenario_exits_2_before_any_process_starts() {
     let o = short_run(bad.to_str().unwrap(), &out, &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "stderr: {err}");
-    assert!(err.contains("bad.toml") && err.contains("bogus_field"), "stderr: {err}");
+    assert!(
+        err.contains("bad.toml") && err.contains("bogus_field"),
+        "stderr: {err}"
+    );
     assert!(!out.exists(), "a run folder was created for a bad scenario");
     let o = short_run(&scenario("paper-line"), &out, &["--dt", "-1"]);
     assert_eq!(o.status.code(), Some(2));
@@ -363,8 +429,15 @@ fn the_default_run_writes_the_whole_run_folder() {
     let tmp = TempDir::new("default");
     let out = tmp.0.join("run");
     let o = run(
-        &["run", "--quiet", "--duration", "2", "--out", out.to_str().unwrap()],
-        Duration::from_secs(240),
+        &[
+            "run",
+            "--quiet",
+            "--duration",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_mins(4),
     );
     assert_ok(&o);
     for f in [
@@ -378,7 +451,10 @@ fn the_default_run_writes_the_whole_run_folder() {
         "estimates.png",
     ] {
         let p = out.join(f);
-        assert!(p.metadata().map(|m| m.len() > 100).unwrap_or(false), "{f} missing or empty");
+        assert!(
+            p.metadata().is_ok_and(|m| m.len() > 100),
+            "{f} missing or empty"
+        );
     }
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
@@ -387,11 +463,10 @@ fn the_default_run_writes_the_whole_run_folder() {
     assert_eq!(s["followers"].as_array().unwrap().len(), 2);
     let o = run(
         &["export", out.to_str().unwrap(), "--csv", "--every", "100"],
-        Duration::from_secs(60),
+        Duration::from_mins(1),
     );
     assert_ok(&o);
     let csv = std::fs::read_to_string(out.join("log.csv")).unwrap();
     // 41 logged steps (0, 100, ..., 4000) of 3 robots, plus the header row.
     assert_eq!(csv.lines().count(), 41 * 3 + 1);
 }
-
