@@ -487,10 +487,13 @@ fn log_every(dt: f64) -> u64 {
     (SAMPLE_PERIOD / dt).round() as u64
 }
 
+/// One sample of a reference run: time [s], every robot's pose and (dynamic level) (m^, I^).
+type Sample = (f64, Vec<[f64; 3]>, Vec<(f64, f64)>);
+
 /// What a reference run leaves: poses (and estimates) every 0.1 s, settling times.
 struct RefRun {
     /// `(time [s], poses, estimates (m^, I^))` every 0.1 s and at the end.
-    samples: Vec<(f64, Vec<[f64; 3]>, Vec<(f64, f64)>)>,
+    samples: Vec<Sample>,
     final_poses: Vec<[f64; 3]>,
     /// Per robot: `None` for the leader and for a follower outside the band at the end.
     settling: Vec<Option<f64>>,

@@ -46,7 +46,7 @@ fn chain_agent(robot: u32) -> AgentConfig {
             gains: FollowerGains::default(),
         }
     };
-    let f = if robot % 2 == 0 { 1.5 } else { 0.5 };
+    let f = [1.5, 0.5][robot as usize % 2];
     AgentConfig {
         robot,
         dt: DT,

@@ -470,3 +470,51 @@ fn the_default_run_writes_the_whole_run_folder() {
     // 41 logged steps (0, 100, ..., 4000) of 3 robots, plus the header row.
     assert_eq!(csv.lines().count(), 41 * 3 + 1);
 }
+
+#[test]
+fn impaired_links_are_deterministic_across_runs_and_processes_and_seeds_differ() {
+    let tmp = TempDir::new("lossy");
+    let s = scenario("triangle-lossy");
+    let d: Vec<PathBuf> = (0..4).map(|i| tmp.0.join(format!("r{i}"))).collect();
+    assert_ok(&short_run(&s, &d[0], &["--duration", "3"]));
+    assert_ok(&short_run(&s, &d[1], &["--duration", "3"]));
+    assert_ok(&short_run(&s, &d[2], &["--duration", "3", "--in-process"]));
+    assert_ok(&short_run(&s, &d[3], &["--duration", "3", "--seed", "7"]));
+    let first = log_bytes(&d[0]);
+    assert!(first == log_bytes(&d[1]), "a repeated lossy run differs");
+    assert!(
+        first == log_bytes(&d[2]),
+        "the lossy multi-process log differs from in-process"
+    );
+    assert!(
+        first != log_bytes(&d[3]),
+        "another seed gave the same realisation"
+    );
+    // The summary reports what the links did: about 20 % loss; 50 ms latency plus 10 ms normal
+    // jitter, delivered in order, so a message waits for every earlier one: the mean delay is
+    // above 50 ms (64 ms measured for 3 s).
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d[0].join("summary.json")).unwrap()).unwrap();
+    for link in s["links"].as_array().unwrap() {
+        let loss = link["loss_rate"].as_f64().unwrap();
+        assert!((0.17..0.23).contains(&loss), "loss rate {loss}");
+        let delay = link["mean_delay_s"].as_f64().unwrap();
+        assert!((0.05..0.08).contains(&delay), "mean delay {delay}");
+    }
+}
+
+#[test]
+fn a_chain_of_200_robots_runs_with_one_process_each() {
+    let tmp = TempDir::new("n200");
+    let out = tmp.0.join("run");
+    let o = short_run(
+        &scenario("chain-100"),
+        &out,
+        &["--followers", "199", "--duration", "0.25"],
+    );
+    assert_ok(&o);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["robots"].as_array().unwrap().len(), 200);
+    assert_eq!(s["steps"], 500);
+}
