@@ -20,13 +20,4 @@ pub mod torque;
 pub use agent::{Agent, AgentConfig, AgentError, Role, Saturation};
 pub use follower::{Scheme, Slot, separation_bearing};
 
-/// Wrap an angle to (-pi, pi]: `wrap(a) = atan2(sin a, cos a)`.
-#[inline]
-pub fn wrap(a: f64) -> f64 {
-    let w = a.sin().atan2(a.cos());
-    if w == -std::f64::consts::PI {
-        std::f64::consts::PI
-    } else {
-        w
-    }
-}
+pub use ipc_types::wrap;

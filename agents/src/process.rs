@@ -70,7 +70,7 @@ pub fn run(job: &AgentJob) -> Result<()> {
     let publ = sv
         .commands
         .publisher_builder()
-        .max_loaned_samples(agents.len().max(1))
+        .initial_max_slice_len(agents.len().max(1))
         .create()
         .map_err(iox::err("commands publisher"))?;
     let ntf = sv
@@ -99,10 +99,11 @@ pub fn run(job: &AgentJob) -> Result<()> {
                     job.n_robots
                 );
             }
-            for a in &mut agents {
-                let c = a.step(h.step, states);
-                publ.send_copy(c).map_err(iox::err("send command"))?;
-            }
+            let out = publ
+                .loan_slice_uninit(agents.len())
+                .map_err(iox::err("loan commands"))?;
+            let out = out.write_from_fn(|i| agents[i].step(h.step, states));
+            out.send().map_err(iox::err("send commands"))?;
             ntf.notify().map_err(iox::err("notify commands"))?;
             next = h.step + 1;
         }

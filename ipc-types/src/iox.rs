@@ -69,8 +69,9 @@ pub struct Limits {
 
 /// The state pub-sub service.
 pub type StatesService = publish_subscribe::PortFactory<ipc::Service, [RobotState], StatesHeader>;
-/// The command pub-sub service.
-pub type CommandsService = publish_subscribe::PortFactory<ipc::Service, Command, ()>;
+/// The command pub-sub service: one slice per agent process per step, one command per hosted
+/// robot.
+pub type CommandsService = publish_subscribe::PortFactory<ipc::Service, [Command], ()>;
 /// The log pub-sub service.
 pub type LogService = publish_subscribe::PortFactory<ipc::Service, [LogEntry], LogHeader>;
 /// The stall report service.
@@ -126,11 +127,11 @@ impl Services {
                 .map_err(err("create the states event"))?,
             commands: node
                 .service_builder(&name(services::COMMANDS)?)
-                .publish_subscribe::<Command>()
+                .publish_subscribe::<[Command]>()
                 .max_publishers(l.agent_processes.max(1))
                 .max_subscribers(1)
                 .max_nodes(nodes)
-                .subscriber_max_buffer_size(l.max_hosted + 1)
+                .subscriber_max_buffer_size(2)
                 .history_size(0)
                 .enable_safe_overflow(false)
                 .create()
@@ -185,7 +186,7 @@ impl Services {
                 .map_err(err("open the states event"))?,
             commands: node
                 .service_builder(&name(services::COMMANDS)?)
-                .publish_subscribe::<Command>()
+                .publish_subscribe::<[Command]>()
                 .open()
                 .map_err(err("open the commands service"))?,
             commands_ev: node

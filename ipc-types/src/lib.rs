@@ -14,6 +14,21 @@
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
+/// Wrap an angle to (-pi, pi], the heading convention of every payload:
+/// `wrap(a) = atan2(sin a, cos a)`.
+///
+/// Angles already in range (nearly every call) are returned unchanged without any trigonometry;
+/// others go through `atan2(sin a, cos a)`, with -pi mapped to +pi.
+#[inline]
+pub fn wrap(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    if a > -PI && a <= PI {
+        return a;
+    }
+    let w = a.sin().atan2(a.cos());
+    if w <= -PI { PI } else { w }
+}
+
 /// The integer step counter. Simulated time is `t = step * dt`.
 pub type Step = u64;
 

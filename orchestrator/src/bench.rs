@@ -32,9 +32,9 @@ pub struct BenchArgs {
     /// Source of the baseline, built with cargo when its binary is missing.
     #[arg(long, default_value = "../shared/ipc-baseline")]
     pub baseline_src: PathBuf,
-    /// Robots hosted per agent process.
-    #[arg(long, default_value_t = 1)]
-    pub agents_per_process: usize,
+    /// Robots hosted per agent process: a count or `auto`.
+    #[arg(long, default_value = "1")]
+    pub agents_per_process: crate::multi::Hosting,
     /// Where the processes run.
     #[arg(long, value_enum, default_value_t = Placement::Auto)]
     pub placement: Placement,

@@ -120,9 +120,15 @@ pub struct RunArgs {
     /// A step that takes longer than this is a hang [ms].
     #[arg(long, default_value_t = 1000)]
     pub step_deadline_ms: u64,
-    /// Robots hosted per agent process (1 = one process per robot).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
-    pub agents_per_process: u64,
+    /// Robots hosted per agent process: a count (1 = one process per robot, the default) or
+    /// `auto` (1 up to 64 robots, above that about two agent processes per CPU; the summary
+    /// reports the choice).
+    #[arg(long, default_value = "1")]
+    pub agents_per_process: crate::multi::Hosting,
+    /// Where the plant and agents run: `auto` (one core for up to 16 agent processes, the
+    /// orchestrator on the others), `one-core`, or `os`.
+    #[arg(long, value_enum, default_value_t = crate::multi::Placement::Auto)]
+    pub placement: crate::multi::Placement,
 }
 
 /// Arguments of `formation export`.
@@ -194,7 +200,10 @@ fn run(a: &RunArgs) -> ExitCode {
             } else {
                 format!(
                     "multi-process ({} agent processes)",
-                    loaded.spec.robots().div_ceil(a.agents_per_process as usize)
+                    loaded
+                        .spec
+                        .robots()
+                        .div_ceil(a.agents_per_process.per_process(loaded.spec.robots()))
                 )
             },
             opts.out.display()
@@ -206,7 +215,8 @@ fn run(a: &RunArgs) -> ExitCode {
         let popts = ProcessOptions {
             bin_dir: None,
             step_deadline: Duration::from_millis(a.step_deadline_ms),
-            agents_per_process: a.agents_per_process as usize,
+            agents_per_process: a.agents_per_process,
+            placement: a.placement,
             ..ProcessOptions::default()
         };
         run_multi_process(&loaded, &opts, &popts, &stop)

@@ -37,6 +37,20 @@ pub struct Summary {
     pub leader: LeaderSummary,
     /// Every leader-to-follower link, in follower order: what the network did.
     pub links: Vec<LinkSummary>,
+    /// How the multi-process run laid out its processes (absent for an in-process run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub processes: Option<ProcessLayout>,
+}
+
+/// The process layout of a multi-process run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ProcessLayout {
+    /// Agent processes started.
+    pub agent_processes: usize,
+    /// Robots' controllers per agent process (the last may host fewer).
+    pub robots_per_process: usize,
+    /// The CPU the plant and agents were pinned to, if any.
+    pub pinned_cpu: Option<usize>,
 }
 
 /// What one link (parent state to follower) delivered over the run.
@@ -397,6 +411,7 @@ impl Metrics {
                 .iter()
                 .map(|f| f.link.finish(f.id, f.parent as u32, self.dt))
                 .collect(),
+            processes: None,
         }
     }
 }

@@ -27,11 +27,51 @@ pub struct ProcessOptions {
     /// A step that takes longer than this is a hang: the run stops and names the culprit.
     pub step_deadline: Duration,
     /// Robots per agent process (1 = one process per robot controller).
-    pub agents_per_process: usize,
+    pub agents_per_process: Hosting,
     /// Have the plant time its steps into this file (benchmarks).
     pub timing_path: Option<PathBuf>,
     /// Where the processes run.
     pub placement: Placement,
+}
+
+/// How many robots' controllers one agent process hosts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Hosting {
+    /// Exactly this many (the last process may host fewer).
+    Fixed(usize),
+    /// One per robot up to 64 robots; above, about two agent processes per CPU.
+    Auto,
+}
+
+impl Hosting {
+    /// Robots per agent process for `n` robots.
+    pub fn per_process(self, n: usize) -> usize {
+        match self {
+            Hosting::Fixed(k) => k.clamp(1, n.max(1)),
+            Hosting::Auto => {
+                if n <= 64 {
+                    1
+                } else {
+                    let cpus =
+                        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+                    n.div_ceil(2 * cpus)
+                }
+            }
+        }
+    }
+}
+
+impl std::str::FromStr for Hosting {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s == "auto" {
+            return Ok(Hosting::Auto);
+        }
+        match s.parse::<usize>() {
+            Ok(k) if k >= 1 => Ok(Hosting::Fixed(k)),
+            _ => Err(format!("{s:?} is neither a count >= 1 nor `auto`")),
+        }
+    }
 }
 
 /// Where the plant and agent processes run.
@@ -65,7 +105,7 @@ impl Default for ProcessOptions {
         Self {
             bin_dir: None,
             step_deadline: Duration::from_secs(1),
-            agents_per_process: 1,
+            agents_per_process: Hosting::Fixed(1),
             timing_path: None,
             placement: Placement::default(),
         }
@@ -269,7 +309,7 @@ pub fn run_multi_process(
 ) -> Result<RunReport, RunError> {
     let spec = &loaded.spec;
     let n = spec.robots();
-    let k = popts.agents_per_process.clamp(1, n.max(1));
+    let k = popts.agents_per_process.per_process(n);
     let groups: Vec<Vec<agents::AgentConfig>> = spec.agents.chunks(k).map(<[_]>::to_vec).collect();
     let dir = bin_dir(popts)?;
     let (plant_bin, agent_bin) = (dir.join("plant"), dir.join("agent"));
@@ -492,5 +532,11 @@ pub fn run_multi_process(
     if let Some(f) = failure {
         return Err(f);
     }
+    let mut summary = summary;
+    summary.processes = Some(crate::metrics::ProcessLayout {
+        agent_processes: groups.len(),
+        robots_per_process: k,
+        pinned_cpu: cpu,
+    });
     close_run(spec, opts, summary, wall)
 }

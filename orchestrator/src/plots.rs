@@ -45,13 +45,13 @@ const POSE_INSTANTS: usize = 6;
 /// Points of the sampled reference path.
 const REFERENCE_POINTS: usize = 2000;
 
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 const FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
-const MARGIN: u32 = 15;
-const X_LABEL_AREA: u32 = 55;
-const Y_LABEL_AREA: u32 = 80;
-const TITLE_SIZE: u32 = 26;
+pub(crate) const MARGIN: u32 = 15;
+pub(crate) const X_LABEL_AREA: u32 = 55;
+pub(crate) const Y_LABEL_AREA: u32 = 80;
+pub(crate) const TITLE_SIZE: u32 = 26;
 
 /// Errors of [`write_plots`].
 #[derive(Debug, thiserror::Error)]
@@ -167,7 +167,7 @@ pub fn write_plots(dir: &Path, log: &Path, spec: &RunSpec) -> Result<Vec<PathBuf
     Ok(files)
 }
 
-fn register_bundled_font() -> Result<(), PlotError> {
+pub(crate) fn register_bundled_font() -> Result<(), PlotError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     if *REGISTERED.get_or_init(|| register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()) {
         Ok(())
@@ -362,7 +362,7 @@ struct Figure {
 }
 
 /// Colours of the first robots: the leader black, then a qualitative palette.
-const PALETTE: [RGBColor; LEGEND_ROBOTS] = [
+pub(crate) const PALETTE: [RGBColor; LEGEND_ROBOTS] = [
     RGBColor(0, 0, 0),
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
@@ -378,7 +378,7 @@ const PALETTE: [RGBColor; LEGEND_ROBOTS] = [
 ];
 
 /// A viridis-like colour map, `u` in [0, 1].
-fn colour_map(u: f64) -> RGBColor {
+pub(crate) fn colour_map(u: f64) -> RGBColor {
     const STOPS: [(f64, f64, f64); 5] = [
         (68.0, 1.0, 84.0),
         (59.0, 82.0, 139.0),
@@ -394,10 +394,10 @@ fn colour_map(u: f64) -> RGBColor {
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
-const GREY: RGBColor = RGBColor(150, 150, 150);
-const DARK: RGBColor = RGBColor(90, 90, 90);
-const LIGHT: RGBColor = RGBColor(238, 238, 238);
-const MID: RGBColor = RGBColor(210, 210, 210);
+pub(crate) const GREY: RGBColor = RGBColor(150, 150, 150);
+pub(crate) const DARK: RGBColor = RGBColor(90, 90, 90);
+pub(crate) const LIGHT: RGBColor = RGBColor(238, 238, 238);
+pub(crate) const MID: RGBColor = RGBColor(210, 210, 210);
 
 type Chart2d<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
@@ -478,7 +478,7 @@ fn legend_colour_map<'a, DB: DrawingBackend + 'a>(anno: &mut SeriesAnno<'a, DB>)
 }
 
 /// The smallest "nice" step (1, 2, 2.5 or 5 times a power of ten) at least `x`.
-fn nice_step(x: f64) -> f64 {
+pub(crate) fn nice_step(x: f64) -> f64 {
     if !(x.is_finite() && x > 0.0) {
         return 1.0;
     }
@@ -491,7 +491,7 @@ fn nice_step(x: f64) -> f64 {
 }
 
 /// Decimals needed to print multiples of `step`.
-fn decimals_for(step: f64) -> usize {
+pub(crate) fn decimals_for(step: f64) -> usize {
     (0..6)
         .find(|&d| {
             let s = step * 10f64.powi(d as i32);
@@ -509,7 +509,7 @@ fn tick_format(span: f64) -> impl Fn(&f64) -> String {
 }
 
 /// The corner of `[x0, x1] x [y0, y1]` with the fewest `points`, for a legend.
-fn emptiest_corner(
+pub(crate) fn emptiest_corner(
     points: impl Iterator<Item = (f64, f64)>,
     (x0, x1): (f64, f64),
     (y0, y1): (f64, f64),

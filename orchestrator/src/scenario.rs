@@ -239,12 +239,12 @@ pub fn builtin() -> &'static [(&'static str, &'static str, &'static str)] {
 const BUILTIN: &[(&str, &str, &str)] = &[
     (
         "paper-line",
-        "Paper figure 1: leader on a straight line, two followers abeam it at 100 px.",
+        "Paper Fig. 2: leader on a straight line, two followers abeam it at 100 px.",
         include_str!("../../scenarios/paper-line.toml"),
     ),
     (
         "paper-triangle",
-        "Paper figure 2: straight line, followers 300*sqrt(2) px behind left and right.",
+        "Paper Fig. 3: straight line, followers 300*sqrt(2) px behind left and right.",
         include_str!("../../scenarios/paper-triangle.toml"),
     ),
     (

@@ -143,11 +143,11 @@ fn a_chain_of_ten_settles_robot_by_robot_along_the_chain() {
                 .unwrap_or_else(|| panic!("F{id} never settles"))
         })
         .collect();
-    // Measured [s]: 6.74, 8.76, 14.21, 14.92, 23.11, 25.49, 32.93, 35.06, 42.45. An error reaches
-    // a robot only after its parent has corrected its own, so the times grow along the chain, in
-    // pairs (an odd robot starts mirrored to its even parent). The smallest step is 0.71 s
-    // (F3 to F4); allow 0.25 s of non-monotonicity so a small change of the transient does not
-    // fail the test while a reordering of the chain does.
+    // Measured [s]: 6.74, 8.76, 14.21, 14.92, 23.11, 25.49, 32.93, 35.06, 42.45. A follower
+    // holds a slot of a parent that is itself still moving to its own, so it cannot settle much
+    // before it: the times grow along the chain, strictly here, but in near pairs (the smallest
+    // step is 0.71 s, F3 to F4). Allow 0.25 s of non-monotonicity, so that a small change of
+    // the transient does not fail the test while a reordering of the chain does.
     for (i, w) in times.windows(2).enumerate() {
         assert!(
             w[1] >= w[0] - 0.25,
@@ -164,8 +164,8 @@ fn a_chain_of_ten_settles_robot_by_robot_along_the_chain() {
     assert!(times[8] < 60.0, "{times:?}");
     // Measured final errors <= 1.2e-10 px and 1.9e-12 rad.
     assert_final_errors_below(&r, 1e-6);
-    // No follower's separation error reaches its 60 px spacing (measured peak 52.05 px, F9):
-    // the errors passed down the chain are not amplified without bound under saturation.
+    // The 40 px start errors are passed down the chain but not blown up: no follower's separation
+    // error reaches the 60 px spacing (measured peak 52.05 px, F9; 40 to 46 px for F2-F7).
     for f in &r.summary.followers {
         assert!(
             f.peak_err_l < 60.0,

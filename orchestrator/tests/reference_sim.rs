@@ -285,6 +285,7 @@ mod dyn_ix {
     pub const KA: usize = 12;
 }
 
+/// The reference closed loop: every robot's state in one vector, index order.
 struct RefSim {
     sc: Scenario,
     level: Level,
@@ -470,13 +471,19 @@ impl RefSim {
     }
 }
 
+/// Which evaluation of the right-hand side this is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Stage {
+    /// t = 0, before the first step: also sets the filter states and beta (section 11).
     Init,
+    /// The first RK4 stage of a step: the only one that may refresh the held beta, as the mode
+    /// logic of section 7 runs only in the first stage.
     First,
+    /// Stages 2 to 4.
     Later,
 }
 
+/// Scratch space of one RK4 step: the stage state and the four slopes.
 struct Work {
     tmp: Vec<f64>,
     k: [Vec<f64>; 4],
@@ -566,7 +573,9 @@ impl Drop for TempDir {
     }
 }
 
+/// What the project's run leaves for the comparison.
 struct ProjectRun {
+    /// The project's step [s].
     dt: f64,
     summary: Summary,
     /// Every logged step (every 0.1 s and the last).

@@ -80,17 +80,7 @@ pub enum PlantError {
     },
 }
 
-/// Wrap an angle to (-pi, pi]: `wrap(a) = atan2(sin a, cos a)`.
-#[inline]
-pub fn wrap(a: f64) -> f64 {
-    let w = a.sin().atan2(a.cos());
-    // atan2 returns -pi for (sin = -0, cos < 0); map it to +pi so the range is (-pi, pi].
-    if w == -std::f64::consts::PI {
-        std::f64::consts::PI
-    } else {
-        w
-    }
-}
+pub use ipc_types::wrap;
 
 /// All robots of a run and their integration.
 #[derive(Debug, Clone)]

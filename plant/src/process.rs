@@ -215,7 +215,7 @@ pub fn run(job: &PlantJob) -> Result<()> {
 /// Collects one command of step `k` per robot into `cmds`.
 fn collect(
     k: u64,
-    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, Command, ()>,
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, [Command], ()>,
     lst: &iceoryx2::port::listener::Listener<ipc::Service>,
     stall_pub: &iceoryx2::port::publisher::Publisher<ipc::Service, Stall, ()>,
     stall: Duration,
@@ -226,13 +226,14 @@ fn collect(
     let mut count = 0;
     let mut since = Instant::now();
     loop {
-        while let Some(s) = sub.receive().map_err(iox::err("receive command"))? {
-            let c = *s.payload();
-            let r = c.robot as usize;
-            if c.step == k && r < n && got[r] != k {
-                got[r] = k;
-                cmds[r] = c;
-                count += 1;
+        while let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
+            for c in s.payload() {
+                let r = c.robot as usize;
+                if c.step == k && r < n && got[r] != k {
+                    got[r] = k;
+                    cmds[r] = *c;
+                    count += 1;
+                }
             }
         }
         if count == n {
