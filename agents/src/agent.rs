@@ -268,9 +268,10 @@ impl Agent {
                 (cmd.r_v, cmd.r_w) = f.step(v_d, w_d, self.tau_f, self.dt);
             }
             Inner::Dynamic(c) => {
-                (cmd.tau_l, cmd.tau_a, cmd.r_v, cmd.r_w) = c.step(v_d, w_d, own.v, own.w, self.dt);
+                // The estimates this step's torques are computed with (before their update).
                 cmd.m_hat = c.lin.theta1;
                 cmd.i_hat = c.ang.theta1;
+                (cmd.tau_l, cmd.tau_a, cmd.r_v, cmd.r_w) = c.step(v_d, w_d, own.v, own.w, self.dt);
             }
         }
         cmd

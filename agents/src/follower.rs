@@ -65,10 +65,6 @@ pub struct Errors {
     pub ye: f64,
     /// theta_e = wrap(theta_F - theta_L) [rad].
     pub the: f64,
-    /// Actual separation l [px].
-    pub l: f64,
-    /// Actual bearing phi [rad].
-    pub phi: f64,
     /// L_xd [px].
     pub lxd: f64,
     /// L_yd [px].
@@ -97,20 +93,24 @@ pub fn separation_bearing(own: &RobotState, parent: &RobotState) -> (f64, f64) {
 }
 
 impl Slot {
+    /// The slot in the parent's frame, `(L_xd, L_yd) = l_d (cos phi_d, sin phi_d)` [px].
+    #[inline]
+    pub fn offset(&self) -> (f64, f64) {
+        let (sd, cd) = self.phi_d.sin_cos();
+        (self.l_d * cd, self.l_d * sd)
+    }
+
     /// Error coordinates of `own` with respect to this slot of `parent`.
     #[inline]
     pub fn errors(&self, own: &RobotState, parent: &RobotState) -> Errors {
         let (s, c) = parent.theta.sin_cos();
         let (dx, dy) = (own.x - parent.x, own.y - parent.y);
         let (lx, ly) = (dx * c + dy * s, -dx * s + dy * c);
-        let (sd, cd) = self.phi_d.sin_cos();
-        let (lxd, lyd) = (self.l_d * cd, self.l_d * sd);
+        let (lxd, lyd) = self.offset();
         Errors {
             xe: lxd - lx,
             ye: lyd - ly,
             the: wrap(own.theta - parent.theta),
-            l: lx.hypot(ly),
-            phi: ly.atan2(lx),
             lxd,
             lyd,
             f1: parent.v - parent.w * lyd,
@@ -586,8 +586,9 @@ mod tests {
             phi_d: PI / 2.0,
         }
         .errors(&own, &parent);
-        assert_relative_eq!(e.l, 100.0, epsilon = 1e-12);
-        assert_relative_eq!(e.phi, PI / 2.0, epsilon = 1e-12);
+        let (l, phi) = separation_bearing(&own, &parent);
+        assert_relative_eq!(l, 100.0, epsilon = 1e-12);
+        assert_relative_eq!(phi, PI / 2.0, epsilon = 1e-12);
         assert_relative_eq!(e.xe, 0.0, epsilon = 1e-12);
         assert_relative_eq!(e.ye, 0.0, epsilon = 1e-12);
         assert_relative_eq!(e.f1, 5.0, epsilon = 1e-12);

@@ -5,7 +5,6 @@
 //! then only reads: the log records the plant publishes (into the [`LogSink`]), the stall reports,
 //! and the exit status of its children. See `ARCHITECTURE.md` for the protocol.
 
-use crate::log::StepRecord;
 use crate::run::{Progress, RunError, RunOptions, RunReport, close_run, open_run};
 use crate::scenario::Loaded;
 use agents::process::AgentJob;
@@ -82,19 +81,20 @@ pub enum Placement {
     /// The plant and every agent on the last CPU, the orchestrator and its log writer on the
     /// others: a wake-up on the same core costs about 3 us, across cores about 60 us here.
     OneCore,
-    /// `one-core` up to 16 agent processes, `os` above (measured on 2 cores; see README).
+    /// `one-core` up to 16 agent processes and 64 robots, `os` above (where the agents' work
+    /// itself needs more than one core).
     #[default]
     Auto,
 }
 
 impl Placement {
     /// The CPU to pin the plant and agents to, if any, for `procs` agent processes.
-    pub fn cpu(self, procs: usize) -> Option<usize> {
+    pub fn cpu(self, procs: usize, robots: usize) -> Option<usize> {
         let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
         let pin = match self {
             Placement::Os => false,
             Placement::OneCore => true,
-            Placement::Auto => procs <= 16,
+            Placement::Auto => procs <= 16 && robots <= 64,
         };
         (pin && cpus >= 2).then_some(cpus - 1)
     }
@@ -366,7 +366,7 @@ pub fn run_multi_process(
         .create()
         .map_err(|e| RunError::Process(format!("stall subscriber: {e:?}")))?;
 
-    let sink = open_run(loaded, opts)?;
+    let mut sink = open_run(loaded, opts)?;
     let stall_ms = (popts.step_deadline.as_millis() as u64 / 2).max(1);
     let plant_job = PlantJob {
         prefix: prefix.clone(),
@@ -380,7 +380,7 @@ pub fn run_multi_process(
             .as_ref()
             .map(|p| p.to_string_lossy().into_owned()),
     };
-    let cpu = popts.placement.cpu(groups.len());
+    let cpu = popts.placement.cpu(groups.len(), n);
     let mut plant = spawn(&plant_bin, &prefix, "plant".into(), cpu)?;
     let mut stdin = plant.child.stdin.take().expect("piped stdin");
     let job = serde_json::to_string(&plant_job).expect("a job always serialises");
@@ -434,10 +434,9 @@ pub fn run_multi_process(
                 )));
                 break 'outer;
             }
-            let mut entries = sink.buffer();
-            entries.extend_from_slice(sample.payload());
+            let ok = sink.record(step, sample.payload());
             drop(sample);
-            if !sink.send(StepRecord { step, entries }) {
+            if !ok {
                 break 'outer;
             }
             got_any = true;

@@ -4,7 +4,7 @@
 //! of step k; all commands of step k are held while the plant integrates from k to k+1. Step k's
 //! log record holds the states of step k and the commands computed from them.
 
-use crate::log::{LogError, LogHeader, StepRecord};
+use crate::log::{LogError, LogHeader};
 use crate::metrics::{Metrics, Summary, summary_table};
 use crate::scenario::Loaded;
 use crate::sink::LogSink;
@@ -209,9 +209,10 @@ pub fn run_in_process(
         .iter()
         .map(Agent::new)
         .collect::<Result<Vec<_>, _>>()?;
-    let sink = open_run(loaded, opts)?;
+    let mut sink = open_run(loaded, opts)?;
     let n = spec.robots();
     let mut cmds = vec![Command::default(); n];
+    let mut entries: Vec<LogEntry> = Vec::with_capacity(n);
     let mut progress = Progress::new(spec.steps, opts.quiet);
     let start = Instant::now();
     let mut interrupted = None;
@@ -226,14 +227,14 @@ pub fn run_in_process(
                 *c = Command::idle(k, i as u32);
             }
         }
-        let mut entries = sink.buffer();
+        entries.clear();
         entries.extend(
             states
                 .iter()
                 .zip(&cmds)
                 .map(|(s, c)| LogEntry { state: *s, cmd: *c }),
         );
-        if !sink.send(StepRecord { step: k, entries }) {
+        if !sink.record(k, &entries) {
             break;
         }
         if k < spec.steps {

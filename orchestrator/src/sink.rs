@@ -1,9 +1,12 @@
-//! The log sink: a writer thread that records every step off the stepping path.
+//! The log sink: metrics from every step, and a writer thread that puts the logged steps on disk
+//! off the stepping path.
 //!
-//! The stepping loop hands each step's entries over a bounded crossbeam channel and takes its
-//! buffers back from a second channel, so after warm-up no step allocates. The writer thread feeds
-//! every step to [`Metrics`] (so the summary always comes from every step) and writes every
-//! `log_every`-th step, and the last, to the binary log.
+//! [`LogSink::record`] takes a step's entries by reference (in the multi-process run straight
+//! from the shared-memory sample): it feeds them to [`Metrics`], so the summary always comes from
+//! every step, and copies only the steps that are logged (every `log_every`-th, and the last) into
+//! a recycled buffer for the writer thread, over a bounded crossbeam channel. After warm-up no step
+//! allocates, and the stepping side never waits on the disk unless the writer falls a whole queue
+//! behind.
 
 use crate::log::{LogError, LogHeader, LogWriter, StepRecord};
 use crate::metrics::{Metrics, Summary};
@@ -12,77 +15,80 @@ use ipc_types::LogEntry;
 use std::path::Path;
 use std::thread::JoinHandle;
 
-/// Steps the stepping loop may run ahead of the writer before it waits.
-const QUEUE: usize = 1024;
+/// Bytes of step records that may wait for the writer; the queue holds at most this much (and
+/// between 4 and 1024 steps).
+const QUEUE_BYTES: usize = 8 << 20;
 
-/// Handle of the writer thread.
+/// Metrics and the handle of the writer thread.
 pub struct LogSink {
     tx: Option<Sender<StepRecord>>,
     pool: Receiver<Vec<LogEntry>>,
-    handle: Option<JoinHandle<Result<Summary, LogError>>>,
-    robots: usize,
+    handle: Option<JoinHandle<Result<(), LogError>>>,
+    metrics: Metrics,
+    every: u64,
+    last: u64,
 }
 
 impl LogSink {
     /// Creates the log at `path` and starts the writer thread.
     pub fn start(path: &Path, header: &LogHeader, metrics: Metrics) -> Result<Self, LogError> {
         let robots = header.parents.len();
-        let last = header.steps;
-        let every = header.log_every.max(1);
         let mut writer = LogWriter::create(path, header)?;
-        let (tx, rx) = bounded::<StepRecord>(QUEUE);
-        let (pool_tx, pool) = bounded::<Vec<LogEntry>>(QUEUE + 2);
+        let queue =
+            (QUEUE_BYTES / (robots.max(1) * std::mem::size_of::<LogEntry>())).clamp(4, 1024);
+        let (tx, rx) = bounded::<StepRecord>(queue);
+        let (pool_tx, pool) = bounded::<Vec<LogEntry>>(queue + 2);
         let handle = std::thread::Builder::new()
             .name("log-writer".into())
             .spawn(move || {
-                let mut metrics = metrics;
                 for rec in rx {
-                    metrics.push(rec.step, &rec.entries);
-                    if rec.step % every == 0 || rec.step == last {
-                        writer.write(&rec)?;
-                    }
+                    writer.write(&rec)?;
                     // The pool is as large as the queue: a failed send only means the stepping
                     // side is gone.
                     let _ = pool_tx.try_send(rec.entries);
                 }
-                writer.flush()?;
-                Ok(metrics.finish())
+                writer.flush()
             })
             .map_err(LogError::Io)?;
         Ok(Self {
             tx: Some(tx),
             pool,
             handle: Some(handle),
-            robots,
+            metrics,
+            every: header.log_every.max(1),
+            last: header.steps,
         })
     }
 
-    /// An empty buffer for one step's entries (recycled when available).
+    /// Records step `step`: metrics always, the log when the step is logged. Returns false when
+    /// the writer has stopped (it failed; the error comes from [`LogSink::finish`]).
     #[inline]
-    pub fn buffer(&self) -> Vec<LogEntry> {
-        match self.pool.try_recv() {
+    pub fn record(&mut self, step: u64, entries: &[LogEntry]) -> bool {
+        self.metrics.push(step, entries);
+        if !(step.is_multiple_of(self.every) || step == self.last) {
+            return true;
+        }
+        let mut buf = match self.pool.try_recv() {
             Ok(mut v) => {
                 v.clear();
                 v
             }
-            Err(_) => Vec::with_capacity(self.robots),
-        }
-    }
-
-    /// Hands one step to the writer. Returns false when the writer has stopped (it failed; the
-    /// error comes from [`LogSink::finish`]).
-    #[inline]
-    pub fn send(&self, rec: StepRecord) -> bool {
-        self.tx.as_ref().is_some_and(|tx| tx.send(rec).is_ok())
+            Err(_) => Vec::with_capacity(entries.len()),
+        };
+        buf.extend_from_slice(entries);
+        self.tx
+            .as_ref()
+            .is_some_and(|tx| tx.send(StepRecord { step, entries: buf }).is_ok())
     }
 
     /// Closes the channel, waits for the writer to flush, and returns the run's summary.
     pub fn finish(mut self) -> Result<Summary, LogError> {
         self.tx = None;
         match self.handle.take().map(JoinHandle::join) {
-            Some(Ok(r)) => r,
-            Some(Err(_)) => Err(LogError::Codec("the log writer thread panicked".into())),
-            None => Err(LogError::Codec("log sink already finished".into())),
+            Some(Ok(r)) => r?,
+            Some(Err(_)) => return Err(LogError::Codec("the log writer thread panicked".into())),
+            None => return Err(LogError::Codec("log sink already finished".into())),
         }
+        Ok(self.metrics.finish())
     }
 }

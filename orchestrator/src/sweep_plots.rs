@@ -353,9 +353,10 @@ struct Scale {
 
 impl Scale {
     /// The range of the finite `values`: logarithmic when they are positive and span more than
-    /// [`LOG_RATIO`]; `pad` widens it by 5 % (a decade fraction on a log scale) and, on a linear
-    /// scale, takes in 0 when the values reach down to half their largest one.
-    fn fit(values: impl Iterator<Item = f64>, pad: bool) -> Self {
+    /// [`LOG_RATIO`]. On a linear scale, non-negative values take in 0 when the smallest is at
+    /// most `zero_within` times the largest (1: always). `pad` widens the range by 6 % (a
+    /// fraction of its decades on a log scale), never below 0 for non-negative values.
+    fn fit(values: impl Iterator<Item = f64>, pad: bool, zero_within: f64) -> Self {
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for v in values.filter(|v| v.is_finite()) {
             lo = lo.min(v);
@@ -376,7 +377,7 @@ impl Scale {
                 log: true,
             };
         }
-        if pad && lo >= 0.0 && lo <= 0.5 * hi {
+        if lo >= 0.0 && lo <= zero_within * hi {
             lo = 0.0;
         }
         let span = hi - lo;
@@ -455,18 +456,12 @@ impl Scale {
             (bold, light)
         }
     }
+}
 
-    /// `v` with enough digits to tell the cells of this range apart.
-    fn cell_text(&self, v: f64) -> String {
-        let sig3 = (2.0 - v.abs().max(1e-12).log10().floor()).max(0.0);
-        let d = if self.log {
-            sig3
-        } else {
-            let span = self.hi - self.lo;
-            (2.0 - span.max(1e-12).log10()).floor().max(sig3.min(2.0))
-        };
-        format!("{:.*}", d.clamp(0.0, 4.0) as usize, v + 0.0)
-    }
+/// `v` to 4 significant digits (at most 4 decimals): `13.28`, `0.8123`, `1234`.
+fn cell_text(v: f64) -> String {
+    let d = (3.0 - v.abs().max(1e-12).log10().floor()).clamp(0.0, 4.0);
+    format!("{:.*}", d as usize, v + 0.0)
 }
 
 /// An axis over a [`Scale`] with the ticks (bold, labelled) and mesh lines (light) we choose:
@@ -549,7 +544,6 @@ struct HeatPanel {
     colour: fn(f64) -> RGBColor,
     /// Colour bar ticks at positions in [0, 1].
     bar_ticks: Vec<(f64, String)>,
-    bar_desc: String,
 }
 
 /// One line of a line panel: a median and a min-max band over seeds at each x.
@@ -593,13 +587,13 @@ impl Sweep {
         DB::ErrorType: 'static,
     {
         let per = if self.followers > 0 {
-            format!(" x {} followers", self.followers)
+            format!(" × {} followers", self.followers)
         } else {
             String::new()
         };
         let area = root.titled(
             &format!(
-                "{}: latency x loss, over {}{per}{}",
+                "{}: latency × loss, over {}{per}{}",
                 self.scenario,
                 self.seeds_text(),
                 self.left_out()
@@ -608,32 +602,32 @@ impl Sweep {
         )?;
         let note = |c: &Cell, fallback: String| {
             if c.failed > 0 {
-                format!("{} of {} runs failed", c.failed, c.runs)
+                format!("{}/{} runs failed", c.failed, c.runs)
             } else if c.diverged > 0 {
                 format!("{} diverged, left out", c.diverged)
             } else {
                 fallback
             }
         };
-        let rms = Scale::fit(self.cells.iter().filter_map(Cell::mean_l), false);
+        // From 0, so that a few percent between cells does not look like the whole range.
+        let rms = Scale::fit(self.cells.iter().filter_map(Cell::mean_l), false, 1.0);
         let (ticks, _) = rms.ticks();
         let rms_panel = HeatPanel {
-            caption: "mean RMS |l − l_d| [px]".to_owned(),
+            caption: if rms.log {
+                "mean RMS |l − l_d| [px], log colour scale".to_owned()
+            } else {
+                "mean RMS |l − l_d| [px]".to_owned()
+            },
             cells: self
                 .cells
                 .iter()
                 .map(|c| {
                     c.mean_l()
-                        .map(|v| (rms.u(v), rms.cell_text(v), note(c, String::new())))
+                        .map(|v| (rms.u(v), cell_text(v), note(c, String::new())))
                 })
                 .collect(),
             colour: colour_map,
             bar_ticks: ticks.into_iter().map(|(v, s)| (rms.u(v), s)).collect(),
-            bar_desc: if rms.log {
-                "RMS |l − l_d| [px], log scale".to_owned()
-            } else {
-                "RMS |l − l_d| [px]".to_owned()
-            },
         };
         let band_panel = HeatPanel {
             caption: "stayed within the formation band [% of (seed, follower)]".to_owned(),
@@ -654,7 +648,6 @@ impl Sweep {
             bar_ticks: (0..=4)
                 .map(|k| (f64::from(k) / 4.0, format!("{}", 25 * k)))
                 .collect(),
-            bar_desc: "within band [%]".to_owned(),
         };
         let panels = area.split_evenly((1, 2));
         self.heat_panel(&panels[0], &rms_panel)?;
@@ -699,7 +692,12 @@ impl Sweep {
         let (pw, ph) = chart.plotting_area().dim_in_pixel();
         let (cw, ch) = (f64::from(pw) / nx as f64, f64::from(ph) / ny as f64);
         let size = (0.24 * ch).min(0.2 * cw).min(26.0);
-        let small = (0.7 * size).max(11.0).min(0.11 * cw);
+        // A note fits its cell's width (a DejaVu character is about 0.55 em wide).
+        let small_for = |note: &str| {
+            (0.7 * size)
+                .max(11.0)
+                .min(0.85 * cw / (0.55 * note.chars().count().max(1) as f64))
+        };
         for j in 0..ny {
             for i in 0..nx {
                 let (x, y) = (i as f64, j as f64);
@@ -722,7 +720,7 @@ impl Sweep {
                         let why = if c.runs == 0 {
                             "no run".to_owned()
                         } else if c.failed == c.runs {
-                            format!("{} of {} runs failed", c.failed, c.runs)
+                            format!("{}/{} runs failed", c.failed, c.runs)
                         } else {
                             "no finite value".to_owned()
                         };
@@ -730,6 +728,7 @@ impl Sweep {
                     }
                 };
                 let big = (FONT, size).into_font().color(&ink).pos(centred);
+                let small = small_for(&note);
                 let little = (FONT, small).into_font().color(&ink).pos(centred);
                 let off = if note.is_empty() {
                     0
@@ -748,26 +747,14 @@ impl Sweep {
             }
         }
 
-        // The colour bar, level with the cells.
+        // The colour bar, level with the cells; its ticks drawn by hand, because the mesh's
+        // tick marks beside a label read as minus signs.
         let mut cb = ChartBuilder::on(&bar)
             .margin(MARGIN)
             .margin_left(10)
-            .margin_right(5)
+            .margin_right(70)
             .x_label_area_size(X_LABEL_AREA)
-            .right_y_label_area_size(75)
-            .build_cartesian_2d(
-                0.0..1.0,
-                Axis::linear(0.0, 1.0, hp.bar_ticks.iter().map(|t| t.0).collect()),
-            )?;
-        let bar_label = |u: &f64| tick_label(&hp.bar_ticks, *u);
-        cb.configure_mesh()
-            .disable_mesh()
-            .disable_x_axis()
-            .y_label_formatter(&bar_label)
-            .y_desc(hp.bar_desc.as_str())
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 16))
-            .draw()?;
+            .build_cartesian_2d(0.0..1.0, 0.0..1.0)?;
         const STRIPS: usize = 128;
         cb.draw_series((0..STRIPS).map(|k| {
             let (u0, u1) = (k as f64 / STRIPS as f64, (k + 1) as f64 / STRIPS as f64);
@@ -780,6 +767,16 @@ impl Sweep {
             [(0.0, 0.0), (1.0, 1.0)],
             DARK.stroke_width(1),
         )))?;
+        let left = Pos::new(HPos::Left, VPos::Center);
+        cb.draw_series(hp.bar_ticks.iter().map(|(u, label)| {
+            EmptyElement::at((1.0, *u))
+                + PathElement::new(vec![(0, 0), (6, 0)], DARK.stroke_width(1))
+                + Text::new(
+                    label.clone(),
+                    (10, 0),
+                    (FONT, 15).into_font().color(&BLACK).pos(left),
+                )
+        }))?;
         Ok(())
     }
 
@@ -818,12 +815,12 @@ impl Sweep {
         };
         line_panel(
             &panels[0],
-            &make("separation", "RMS |l − l_d| [px]", |r| r.rms_l),
+            &make("separation error", "RMS |l − l_d| [px]", |r| r.rms_l),
             joined,
         )?;
         line_panel(
             &panels[1],
-            &make("bearing", "RMS |φ − φ_d| [rad]", |r| r.rms_phi),
+            &make("bearing error", "RMS |φ − φ_d| [rad]", |r| r.rms_phi),
             joined,
         )?;
         Ok(())
@@ -899,7 +896,7 @@ where
         .iter()
         .flat_map(|s| s.points.iter().filter_map(|p| p.1));
     let values = stats.flat_map(|s| [s.median, s.min, s.max]);
-    let scale = Scale::fit(values, true);
+    let scale = Scale::fit(values, true, 0.5);
     let (ticks, light) = scale.ticks();
     let y = Axis::new(scale, ticks.iter().map(|t| t.0).collect(), light);
     line_panel_on(panel, lp, y, &ticks, joined)
@@ -994,15 +991,37 @@ where
                 chart.draw_series([cap(st.min), cap(st.max)])?;
             }
         }
+    }
+    // Markers after every line, so that none hides under a later line.
+    for (k, s) in lp.series.iter().enumerate() {
+        let col = s.colour;
+        let (shape, filled) = marker(k);
+        let fill = if filled {
+            col.filled()
+        } else {
+            TRANSPARENT.filled()
+        };
+        let outline: Vec<(i32, i32)> = shape.iter().chain(shape.first()).copied().collect();
+        let pen = col.stroke_width(2);
+        let at = |p: (f64, f64)| {
+            EmptyElement::at(p)
+                + Polygon::new(shape.clone(), fill)
+                + PathElement::new(outline.clone(), pen)
+        };
+        let shift = |v: &[(i32, i32)]| v.iter().map(|(x, y)| (x + 11, *y)).collect::<Vec<_>>();
+        let (shape_l, outline_l) = (shift(&shape), shift(&outline));
         chart
-            .draw_series(s.points.iter().filter_map(|(x, st)| {
-                st.map(|st| Circle::new((*x, clamp(st.median)), 4, col.filled()))
-            }))?
+            .draw_series(
+                s.points
+                    .iter()
+                    .filter_map(|(x, st)| st.map(|st| at((*x, clamp(st.median))))),
+            )?
             .label(s.label.as_str())
             .legend(move |(x, y)| {
                 EmptyElement::at((x, y))
-                    + PathElement::new(vec![(0, 0), (22, 0)], col.stroke_width(2))
-                    + Circle::new((11, 0), 4, col.filled())
+                    + PathElement::new(vec![(0, 0), (22, 0)], pen)
+                    + Polygon::new(shape_l.clone(), fill)
+                    + PathElement::new(outline_l.clone(), pen)
             });
     }
     if let Some(b) = &lp.band {
@@ -1042,6 +1061,28 @@ where
         )))?;
     }
     Ok(())
+}
+
+/// The marker of the `k`-th series, as a pixel outline around 0 and whether it is filled: shapes
+/// and fills differ, so that series whose lines coincide still show each one.
+fn marker(k: usize) -> (Vec<(i32, i32)>, bool) {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, TAU};
+    let polygon = |n: usize, r: f64, turn: f64| -> Vec<(i32, i32)> {
+        (0..n)
+            .map(|i| {
+                let a = turn + TAU * i as f64 / n as f64;
+                ((r * a.cos()).round() as i32, (-r * a.sin()).round() as i32)
+            })
+            .collect()
+    };
+    match k % 6 {
+        0 => (polygon(16, 4.5, 0.0), true),
+        1 => (polygon(4, 8.0, FRAC_PI_4), false),
+        2 => (polygon(3, 6.5, FRAC_PI_2), true),
+        3 => (polygon(4, 8.0, 0.0), false),
+        4 => (polygon(16, 7.0, 0.0), false),
+        _ => (polygon(4, 6.0, FRAC_PI_4), true),
+    }
 }
 
 /// The middle of the range, geometric on a log scale.
@@ -1122,12 +1163,12 @@ mod tests {
         d
     }
 
-    /// A summary of `n` followers in a chain whose RMS errors grow with latency, loss and
-    /// depth, and a little with the seed.
+    /// A summary of `n` followers in a chain whose RMS errors grow with latency (over more
+    /// than two decades at 100 ms), loss and depth, and a little with the seed.
     fn summary(lat: f64, loss: f64, seed: u64, n: u32) -> Summary {
         let followers = (1..=n)
             .map(|id| {
-                let e = (1.0 + 0.05 * lat) * (1.0 + 3.0 * loss) * f64::from(id) + 0.1 * seed as f64;
+                let e = (1.0 + lat) * (1.0 + 3.0 * loss) * f64::from(id) + 0.1 * seed as f64;
                 FollowerSummary {
                     id,
                     parent: id - 1,
@@ -1211,7 +1252,7 @@ mod tests {
         let points = grid(&[0.0, 20.0, 100.0], &[0.0, 0.1, 0.3], 2, 4);
         let files = write_sweep_plots(&dir, &points).unwrap();
         assert_figures(&files, &["sweep-heatmap", "sweep-lines", "sweep-chain"]);
-        std::fs::remove_dir_all(&dir).unwrap();
+        // KEEP
     }
 
     #[test]
@@ -1220,7 +1261,7 @@ mod tests {
         let points = grid(&[50.0], &[0.2], 1, 2);
         let files = write_sweep_plots(&dir, &points).unwrap();
         assert_figures(&files, &["sweep-heatmap", "sweep-lines"]);
-        std::fs::remove_dir_all(&dir).unwrap();
+        // KEEP
     }
 
     #[test]
@@ -1246,7 +1287,7 @@ mod tests {
         );
         let files = write_sweep_plots(&dir, &points).unwrap();
         assert_figures(&files, &["sweep-heatmap", "sweep-lines", "sweep-chain"]);
-        std::fs::remove_dir_all(&dir).unwrap();
+        // KEEP
     }
 
     #[test]
@@ -1258,7 +1299,7 @@ mod tests {
         }
         let files = write_sweep_plots(&dir, &points).unwrap();
         assert_figures(&files, &["sweep-heatmap", "sweep-lines"]);
-        std::fs::remove_dir_all(&dir).unwrap();
+        // KEEP
     }
 
     #[test]
@@ -1280,9 +1321,9 @@ mod tests {
 
     #[test]
     fn values_spanning_more_than_two_decades_get_a_log_scale() {
-        assert!(Scale::fit([0.5, 80.0].into_iter(), true).log);
-        assert!(!Scale::fit([1.0, 80.0].into_iter(), true).log);
-        let s = Scale::fit([0.01, 30.0].into_iter(), true);
+        assert!(Scale::fit([0.5, 80.0].into_iter(), true, 0.5).log);
+        assert!(!Scale::fit([1.0, 80.0].into_iter(), true, 0.5).log);
+        let s = Scale::fit([0.01, 30.0].into_iter(), true, 0.5);
         let (ticks, _) = s.ticks();
         let labels: Vec<&str> = ticks.iter().map(|t| t.1.as_str()).collect();
         assert!(
