@@ -3,7 +3,9 @@
 //! * `sweep-heatmap`: latency (x) by loss (y), both categorical. Left, the mean over seeds and
 //!   followers of the RMS separation error `|l - l_d|` [px]; right, the fraction of
 //!   (seed, follower) pairs that stayed inside the formation band once in it (`within_band`).
-//!   Each cell prints its value; a colour bar beside each panel. Bright is bad in both.
+//!   Each cell prints its value; a colour bar beside each panel. Bright is bad in both. The
+//!   error's colour scale starts at 0 (log when the cells span more than two decades), so that a
+//!   few percent between cells stays a few percent of the colours.
 //! * `sweep-lines`: the RMS separation error [px] (left) and the RMS bearing error [rad]
 //!   (right) against latency, one line per loss. Per seed the mean over followers; the line is
 //!   the median over seeds, the shade the min-max over seeds. Log y axis when the values span
@@ -26,6 +28,7 @@ use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::error::Error;
+use std::fmt::Write as _;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
@@ -57,6 +60,8 @@ type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
 
 /// Depth from which the formation counts as a chain and `sweep-chain` is drawn.
 const CHAIN_DEPTH: u32 = 3;
+/// Strips of a colour bar.
+const STRIPS: usize = 128;
 /// A y axis turns logarithmic when its largest value exceeds its smallest by this factor.
 const LOG_RATIO: f64 = 100.0;
 
@@ -140,7 +145,9 @@ struct Run {
 struct Cell {
     /// Runs at this point (one per seed), failed ones included.
     runs: usize,
+    /// Runs without a summary.
     failed: usize,
+    /// The other runs.
     ok: Vec<Run>,
     /// (seed, follower) pairs of the successful runs.
     pairs: usize,
@@ -175,14 +182,18 @@ struct Stat {
 
 /// The grid of a sweep.
 struct Sweep {
+    /// Scenario name (`sweep` if no run succeeded).
     scenario: String,
     /// Distinct latencies [ms] and losses, ascending.
     lat: Vec<f64>,
     loss: Vec<f64>,
+    /// Distinct seeds.
     seeds: usize,
     /// Followers of the largest successful run.
     followers: usize,
+    /// Deepest follower in the formation tree.
     max_depth: u32,
+    /// Runs, failed ones, and followers with a non-finite error, over the grid.
     runs: usize,
     failed: usize,
     diverged: usize,
@@ -267,12 +278,22 @@ impl Sweep {
     fn left_out(&self) -> String {
         let mut s = String::new();
         if self.failed > 0 {
-            s += &format!(", {} of {} runs failed", self.failed, self.runs);
+            let _ = write!(s, ", {} of {} runs failed", self.failed, self.runs);
         }
         if self.diverged > 0 {
-            s += &format!(", {} diverged followers left out", self.diverged);
+            let plural = if self.diverged == 1 { "" } else { "s" };
+            let _ = write!(s, ", {} diverged follower{plural} left out", self.diverged);
         }
         s
+    }
+
+    /// How the seeds were reduced, for a title: `median over 3 seeds`, `1 seed`.
+    fn over_seeds(&self) -> String {
+        if self.seeds == 1 {
+            "1 seed".to_owned()
+        } else {
+            format!("median over {} seeds", self.seeds)
+        }
     }
 
     fn seeds_text(&self) -> String {
@@ -292,7 +313,7 @@ impl Sweep {
         }
     }
 
-    /// Series of `stat(cell)` against latency, one per loss.
+    /// `value` of the runs against latency, one series per loss.
     fn lines_by_loss(&self, value: fn(&Run) -> Option<f64>) -> Vec<Series> {
         self.loss
             .iter()
@@ -370,10 +391,24 @@ impl Scale {
             };
         }
         if lo > 0.0 && hi / lo > LOG_RATIO {
-            let f = if pad { (hi / lo).powf(0.04) } else { 1.0 };
+            if !pad {
+                return Self { lo, hi, log: true };
+            }
+            let f = (hi / lo).powf(0.04);
+            // Out to a 1-2-5 value when it is near, so that both ends carry a tick.
+            let snap = |v: f64, down: bool| {
+                let k = v.log10().floor();
+                let near = [1.0, 2.0, 5.0, 10.0]
+                    .into_iter()
+                    .map(|m| m * 10f64.powf(k))
+                    .filter(|t| if down { *t <= v } else { *t >= v })
+                    .min_by(|a, b| (a / v).ln().abs().total_cmp(&(b / v).ln().abs()));
+                near.filter(|t| (t / v).ln().abs() < 1.5f64.ln())
+                    .unwrap_or(v)
+            };
             return Self {
-                lo: lo / f,
-                hi: hi * f,
+                lo: snap(lo / f, true),
+                hi: snap(hi * f, false),
                 log: true,
             };
         }
@@ -430,7 +465,7 @@ impl Scale {
                     .collect()
             };
             let mut bold = decade(&[1.0, 2.0, 5.0]);
-            if bold.len() > 8 {
+            if bold.len() > 10 {
                 bold = decade(&[1.0]);
             } else if bold.len() < 2 {
                 bold = decade(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
@@ -600,13 +635,13 @@ impl Sweep {
             ),
             (FONT, TITLE_SIZE),
         )?;
-        let note = |c: &Cell, fallback: String| {
+        let note = |c: &Cell| {
             if c.failed > 0 {
                 format!("{}/{} runs failed", c.failed, c.runs)
             } else if c.diverged > 0 {
                 format!("{} diverged, left out", c.diverged)
             } else {
-                fallback
+                String::new()
             }
         };
         // From 0, so that a few percent between cells does not look like the whole range.
@@ -621,10 +656,7 @@ impl Sweep {
             cells: self
                 .cells
                 .iter()
-                .map(|c| {
-                    c.mean_l()
-                        .map(|v| (rms.u(v), cell_text(v), note(c, String::new())))
-                })
+                .map(|c| c.mean_l().map(|v| (rms.u(v), cell_text(v), note(c))))
                 .collect(),
             colour: colour_map,
             bar_ticks: ticks.into_iter().map(|(v, s)| (rms.u(v), s)).collect(),
@@ -636,11 +668,13 @@ impl Sweep {
                 .iter()
                 .map(|c| {
                     c.band_fraction().map(|f| {
-                        (
-                            f,
-                            format!("{:.0} %", 100.0 * f),
-                            note(c, format!("{} of {}", c.in_band, c.pairs)),
-                        )
+                        // A diverged follower counts here (it left the band), so no note on it.
+                        let note = if c.failed > 0 {
+                            format!("{}/{} runs failed", c.failed, c.runs)
+                        } else {
+                            format!("{} of {}", c.in_band, c.pairs)
+                        };
+                        (f, format!("{:.0} %", 100.0 * f), note)
                     })
                 })
                 .collect(),
@@ -713,19 +747,18 @@ impl Sweep {
                 }
                 let ink = text_on(fill);
                 let centred = Pos::new(HPos::Center, VPos::Center);
-                let (main_text, note) = match cell {
-                    Some((_, v, n)) => (v.clone(), n.clone()),
-                    None => {
-                        let c = self.cell(i, j);
-                        let why = if c.runs == 0 {
-                            "no run".to_owned()
-                        } else if c.failed == c.runs {
-                            format!("{}/{} runs failed", c.failed, c.runs)
-                        } else {
-                            "no finite value".to_owned()
-                        };
-                        ("—".to_owned(), why)
-                    }
+                let (main_text, note) = if let Some((_, v, n)) = cell {
+                    (v.clone(), n.clone())
+                } else {
+                    let c = self.cell(i, j);
+                    let why = if c.runs == 0 {
+                        "no run".to_owned()
+                    } else if c.failed == c.runs {
+                        format!("{}/{} runs failed", c.failed, c.runs)
+                    } else {
+                        "no finite value".to_owned()
+                    };
+                    ("—".to_owned(), why)
                 };
                 let big = (FONT, size).into_font().color(&ink).pos(centred);
                 let small = small_for(&note);
@@ -747,6 +780,9 @@ impl Sweep {
             }
         }
 
+        if hp.cells.iter().all(Option::is_none) {
+            return Ok(()); // nothing to read off a colour bar
+        }
         // The colour bar, level with the cells; its ticks drawn by hand, because the mesh's
         // tick marks beside a label read as minus signs.
         let mut cb = ChartBuilder::on(&bar)
@@ -755,7 +791,6 @@ impl Sweep {
             .margin_right(70)
             .x_label_area_size(X_LABEL_AREA)
             .build_cartesian_2d(0.0..1.0, 0.0..1.0)?;
-        const STRIPS: usize = 128;
         cb.draw_series((0..STRIPS).map(|k| {
             let (u0, u1) = (k as f64 / STRIPS as f64, (k + 1) as f64 / STRIPS as f64);
             Rectangle::new(
@@ -795,9 +830,9 @@ impl Sweep {
         };
         let area = root.titled(
             &format!(
-                "{}: error against latency, median over {}{per}{}",
+                "{}: error against latency, {}{per}{}",
                 self.scenario,
-                self.seeds_text(),
+                self.over_seeds(),
                 self.left_out()
             ),
             (FONT, TITLE_SIZE),
@@ -836,9 +871,9 @@ impl Sweep {
     {
         let area = root.titled(
             &format!(
-                "{}: RMS separation error along the chain, median over {}{}",
+                "{}: RMS separation error along the chain, {}{}",
                 self.scenario,
-                self.seeds_text(),
+                self.over_seeds(),
                 self.left_out()
             ),
             (FONT, TITLE_SIZE),
@@ -976,8 +1011,15 @@ where
                         .map(|w| PathElement::new(vec![w[0], w[1]], style)),
                 )?;
             }
-            // A lone point has no band: its spread is a whisker.
-            if lp.band.is_some() && run.len() == 1 {
+            // A lone point has no band: its spread is a whisker, when longer than its marker.
+            let tall = |x: f64, st: Stat| {
+                let (lo, hi) = (
+                    chart.backend_coord(&(x, clamp(st.min))),
+                    chart.backend_coord(&(x, clamp(st.max))),
+                );
+                (lo.1 - hi.1).abs() > 16
+            };
+            if lp.band.is_some() && run.len() == 1 && tall(run[0].0, run[0].1) {
                 let (x, st) = run[0];
                 let whisker = col.mix(0.6).stroke_width(2);
                 let cap = |v: f64| {
@@ -1252,7 +1294,7 @@ mod tests {
         let points = grid(&[0.0, 20.0, 100.0], &[0.0, 0.1, 0.3], 2, 4);
         let files = write_sweep_plots(&dir, &points).unwrap();
         assert_figures(&files, &["sweep-heatmap", "sweep-lines", "sweep-chain"]);
-        // KEEP
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -1261,7 +1303,7 @@ mod tests {
         let points = grid(&[50.0], &[0.2], 1, 2);
         let files = write_sweep_plots(&dir, &points).unwrap();
         assert_figures(&files, &["sweep-heatmap", "sweep-lines"]);
-        // KEEP
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -1287,7 +1329,7 @@ mod tests {
         );
         let files = write_sweep_plots(&dir, &points).unwrap();
         assert_figures(&files, &["sweep-heatmap", "sweep-lines", "sweep-chain"]);
-        // KEEP
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -1299,7 +1341,7 @@ mod tests {
         }
         let files = write_sweep_plots(&dir, &points).unwrap();
         assert_figures(&files, &["sweep-heatmap", "sweep-lines"]);
-        // KEEP
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
