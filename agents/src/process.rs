@@ -8,6 +8,8 @@
 use crate::{Agent, AgentConfig};
 use anyhow::{Context, Result, bail};
 use iceoryx2::port::listener::ListenerWaitError;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
 use ipc_types::iox::{self, Services};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -23,6 +25,10 @@ pub struct AgentJob {
     pub robots: Vec<AgentConfig>,
     /// Robots in the run.
     pub n_robots: usize,
+    /// Before blocking on the event, poll the subscriber this long, yielding the CPU between
+    /// polls [us] (0: block at once).
+    #[serde(default)]
+    pub spin_us: u64,
 }
 
 /// Upper bound on one wait: a lost notification is recovered after this long.
@@ -78,6 +84,13 @@ pub fn run(job: &AgentJob) -> Result<()> {
         .notifier_builder()
         .create()
         .map_err(iox::err("commands notifier"))?;
+    // A WaitSet (epoll) wait costs fewer system calls than a timed wait on the listener.
+    let ws = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(iox::err("waitset"))?;
+    let _guard = ws
+        .attach_notification(&lst)
+        .map_err(iox::err("attach the states listener"))?;
     let mut next = 0u64;
     loop {
         while let Some(s) = sub.receive().map_err(iox::err("receive states"))? {
@@ -107,11 +120,20 @@ pub fn run(job: &AgentJob) -> Result<()> {
             ntf.notify().map_err(iox::err("notify commands"))?;
             next = h.step + 1;
         }
+        if job.spin_us > 0 && iox::spin_until(job.spin_us, || sub.has_samples().unwrap_or(true)) {
+            continue;
+        }
         // A signal (a debugger attaching, SIGSTOP/SIGCONT) interrupts the wait harmlessly; the
-        // orchestrator ends agents with SIGKILL, never by a signal they must handle.
-        match lst.timed_wait(|_| {}, WAIT) {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+        // orchestrator ends agents with SIGKILL. After every wake, drain the listener: the
+        // subscriber is checked again at the top of the loop.
+        match ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, WAIT) {
+            Ok(WaitSetRunResult::TerminationRequest) => bail!("terminated at step {next}"),
+            Ok(_) => {}
             Err(e) => bail!("waiting for step {next}: {e:?}"),
+        }
+        match lst.try_wait(|_| {}) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => bail!("draining the states listener: {e:?}"),
         }
     }
 }

@@ -252,3 +252,21 @@ pub fn pin_from_env() {
         pin_to_cpu(cpu);
     }
 }
+
+/// Polls `ready` for up to `budget_us` microseconds, yielding the CPU to any other runnable
+/// process between polls, so a short spin never starves a peer on the same core. Returns whether
+/// `ready` became true.
+#[inline]
+pub fn spin_until(budget_us: u64, mut ready: impl FnMut() -> bool) -> bool {
+    let start = std::time::Instant::now();
+    let budget = std::time::Duration::from_micros(budget_us);
+    loop {
+        if ready() {
+            return true;
+        }
+        if start.elapsed() >= budget {
+            return false;
+        }
+        std::thread::yield_now();
+    }
+}

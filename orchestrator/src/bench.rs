@@ -38,6 +38,12 @@ pub struct BenchArgs {
     /// Where the processes run.
     #[arg(long, value_enum, default_value_t = Placement::Auto)]
     pub placement: Placement,
+    /// Poll before blocking this long [us], yielding between polls (0: block at once).
+    #[arg(long, default_value_t = crate::multi::DEFAULT_SPIN_US)]
+    pub spin_us: u64,
+    /// Write every K-th step to the log (1 = full-rate logging; metrics always see every step).
+    #[arg(long, default_value_t = 1)]
+    pub log_every: u64,
 }
 
 fn chain_toml(n: usize, seconds: f64) -> String {
@@ -125,7 +131,7 @@ pub fn main(a: &BenchArgs) -> ExitCode {
         let steps = loaded.spec.steps;
         let opts = RunOptions {
             out: tmp.join(format!("n{n}")),
-            log_every: 1,
+            log_every: a.log_every.max(1),
             quiet: true,
             plots: false,
         };
@@ -139,6 +145,7 @@ pub fn main(a: &BenchArgs) -> ExitCode {
                 timing_path: Some(timing.clone()),
                 step_deadline: Duration::from_secs(5),
                 placement: a.placement,
+                spin_us: a.spin_us,
                 ..ProcessOptions::default()
             };
             match run_multi_process(&loaded, &opts, &popts, &|| false) {

@@ -125,10 +125,14 @@ pub struct RunArgs {
     /// reports the choice).
     #[arg(long, default_value = "1")]
     pub agents_per_process: crate::multi::Hosting,
-    /// Where the plant and agents run: `auto` (one core for up to 16 agent processes, the
-    /// orchestrator on the others), `one-core`, or `os`.
+    /// Where the plant and agents run: `os` (the scheduler places them; `auto` is the same for
+    /// now) or `one-core` (plant and agents on the last CPU, the orchestrator elsewhere).
     #[arg(long, value_enum, default_value_t = crate::multi::Placement::Auto)]
     pub placement: crate::multi::Placement,
+    /// Before blocking on its event, a process polls for its input this long, yielding the CPU
+    /// between polls [us]; 0 blocks at once (purely event-driven, slower: see README).
+    #[arg(long, default_value_t = crate::multi::DEFAULT_SPIN_US)]
+    pub spin_us: u64,
 }
 
 /// Arguments of `formation export`.
@@ -217,6 +221,7 @@ fn run(a: &RunArgs) -> ExitCode {
             step_deadline: Duration::from_millis(a.step_deadline_ms),
             agents_per_process: a.agents_per_process,
             placement: a.placement,
+            spin_us: a.spin_us,
             ..ProcessOptions::default()
         };
         run_multi_process(&loaded, &opts, &popts, &stop)

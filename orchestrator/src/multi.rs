@@ -31,7 +31,15 @@ pub struct ProcessOptions {
     pub timing_path: Option<PathBuf>,
     /// Where the processes run.
     pub placement: Placement,
+    /// Poll before blocking this long [us], yielding between polls (0: block at once).
+    pub spin_us: u64,
 }
+
+/// Default polling budget before a process blocks on its event [us]. Measured with
+/// `formation bench` on 2 cores: 300 us gives 3.7x the plain event lockstep at N = 3 and 2x at
+/// N = 50, against 0.8-0.9x when blocking at once; the spin yields between polls, so it never
+/// keeps a runnable peer off its core.
+pub const DEFAULT_SPIN_US: u64 = 300;
 
 /// How many robots' controllers one agent process hosts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,20 +89,19 @@ pub enum Placement {
     /// The plant and every agent on the last CPU, the orchestrator and its log writer on the
     /// others: a wake-up on the same core costs about 3 us, across cores about 60 us here.
     OneCore,
-    /// `one-core` up to 16 agent processes and 64 robots, `os` above (where the agents' work
-    /// itself needs more than one core).
+    /// Currently `os`: with the default short spin, pinning everything to one core measured
+    /// slower on 2 cores (README, "Figures").
     #[default]
     Auto,
 }
 
 impl Placement {
-    /// The CPU to pin the plant and agents to, if any, for `procs` agent processes.
-    pub fn cpu(self, procs: usize, robots: usize) -> Option<usize> {
+    /// The CPU to pin the plant and agents to, if any.
+    pub fn cpu(self) -> Option<usize> {
         let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
         let pin = match self {
-            Placement::Os => false,
+            Placement::Os | Placement::Auto => false,
             Placement::OneCore => true,
-            Placement::Auto => procs <= 16 && robots <= 64,
         };
         (pin && cpus >= 2).then_some(cpus - 1)
     }
@@ -108,6 +115,7 @@ impl Default for ProcessOptions {
             agents_per_process: Hosting::Fixed(1),
             timing_path: None,
             placement: Placement::default(),
+            spin_us: DEFAULT_SPIN_US,
         }
     }
 }
@@ -375,12 +383,13 @@ pub fn run_multi_process(
         agent_processes: groups.len(),
         stall_ms,
         connect_timeout_ms: 30_000 + 20 * groups.len() as u64,
+        spin_us: popts.spin_us,
         timing_path: popts
             .timing_path
             .as_ref()
             .map(|p| p.to_string_lossy().into_owned()),
     };
-    let cpu = popts.placement.cpu(groups.len(), n);
+    let cpu = popts.placement.cpu();
     let mut plant = spawn(&plant_bin, &prefix, "plant".into(), cpu)?;
     let mut stdin = plant.child.stdin.take().expect("piped stdin");
     let job = serde_json::to_string(&plant_job).expect("a job always serialises");
@@ -400,6 +409,7 @@ pub fn run_multi_process(
             process: i,
             robots: g.clone(),
             n_robots: n,
+            spin_us: popts.spin_us,
         };
         let mut stdin = p.child.stdin.take().expect("piped stdin");
         running.procs.push(p);

@@ -15,10 +15,11 @@ use anyhow::{Context, Result, bail};
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
 use ipc_types::LogEntry;
 use ipc_types::agents_to_plant::Command;
 use ipc_types::iox::{self, Services};
-use ipc_types::plant_to_agents::StatesHeader;
+use ipc_types::plant_to_agents::{RobotState, StatesHeader};
 use ipc_types::plant_to_orchestrator::{LogHeader, Stall};
 use serde::{Deserialize, Serialize};
 use std::io::BufRead;
@@ -39,6 +40,10 @@ pub struct PlantJob {
     pub stall_ms: u64,
     /// Give up when the agents have not all connected after this long [ms].
     pub connect_timeout_ms: u64,
+    /// Before blocking on the event, poll for commands this long, yielding the CPU between polls
+    /// [us] (0: block at once).
+    #[serde(default)]
+    pub spin_us: u64,
     /// When set, time every step (wall clock, for benchmarks only; never logged) and write
     /// [`StepTiming`] as JSON to this file at the end.
     pub timing_path: Option<String>,
@@ -140,6 +145,12 @@ pub fn run(job: &PlantJob) -> Result<()> {
         }
     }
 
+    let ws = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(iox::err("waitset"))?;
+    let _guard = ws
+        .attach_notification(&cmd_lst)
+        .map_err(iox::err("attach the commands listener"))?;
     let mut plant = Plant::new(&job.plant)?;
     let mut cmds = vec![Command::default(); n];
     let mut got = vec![u64::MAX; n];
@@ -151,32 +162,10 @@ pub fn run(job: &PlantJob) -> Result<()> {
     });
     let loop_start = Instant::now();
     let mut t_prev = loop_start;
-    for k in 0..=job.steps {
-        let last = k == job.steps;
-        let sample = states_pub
-            .loan_slice_uninit(n)
-            .map_err(iox::err("loan states"))?;
-        let mut sample = sample;
-        *sample.user_header_mut() = StatesHeader {
-            step: k,
-            robots: n as u64,
-            last: u64::from(last),
-        };
-        let states = plant.states();
-        let sample = sample.write_from_fn(|i| states[i]);
-        sample.send().map_err(iox::err("send states"))?;
-        states_ntf.notify().map_err(iox::err("notify states"))?;
-        if last {
-            for (i, c) in cmds.iter_mut().enumerate() {
-                *c = Command::idle(k, i as u32);
-            }
-        } else {
-            collect(
-                k, &cmd_sub, &cmd_lst, &stall_pub, stall, &mut cmds, &mut got,
-            )?;
-        }
-        let rec = log_pub.loan_slice_uninit(n).map_err(iox::err("loan log"))?;
-        let mut rec = rec;
+    // The states of the step whose log record is still to be published.
+    let mut prev = plant.states().to_vec();
+    let publish_log = |k: u64, states: &[RobotState], cmds: &[Command]| -> Result<()> {
+        let mut rec = log_pub.loan_slice_uninit(n).map_err(iox::err("loan log"))?;
         *rec.user_header_mut() = LogHeader {
             step: k,
             robots: n as u64,
@@ -186,7 +175,45 @@ pub fn run(job: &PlantJob) -> Result<()> {
             cmd: cmds[i],
         });
         rec.send().map_err(iox::err("send log"))?;
-        if !last {
+        Ok(())
+    };
+    for k in 0..=job.steps {
+        let last = k == job.steps;
+        let mut sample = states_pub
+            .loan_slice_uninit(n)
+            .map_err(iox::err("loan states"))?;
+        *sample.user_header_mut() = StatesHeader {
+            step: k,
+            robots: n as u64,
+            last: u64::from(last),
+        };
+        let states = plant.states();
+        let sample = sample.write_from_fn(|i| states[i]);
+        sample.send().map_err(iox::err("send states"))?;
+        states_ntf.notify().map_err(iox::err("notify states"))?;
+        // The record of the previous step goes out while the agents compute this one: it is off
+        // the path from the last command to the next states.
+        if k > 0 {
+            publish_log(k - 1, &prev, &cmds)?;
+        }
+        if last {
+            for (i, c) in cmds.iter_mut().enumerate() {
+                *c = Command::idle(k, i as u32);
+            }
+            publish_log(k, states, &cmds)?;
+        } else {
+            collect(
+                k,
+                &cmd_sub,
+                &cmd_lst,
+                &ws,
+                &stall_pub,
+                stall,
+                job.spin_us,
+                &mut cmds,
+                &mut got,
+            )?;
+            prev.copy_from_slice(states);
             plant.step(&cmds)?;
         }
         if job.timing_path.is_some() {
@@ -217,8 +244,10 @@ fn collect(
     k: u64,
     sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, [Command], ()>,
     lst: &iceoryx2::port::listener::Listener<ipc::Service>,
+    ws: &iceoryx2::waitset::WaitSet<ipc::Service>,
     stall_pub: &iceoryx2::port::publisher::Publisher<ipc::Service, Stall, ()>,
     stall: Duration,
+    spin_us: u64,
     cmds: &mut [Command],
     got: &mut [u64],
 ) -> Result<()> {
@@ -239,10 +268,18 @@ fn collect(
         if count == n {
             return Ok(());
         }
+        if spin_us > 0 && iox::spin_until(spin_us, || sub.has_samples().unwrap_or(true)) {
+            continue;
+        }
         // Drain every pending notification; the subscriber is checked again after each wake.
-        match lst.timed_wait(|_| {}, stall) {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+        match ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, stall) {
+            Ok(WaitSetRunResult::TerminationRequest) => bail!("terminated at step {k}"),
+            Ok(_) => {}
             Err(e) => return Err(iox::err("wait for commands")(e).into()),
+        }
+        match lst.try_wait(|_| {}) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => return Err(iox::err("drain the commands listener")(e).into()),
         }
         if since.elapsed() >= stall {
             since = Instant::now();
