@@ -87,14 +87,14 @@ fn baseline_bin(a: &BenchArgs) -> Option<PathBuf> {
 
 /// Steps/s of the baseline lockstep with `n` agent processes, or None when it cannot run.
 fn run_baseline(bin: &PathBuf, n: usize, steps: u64) -> Option<f64> {
+    let prefix = format!("fmbase_{}_", std::process::id());
     let out = std::process::Command::new(bin)
         .args(["lockstep", &n.to_string(), &steps.to_string(), "event"])
-        .env(
-            "IOX_STUDY_PREFIX",
-            format!("fmbase_{}_", std::process::id()),
-        )
+        .env("IOX_STUDY_PREFIX", &prefix)
         .output()
         .ok()?;
+    // The baseline leaves its global management segment behind; it is not ours to keep.
+    crate::multi::remove_files_with_prefix(&prefix);
     let text = String::from_utf8_lossy(&out.stdout);
     text.split_whitespace()
         .find_map(|w| w.strip_prefix("steps/s="))
