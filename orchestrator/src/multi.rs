@@ -248,8 +248,45 @@ fn bin_dir(opts: &ProcessOptions) -> Result<PathBuf, RunError> {
         .unwrap_or_default())
 }
 
-fn spawn(bin: &PathBuf, prefix: &str, what: String, cpu: Option<usize>) -> Result<Proc, RunError> {
-    let mut cmd = Command::new(bin);
+/// How to start one kind of process: its own binary, or (when that binary is missing, as after a
+/// bare `cargo run`) the `formation` binary itself with a hidden subcommand.
+#[derive(Debug, Clone)]
+struct Launcher {
+    program: PathBuf,
+    arg: Option<&'static str>,
+}
+
+impl Launcher {
+    fn find(dir: &std::path::Path, name: &'static str, fallback: bool) -> Result<Self, RunError> {
+        let own = dir.join(name);
+        if own.exists() {
+            return Ok(Self {
+                program: own,
+                arg: None,
+            });
+        }
+        let exe = std::env::current_exe().ok().filter(|_| fallback);
+        match exe {
+            Some(program) => Ok(Self {
+                program,
+                arg: Some(if name == "plant" {
+                    crate::cli::PLANT_SUBCOMMAND
+                } else {
+                    crate::cli::AGENT_SUBCOMMAND
+                }),
+            }),
+            None => Err(RunError::Process(format!(
+                "{} not found; build the workspace (`cargo build --release`) so plant and agent \
+                 sit next to formation",
+                own.display()
+            ))),
+        }
+    }
+}
+
+fn spawn(bin: &Launcher, prefix: &str, what: String, cpu: Option<usize>) -> Result<Proc, RunError> {
+    let mut cmd = Command::new(&bin.program);
+    cmd.args(bin.arg);
     if let Some(c) = cpu {
         cmd.env(iox::CPU_ENV, c.to_string());
     }
@@ -266,7 +303,7 @@ fn spawn(bin: &PathBuf, prefix: &str, what: String, cpu: Option<usize>) -> Resul
         .map_err(|e| {
             RunError::Process(format!(
                 "cannot start {} ({what}): {e}; build it with `cargo build --release`",
-                bin.display()
+                bin.program.display()
             ))
         })?;
     Ok(Proc { child, what })
@@ -320,15 +357,11 @@ pub fn run_multi_process(
     let k = popts.agents_per_process.per_process(n);
     let groups: Vec<Vec<agents::AgentConfig>> = spec.agents.chunks(k).map(<[_]>::to_vec).collect();
     let dir = bin_dir(popts)?;
-    let (plant_bin, agent_bin) = (dir.join("plant"), dir.join("agent"));
-    for b in [&plant_bin, &agent_bin] {
-        if !b.exists() {
-            return Err(RunError::Process(format!(
-                "{} not found; build the workspace (`cargo build --release`) so plant and agent sit next to formation",
-                b.display()
-            )));
-        }
-    }
+    // Only the `formation` binary can stand in for the others (a library test's executable
+    // cannot), so the fallback is used only when no folder was given.
+    let fallback = popts.bin_dir.is_none();
+    let plant_bin = Launcher::find(&dir, "plant", fallback)?;
+    let agent_bin = Launcher::find(&dir, "agent", fallback)?;
     remove_stale_runs();
     let nofile = raise_nofile_limit();
     // About 7 descriptors per agent process in the orchestrator (measured: 6.5), plus slack.

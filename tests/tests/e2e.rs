@@ -22,16 +22,8 @@ fn bin_dir() -> &'static PathBuf {
         let release = dir.file_name().is_some_and(|n| n == "release");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
-        cmd.args([
-            "build",
-            "--bins",
-            "-p",
-            "orchestrator",
-            "-p",
-            "plant",
-            "-p",
-            "agents",
-        ]);
+        // formation, plant and agent are all bins of the orchestrator package.
+        cmd.args(["build", "--bins", "-p", "orchestrator"]);
         if release {
             cmd.arg("--release");
         }
