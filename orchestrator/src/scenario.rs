@@ -908,9 +908,12 @@ struct RawLoss {
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, rename = "formation")]
 struct RawFormation {
-    /// `"chain"` (robot i follows robot i - 1) or `"star"` (every follower follows the leader).
-    /// *Required*.
+    /// `"chain"` (robot i follows robot i - 1), `"star"` (every follower follows the leader) or
+    /// `"tree"` (robot i follows robot (i - 1) / branching: a complete tree in breadth-first
+    /// order, child j of a robot taking bearing `phi_d[j % len]`). *Required*.
     kind: Option<Spanned<String>>,
+    /// `"tree"` only: children per robot, >= 1. Default: 2.
+    branching: Option<Spanned<i64>>,
     /// Number of followers, 1 ..= 9999; `--followers` replaces it. *Required* unless
     /// `--followers` is given.
     followers: Option<Spanned<i64>>,
@@ -2937,15 +2940,37 @@ fn formation_followers(
     let kind = f
         .kind
         .as_ref()
-        .ok_or_else(|| missing("kind", "one of chain, star"))?;
-    let chain = match kind.get_ref().as_str() {
-        "chain" => true,
-        "star" => false,
+        .ok_or_else(|| missing("kind", "one of chain, star, tree"))?;
+    let branching = match &f.branching {
+        Some(b) if kind.get_ref() != "tree" => {
+            return Err(cx.at(
+                b.span(),
+                "formation.branching",
+                "only applies to kind = \"tree\"",
+            ));
+        }
+        Some(b) => match usize::try_from(*b.get_ref()) {
+            Ok(v) if v >= 1 => v,
+            _ => {
+                return Err(cx.at(
+                    b.span(),
+                    "formation.branching",
+                    format!("must be an integer >= 1, got {}", b.get_ref()),
+                ));
+            }
+        },
+        None => 2,
+    };
+    // Parent of robot `id` (>= 1) and the index that picks its bearing.
+    let shape: fn(usize, usize) -> (usize, usize) = match kind.get_ref().as_str() {
+        "chain" => |id, _| (id - 1, id - 1),
+        "star" => |id, _| (0, id - 1),
+        "tree" => |id, b| ((id - 1) / b, (id - 1) % b),
         other => {
             return Err(cx.at(
                 kind.span(),
                 "formation.kind",
-                format!("must be one of chain, star; got {other:?}"),
+                format!("must be one of chain, star, tree; got {other:?}"),
             ));
         }
     };
@@ -2990,8 +3015,8 @@ fn formation_followers(
 
     let mut nominal = vec![robots[0].pose];
     for id in 1..=n {
-        let parent = if chain { id - 1 } else { 0 };
-        let phi_d = phis[(id - 1) % phis.len()];
+        let (parent, which) = shape(id, branching);
+        let phi_d = phis[which % phis.len()];
         let slot = slot_pose(nominal[parent], l_d, phi_d);
         nominal.push(slot);
         let s = if id % 2 == 1 { 1.0 } else { -1.0 };
@@ -4595,5 +4620,22 @@ band_phi = 0.2
                 .starts_with("cannot read scenario file /nonexistent/x.toml: "),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_tree_formation_gives_each_robot_its_breadth_first_parent() {
+        let text = "[leader]\npose = [0, 0, 0]\n[formation]\nkind = \"tree\"\nbranching = 2\n\
+                    followers = 6\nl_d = 50\nphi_d = [\"3*pi/4\", \"-3*pi/4\"]\n";
+        let l = load_str("tree.toml", text, &Overrides::default()).unwrap();
+        assert_eq!(
+            l.spec.parents(),
+            vec![None, Some(0), Some(0), Some(1), Some(1), Some(2), Some(2)]
+        );
+        let slots = l.spec.slots();
+        assert_eq!(slots[3].unwrap().1, 3.0 * std::f64::consts::PI / 4.0);
+        assert_eq!(slots[4].unwrap().1, -3.0 * std::f64::consts::PI / 4.0);
+        let bad = text.replace("kind = \"tree\"", "kind = \"chain\"");
+        let e = load_str("tree.toml", &bad, &Overrides::default()).unwrap_err();
+        assert!(e.to_string().contains("formation.branching"), "{e}");
     }
 }

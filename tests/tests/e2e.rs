@@ -510,3 +510,43 @@ fn a_chain_of_200_robots_runs_with_one_process_each() {
     assert_eq!(s["robots"].as_array().unwrap().len(), 200);
     assert_eq!(s["steps"], 500);
 }
+
+#[test]
+fn a_sweep_runs_its_grid_multi_process_and_writes_csv_and_plots() {
+    let tmp = TempDir::new("sweep");
+    let out = tmp.0.join("sweep");
+    let o = run(
+        &[
+            "sweep",
+            &scenario("paper-triangle"),
+            "--latency",
+            "0,50ms",
+            "--loss",
+            "0,0.5",
+            "--seeds",
+            "2",
+            "--duration",
+            "1",
+            "--jobs",
+            "2",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_mins(4),
+    );
+    assert_ok(&o);
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    // 2 latencies x 2 losses x 2 seeds x 2 followers, plus the header.
+    assert_eq!(csv.lines().count(), 2 * 2 * 2 * 2 + 1);
+    let delays: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .filter(|l| l.starts_with("50,"))
+        .map(|l| l.split(',').nth(14).unwrap())
+        .collect();
+    assert!(delays.iter().all(|d| *d == "50"), "mean delays {delays:?}");
+    for f in ["sweep-heatmap.png", "sweep-heatmap.svg", "sweep-lines.png"] {
+        assert!(out.join(f).metadata().is_ok_and(|m| m.len() > 100), "{f}");
+    }
+}
