@@ -41,6 +41,13 @@ pub fn config(prefix: &str) -> Result<Config, IpcError> {
     let mut cfg = Config::default();
     cfg.global.prefix =
         FileName::new(prefix.as_bytes()).map_err(err(format!("prefix {prefix:?}")))?;
+    // Each service open would otherwise read every node of the service for dead ones (a TOML file
+    // each), and each node creation every node of the run: O(N) each, O(N^2) to start N agents.
+    // A run's prefix is its own, a failed run is torn down whole, and the orchestrator removes the
+    // files of dead runs by prefix before it starts.
+    cfg.global.service.cleanup_dead_nodes_on_open = false;
+    cfg.global.node.cleanup_dead_nodes_on_creation = false;
+    cfg.global.node.cleanup_dead_nodes_on_destruction = false;
     Ok(cfg)
 }
 
