@@ -124,6 +124,9 @@ impl Default for ProcessOptions {
 struct Proc {
     child: Child,
     what: String,
+    /// It has exited with success: an agent does so after the last step's states, which may be
+    /// seen before the last log record is read.
+    done: bool,
 }
 
 /// A unique iceoryx2 prefix for a run of this process: `fm_<pid>_<seq>_`.
@@ -306,7 +309,11 @@ fn spawn(bin: &Launcher, prefix: &str, what: String, cpu: Option<usize>) -> Resu
                 bin.program.display()
             ))
         })?;
-    Ok(Proc { child, what })
+    Ok(Proc {
+        child,
+        what,
+        done: false,
+    })
 }
 
 /// Everything the orchestrator holds while a multi-process run is on; dropping it kills and reaps
@@ -329,11 +336,18 @@ impl Running {
     }
 
     /// The first child that has exited, without waiting.
-    fn exited(&mut self) -> Option<(usize, std::process::ExitStatus)> {
-        self.procs
-            .iter_mut()
-            .enumerate()
-            .find_map(|(i, p)| p.child.try_wait().ok().flatten().map(|s| (i, s)))
+    /// The first child that has failed (exited without success), without waiting. A child that
+    /// exited with success is marked done and not reported.
+    fn failed(&mut self) -> Option<(usize, std::process::ExitStatus)> {
+        for (i, p) in self.procs.iter_mut().enumerate().filter(|(_, p)| !p.done) {
+            if let Ok(Some(s)) = p.child.try_wait() {
+                if !s.success() {
+                    return Some((i, s));
+                }
+                p.done = true;
+            }
+        }
+        None
     }
 }
 
@@ -497,7 +511,7 @@ pub fn run_multi_process(
         }
         polls += 1;
         if polls.is_multiple_of(8)
-            && let Some((i, status)) = running.exited()
+            && let Some((i, status)) = running.failed()
         {
             let what = running.procs[i].what.clone();
             failure = Some(RunError::Process(format!(
