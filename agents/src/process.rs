@@ -31,8 +31,9 @@ pub struct AgentJob {
     pub spin_us: u64,
 }
 
-/// Upper bound on one wait: a lost notification is recovered after this long.
-const WAIT: Duration = Duration::from_millis(100);
+/// Upper bound on one wait: a lost notification (seen rarely in the WaitSet path) is recovered
+/// after this long.
+const WAIT: Duration = Duration::from_millis(10);
 
 /// Entry point of the `agent` binary: reads the job from standard input and runs it.
 pub fn main() -> std::process::ExitCode {

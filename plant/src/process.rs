@@ -272,7 +272,10 @@ fn collect(
             continue;
         }
         // Drain every pending notification; the subscriber is checked again after each wake.
-        match ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, stall) {
+        // Short waits: a lost notification (seen rarely in the WaitSet path) costs at most 10 ms;
+        // the stall report below still comes once per stall period.
+        let wait = stall.min(Duration::from_millis(10));
+        match ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wait) {
             Ok(WaitSetRunResult::TerminationRequest) => bail!("terminated at step {k}"),
             Ok(_) => {}
             Err(e) => return Err(iox::err("wait for commands")(e).into()),
