@@ -550,3 +550,24 @@ fn a_sweep_runs_its_grid_multi_process_and_writes_csv_and_plots() {
         assert!(out.join(f).metadata().is_ok_and(|m| m.len() > 100), "{f}");
     }
 }
+
+#[test]
+fn a_hung_agent_is_named_within_the_step_deadline_and_leaves_nothing() {
+    let tmp = TempDir::new("hang");
+    let out = tmp.0.join("run");
+    let child = start_long_run(&out);
+    let orch = child.id();
+    let t = Instant::now();
+    signal(agent_pid_of_robot(orch, 3), "-STOP");
+    let o = wait_with_watchdog(child, Duration::from_secs(30));
+    let took = t.elapsed();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert!(
+        err.contains("robot(s) 3 sent no command for step"),
+        "stderr: {err}"
+    );
+    // The default deadline is 1 s; allow for start-up of the check and the teardown.
+    assert!(took < Duration::from_secs(5), "took {took:?}");
+    assert_nothing_left(orch);
+}
