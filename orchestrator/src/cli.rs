@@ -29,7 +29,7 @@ pub struct Cli {
 const EXAMPLES: &str = "\
 Examples:
   formation run                                  paper Fig. 2 (line), multi-process, into runs/paper-line
-  formation run paper-triangle --scheme paper    the printed laws, to see them fail
+  formation run paper-line --scheme paper        the printed laws, to see them fail
   formation run chain-10 --in-process --quiet    the 10-robot chain in one process
   formation run my.toml --duration 20 --out /tmp/r
   formation scenarios                            list the shipped scenarios
