@@ -103,10 +103,16 @@ impl Slot {
     /// Error coordinates of `own` with respect to this slot of `parent`.
     #[inline]
     pub fn errors(&self, own: &RobotState, parent: &RobotState) -> Errors {
+        Self::errors_at(self.offset(), own, parent)
+    }
+
+    /// [`Slot::errors`] with the slot offset `(L_xd, L_yd)` [px] already computed.
+    #[inline]
+    pub fn errors_at(offset: (f64, f64), own: &RobotState, parent: &RobotState) -> Errors {
         let (s, c) = parent.theta.sin_cos();
         let (dx, dy) = (own.x - parent.x, own.y - parent.y);
         let (lx, ly) = (dx * c + dy * s, -dx * s + dy * c);
-        let (lxd, lyd) = self.offset();
+        let (lxd, lyd) = offset;
         Errors {
             xe: lxd - lx,
             ye: lyd - ly,
@@ -320,16 +326,19 @@ impl UnifiedGains {
     /// v_F = v_r cos(psi) + c1 g p,   w_F = w_r + c2 v_r g q - c3 sin(psi)
     /// w_r = w_L [+ beta', beta' = (f1 f2' - f2 f1')/max(v_r^2, v_rmin^2)]
     /// ```
-    /// `beta_hold` is the last beta used; it is kept when `v_r < v_rmin` and updated otherwise.
+    /// `beta_hold` is `(cos beta, sin beta)` of the last beta used; it is kept when
+    /// `v_r < v_rmin` and updated otherwise. No trigonometry is needed for it:
+    /// `(cos beta, sin beta) = (f1, f2)/v_r`, and `cos psi`, `sin psi` follow from the angle
+    /// difference formulas (the same values as `wrap(theta_e - beta)` would give).
     #[inline]
-    pub fn command(&self, e: &Errors, beta_hold: &mut f64) -> (f64, f64) {
+    pub fn command(&self, e: &Errors, beta_hold: &mut (f64, f64)) -> (f64, f64) {
         let vr = e.f1.hypot(e.f2);
         if vr >= self.v_rmin {
-            *beta_hold = e.f2.atan2(e.f1);
+            *beta_hold = (e.f1 / vr, e.f2 / vr);
         }
-        let beta = *beta_hold;
-        let psi = wrap(e.the - beta);
+        let (cb, sb) = *beta_hold;
         let (s, c) = e.the.sin_cos();
+        let (cos_psi, sin_psi) = (c * cb + s * sb, s * cb - c * sb);
         let p = e.xe * c + e.ye * s;
         let q = -e.xe * s + e.ye * c;
         let g = 1.0 / (1.0 + (e.xe * e.xe + e.ye * e.ye) / (self.rho * self.rho)).sqrt();
@@ -338,8 +347,8 @@ impl UnifiedGains {
             wr += (e.f1 * e.df2 - e.f2 * e.df1) / (vr * vr).max(self.v_rmin * self.v_rmin);
         }
         (
-            vr * psi.cos() + self.c1 * g * p,
-            wr + self.c2 * vr * g * q - self.c3 * psi.sin(),
+            vr * cos_psi + self.c1 * g * p,
+            wr + self.c2 * vr * g * q - self.c3 * sin_psi,
         )
     }
 
@@ -411,6 +420,8 @@ pub mod mode {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Follower {
     slot: Slot,
+    /// `(L_xd, L_yd)` of the slot, computed once [px].
+    offset: (f64, f64),
     scheme: Scheme,
     gains: FollowerGains,
     dt: f64,
@@ -419,7 +430,8 @@ pub struct Follower {
     dwell_since: Option<u64>,
     /// Bumpless transfer: offset (dv, dw) at the switch and the step it was taken.
     bump: Option<(f64, f64, u64)>,
-    beta: f64,
+    /// `(cos beta, sin beta)` of the held beta of law U.
+    beta: (f64, f64),
     started: bool,
 }
 
@@ -428,6 +440,7 @@ impl Follower {
     pub fn new(slot: Slot, scheme: Scheme, gains: FollowerGains, dt: f64) -> Self {
         Self {
             slot,
+            offset: slot.offset(),
             scheme,
             gains,
             dt,
@@ -438,7 +451,7 @@ impl Follower {
             },
             dwell_since: None,
             bump: None,
-            beta: 0.0,
+            beta: (1.0, 0.0),
             started: false,
         }
     }
@@ -473,11 +486,14 @@ impl Follower {
     /// The commanded `(v_F, w_F)` and the mode, at step `k`, from the follower's own state and the
     /// parent state it holds. Mode logic (section 7) runs once per call.
     pub fn command(&mut self, k: u64, own: &RobotState, parent: &RobotState) -> (f64, f64, u32) {
-        let e = self.slot.errors(own, parent);
+        let e = Slot::errors_at(self.offset, own, parent);
         if self.scheme == Scheme::Unified {
             if !self.started {
                 self.started = true;
-                self.beta = e.f2.atan2(e.f1);
+                let vr = e.f1.hypot(e.f2);
+                if vr > 0.0 {
+                    self.beta = (e.f1 / vr, e.f2 / vr);
+                }
             }
             let (v, w) = self.gains.unified.command(&e, &mut self.beta);
             return (v, w, mode::UNIFIED);
@@ -621,7 +637,7 @@ mod tests {
             phi_d: PI,
         };
         let e = errors_at(20.0, 0.0, 0.0, 5.0, 0.0, slot);
-        let mut beta = 0.0;
+        let mut beta = (1.0, 0.0);
         let (v, w) = UnifiedGains::default().command(&e, &mut beta);
         assert_relative_eq!(v, 5.0 + 20.0 / 2f64.sqrt(), epsilon = 1e-12);
         assert_relative_eq!(w, 0.0, epsilon = 1e-12);
@@ -713,8 +729,9 @@ mod tests {
             let slot = Slot { l_d: 100.0, phi_d };
             let e = errors_at(xe, ye, the, vl, wl, slot);
             prop_assume!(e.f1.hypot(e.f2) > g.v_rmin);
-            let mut beta = 0.0;
+            let mut beta = (1.0, 0.0);
             let (v, w) = g.command(&e, &mut beta);
+            let beta = beta.1.atan2(beta.0);
             let (dx, dy, dth) = error_rates(&e, v, w);
             let gg = 1.0 / (1.0 + (xe * xe + ye * ye) / (g.rho * g.rho)).sqrt();
             let psi = wrap(the - beta);
