@@ -27,10 +27,12 @@ pub struct IpcError {
 }
 
 /// Builds an [`IpcError`] from a context and an iceoryx2 error.
-pub fn err<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> IpcError {
-    let what = what.into();
+///
+/// The context is turned into a `String` only when an error happens: the plant and agents call
+/// this on every step, and the per-step path must not allocate.
+pub fn err<E: std::fmt::Debug, W: Into<String>>(what: W) -> impl FnOnce(E) -> IpcError {
     move |e| IpcError {
-        what,
+        what: what.into(),
         detail: format!("{e:?}"),
     }
 }
@@ -64,12 +66,8 @@ pub fn node(cfg: &Config, name: &str) -> Result<Node<ipc::Service>, IpcError> {
 /// Sizes the creator gives the services.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Limits {
-    /// Robots in the run.
-    pub robots: usize,
     /// Agent processes in the run (each hosts one or more robots).
     pub agent_processes: usize,
-    /// Most robots one agent process hosts.
-    pub max_hosted: usize,
     /// Log samples the orchestrator may lag behind before the plant waits.
     pub log_buffer: usize,
 }

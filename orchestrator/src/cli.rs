@@ -125,9 +125,9 @@ pub struct RunArgs {
     /// reports the choice).
     #[arg(long, default_value = "1")]
     pub agents_per_process: crate::multi::Hosting,
-    /// Where the plant and agents run: `os` (the scheduler places them; `auto` is the same for
-    /// now) or `one-core` (plant and agents on the last CPU, the orchestrator elsewhere).
-    #[arg(long, value_enum, default_value_t = crate::multi::Placement::Auto)]
+    /// Where the plant and agents run: `os` (the scheduler places them) or `one-core` (plant
+    /// and agents on the last CPU, the orchestrator elsewhere).
+    #[arg(long, value_enum, default_value_t = crate::multi::Placement::Os)]
     pub placement: crate::multi::Placement,
     /// Before blocking on its event, a process polls for its input this long, yielding the CPU
     /// between polls [us]; 0 blocks at once (purely event-driven, slower: see README).

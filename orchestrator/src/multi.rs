@@ -84,15 +84,13 @@ impl std::str::FromStr for Hosting {
 /// Where the plant and agent processes run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Placement {
-    /// Let the OS place them.
+    /// Let the OS place them (the default: with the default short spin, pinning everything to
+    /// one core measured slower on 2 cores; README, "Figures").
+    #[default]
     Os,
     /// The plant and every agent on the last CPU, the orchestrator and its log writer on the
     /// others: a wake-up on the same core costs about 3 us, across cores about 60 us here.
     OneCore,
-    /// Currently `os`: with the default short spin, pinning everything to one core measured
-    /// slower on 2 cores (README, "Figures").
-    #[default]
-    Auto,
 }
 
 impl Placement {
@@ -100,7 +98,7 @@ impl Placement {
     pub fn cpu(self) -> Option<usize> {
         let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
         let pin = match self {
-            Placement::Os | Placement::Auto => false,
+            Placement::Os => false,
             Placement::OneCore => true,
         };
         (pin && cpus >= 2).then_some(cpus - 1)
@@ -402,9 +400,7 @@ pub fn run_multi_process(
     let sv = Services::create(
         &node,
         &Limits {
-            robots: n,
             agent_processes: groups.len(),
-            max_hosted: k,
             log_buffer,
         },
     )

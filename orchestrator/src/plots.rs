@@ -96,7 +96,7 @@ pub enum PlotError {
     },
 }
 
-type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
+pub(crate) type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
 
 /// Draws the figures of the run of `spec` logged in `log` into `dir` (created if missing) and
 /// returns the files written: `trajectories`, `errors` and, at the dynamic level, `estimates`,
@@ -1063,6 +1063,55 @@ impl Figure {
     }
 }
 
+/// A picture that can draw itself on any plotters backend (`joined`: the SVG backend, which
+/// takes long polylines whole).
+pub(crate) trait Picture {
+    /// Draws the picture on `root`.
+    fn paint<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, joined: bool) -> DrawResult
+    where
+        DB::ErrorType: 'static;
+}
+
+/// Draws `pic` as `dir/stem.png` and `dir/stem.svg`, pushing both paths to `files`. On failure,
+/// the file that failed and the message.
+pub(crate) fn render_png_svg(
+    dir: &Path,
+    stem: &str,
+    size: (u32, u32),
+    pic: &impl Picture,
+    files: &mut Vec<PathBuf>,
+) -> Result<(), (PathBuf, String)> {
+    let png = dir.join(format!("{stem}.png"));
+    {
+        let root = BitMapBackend::new(&png, size).into_drawing_area();
+        pic.paint(&root, false)
+            .and_then(|()| root.present().map_err(Into::into))
+            .map_err(|e| (png.clone(), e.to_string()))?;
+    }
+    files.push(png);
+    let svg = dir.join(format!("{stem}.svg"));
+    {
+        let root = SVGBackend::new(&svg, size).into_drawing_area();
+        pic.paint(&root, true)
+            .and_then(|()| root.present().map_err(Into::into))
+            .map_err(|e| (svg.clone(), e.to_string()))?;
+    }
+    files.push(svg);
+    Ok(())
+}
+
+/// One kind of run plot of a figure.
+struct Shown<'a>(&'a Figure, Kind);
+
+impl Picture for Shown<'_> {
+    fn paint<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, joined: bool) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        self.0.draw(self.1, root, joined)
+    }
+}
+
 /// Draws `kind` as `dir/stem.png` and `dir/stem.svg`, pushing both paths to `files`.
 fn render(
     dir: &Path,
@@ -1072,30 +1121,8 @@ fn render(
     kind: Kind,
     files: &mut Vec<PathBuf>,
 ) -> Result<(), PlotError> {
-    let draw_err = |path: &Path| {
-        let path = path.to_path_buf();
-        move |e: Box<dyn Error + Send + Sync>| PlotError::Draw {
-            path,
-            message: e.to_string(),
-        }
-    };
-    let png = dir.join(format!("{stem}.png"));
-    {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
-        fig.draw(kind, &root, false)
-            .and_then(|()| root.present().map_err(Into::into))
-            .map_err(draw_err(&png))?;
-    }
-    files.push(png);
-    let svg = dir.join(format!("{stem}.svg"));
-    {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
-        fig.draw(kind, &root, true)
-            .and_then(|()| root.present().map_err(Into::into))
-            .map_err(draw_err(&svg))?;
-    }
-    files.push(svg);
-    Ok(())
+    render_png_svg(dir, stem, size, &Shown(fig, kind), files)
+        .map_err(|(path, message)| PlotError::Draw { path, message })
 }
 
 #[cfg(test)]

@@ -19,15 +19,15 @@
 //! follower whose error is not finite (a run that blew up).
 
 use crate::plots::{
-    DARK, FONT, GREY, LIGHT, MARGIN, MID, PALETTE, TITLE_SIZE, X_LABEL_AREA, Y_LABEL_AREA,
-    colour_map, decimals_for, emptiest_corner, nice_step, register_bundled_font,
+    DARK, DrawResult, FONT, GREY, LIGHT, MARGIN, MID, PALETTE, Picture, TITLE_SIZE, X_LABEL_AREA,
+    Y_LABEL_AREA, colour_map, decimals_for, emptiest_corner, nice_step, register_bundled_font,
+    render_png_svg,
 };
 use crate::sweep::Point;
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-use std::error::Error;
 use std::fmt::Write as _;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -55,8 +55,6 @@ pub enum SweepPlotError {
         message: String,
     },
 }
-
-type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
 
 /// Depth from which the formation counts as a chain and `sweep-chain` is drawn.
 const CHAIN_DEPTH: u32 = 3;
@@ -1153,6 +1151,18 @@ fn runs(points: &[(f64, Option<Stat>)]) -> Vec<Vec<(f64, Stat)>> {
     out
 }
 
+/// One kind of sweep plot.
+struct Shown<'a>(&'a Sweep, Kind);
+
+impl Picture for Shown<'_> {
+    fn paint<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, joined: bool) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        self.0.draw(self.1, root, joined)
+    }
+}
+
 /// Draws `kind` as `dir/stem.png` and `dir/stem.svg`, pushing both paths to `files`.
 fn render(
     dir: &Path,
@@ -1161,33 +1171,8 @@ fn render(
     kind: Kind,
     files: &mut Vec<PathBuf>,
 ) -> Result<(), SweepPlotError> {
-    let size = kind.size(sweep);
-    let draw_err = |path: &Path| {
-        let path = path.to_path_buf();
-        move |e: Box<dyn Error + Send + Sync>| SweepPlotError::Draw {
-            path,
-            message: e.to_string(),
-        }
-    };
-    let png = dir.join(format!("{stem}.png"));
-    {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
-        sweep
-            .draw(kind, &root, false)
-            .and_then(|()| root.present().map_err(Into::into))
-            .map_err(draw_err(&png))?;
-    }
-    files.push(png);
-    let svg = dir.join(format!("{stem}.svg"));
-    {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
-        sweep
-            .draw(kind, &root, true)
-            .and_then(|()| root.present().map_err(Into::into))
-            .map_err(draw_err(&svg))?;
-    }
-    files.push(svg);
-    Ok(())
+    render_png_svg(dir, stem, kind.size(sweep), &Shown(sweep, kind), files)
+        .map_err(|(path, message)| SweepPlotError::Draw { path, message })
 }
 
 #[cfg(test)]
