@@ -10,6 +10,7 @@ use anyhow::{Context, Result, bail};
 use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
+use ipc_types::doorbell::Doorbell;
 use ipc_types::iox::{self, Services};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -29,6 +30,13 @@ pub struct AgentJob {
     /// polls [us] (0: block at once).
     #[serde(default)]
     pub spin_us: u64,
+    /// The inherited descriptor of the run's [`Doorbell`]: when set, the lockstep wakes through
+    /// its futex words instead of iceoryx2 events.
+    #[serde(default)]
+    pub doorbell_fd: Option<i32>,
+    /// Agent processes in the run (the last of them to finish a step wakes the plant).
+    #[serde(default)]
+    pub agent_processes: usize,
 }
 
 /// Upper bound on one wait: a lost notification (seen rarely in the WaitSet path) is recovered
@@ -92,8 +100,15 @@ pub fn run(job: &AgentJob) -> Result<()> {
     let _guard = ws
         .attach_notification(&lst)
         .map_err(iox::err("attach the states listener"))?;
+    let bell = job
+        .doorbell_fd
+        .map(|fd| Doorbell::inherit(fd, &job.prefix))
+        .transpose()?;
+    let processes = job.agent_processes.max(1) as u32;
     let mut next = 0u64;
     loop {
+        // Read before the drain, so a ring between the drain and the wait is not slept through.
+        let seen = bell.as_ref().map(Doorbell::states);
         while let Some(s) = sub.receive().map_err(iox::err("receive states"))? {
             let h = *s.user_header();
             if h.step < next {
@@ -118,8 +133,23 @@ pub fn run(job: &AgentJob) -> Result<()> {
                 .map_err(iox::err("loan commands"))?;
             let out = out.write_from_fn(|i| agents[i].step(h.step, states));
             out.send().map_err(iox::err("send commands"))?;
-            ntf.notify().map_err(iox::err("notify commands"))?;
+            match &bell {
+                Some(b) => b.commands_done(processes),
+                None => {
+                    ntf.notify().map_err(iox::err("notify commands"))?;
+                }
+            }
             next = h.step + 1;
+            if bell.is_some() {
+                // One sample per ring: no second (empty) receive on the per-step path.
+                break;
+            }
+        }
+        if let (Some(b), Some(seen)) = (&bell, seen) {
+            if !b.wait_states(seen, job.spin_us, WAIT) && node.wait(Duration::ZERO).is_err() {
+                bail!("terminated at step {next}");
+            }
+            continue;
         }
         if job.spin_us > 0 && iox::spin_until(job.spin_us, || sub.has_samples().unwrap_or(true)) {
             continue;

@@ -180,6 +180,7 @@ pub struct LogEntry {
     pub cmd: agents_to_plant::Command,
 }
 
+pub mod doorbell;
 pub mod iox;
 
 /// Names of the iceoryx2 services of one run. All live under the run's own prefix, so two runs

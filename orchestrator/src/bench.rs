@@ -41,6 +41,9 @@ pub struct BenchArgs {
     /// Poll before blocking this long [us], yielding between polls (0: block at once).
     #[arg(long, default_value_t = crate::multi::DEFAULT_SPIN_US)]
     pub spin_us: u64,
+    /// How processes wake each other every step.
+    #[arg(long, value_enum, default_value_t = crate::multi::Wake::Futex)]
+    pub wake: crate::multi::Wake,
     /// Write every K-th step to the log (1 = full-rate logging; metrics always see every step).
     #[arg(long, default_value_t = 1)]
     pub log_every: u64,
@@ -146,6 +149,7 @@ pub fn main(a: &BenchArgs) -> ExitCode {
                 step_deadline: Duration::from_secs(5),
                 placement: a.placement,
                 spin_us: a.spin_us,
+                wake: a.wake,
                 ..ProcessOptions::default()
             };
             match run_multi_process(&loaded, &opts, &popts, &|| false) {

@@ -133,6 +133,10 @@ pub struct RunArgs {
     /// between polls [us]; 0 blocks at once (purely event-driven, slower: see README).
     #[arg(long, default_value_t = crate::multi::DEFAULT_SPIN_US)]
     pub spin_us: u64,
+    /// How processes wake each other every step: `futex` (a shared futex page: one system call
+    /// wakes every agent) or `events` (iceoryx2 events, one per agent process each way).
+    #[arg(long, value_enum, default_value_t = crate::multi::Wake::Futex)]
+    pub wake: crate::multi::Wake,
 }
 
 /// Arguments of `formation export`.
@@ -222,6 +226,7 @@ fn run(a: &RunArgs) -> ExitCode {
             agents_per_process: a.agents_per_process,
             placement: a.placement,
             spin_us: a.spin_us,
+            wake: a.wake,
             ..ProcessOptions::default()
         };
         run_multi_process(&loaded, &opts, &popts, &stop)

@@ -33,6 +33,21 @@ pub struct ProcessOptions {
     pub placement: Placement,
     /// Poll before blocking this long [us], yielding between polls (0: block at once).
     pub spin_us: u64,
+    /// How the processes wake each other at every step.
+    pub wake: Wake,
+}
+
+/// How the plant and the agent processes wake each other at every step (the data always travels
+/// through iceoryx2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Wake {
+    /// Futex words in a shared page (`ipc_types::doorbell`): one system call wakes every agent
+    /// process, and only the last agent of a step wakes the plant.
+    #[default]
+    Futex,
+    /// iceoryx2 events (Unix datagram sockets): one notification per agent process and step each
+    /// way, waited on in a WaitSet.
+    Events,
 }
 
 /// Default polling budget before a process blocks on its event [us]. Measured with
@@ -114,6 +129,7 @@ impl Default for ProcessOptions {
             timing_path: None,
             placement: Placement::default(),
             spin_us: DEFAULT_SPIN_US,
+            wake: Wake::default(),
         }
     }
 }
@@ -417,6 +433,17 @@ pub fn run_multi_process(
         .create()
         .map_err(|e| RunError::Process(format!("stall subscriber: {e:?}")))?;
 
+    // Created before any child starts, so every child inherits it; closed (and gone) when the
+    // last process of the run exits.
+    let bell = match popts.wake {
+        Wake::Futex => Some(
+            ipc_types::doorbell::Doorbell::create(&prefix)
+                .map_err(|e| RunError::Process(e.to_string()))?,
+        ),
+        Wake::Events => None,
+    };
+    let doorbell_fd = bell.as_ref().map(ipc_types::doorbell::Doorbell::fd);
+
     let mut sink = open_run(loaded, opts)?;
     let stall_ms = (popts.step_deadline.as_millis() as u64 / 2).max(1);
     let plant_job = PlantJob {
@@ -427,6 +454,7 @@ pub fn run_multi_process(
         stall_ms,
         connect_timeout_ms: 30_000 + 20 * groups.len() as u64,
         spin_us: popts.spin_us,
+        doorbell_fd,
         timing_path: popts
             .timing_path
             .as_ref()
@@ -453,6 +481,8 @@ pub fn run_multi_process(
             robots: g.clone(),
             n_robots: n,
             spin_us: popts.spin_us,
+            doorbell_fd,
+            agent_processes: groups.len(),
         };
         let mut stdin = p.child.stdin.take().expect("piped stdin");
         running.procs.push(p);
@@ -580,6 +610,7 @@ pub fn run_multi_process(
     drop(sv);
     drop(node);
     drop(running);
+    drop(bell);
     let summary = sink.finish()?;
     if let Some(f) = failure {
         return Err(f);

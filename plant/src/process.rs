@@ -18,6 +18,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use ipc_types::LogEntry;
 use ipc_types::agents_to_plant::Command;
+use ipc_types::doorbell::Doorbell;
 use ipc_types::iox::{self, Services};
 use ipc_types::plant_to_agents::{RobotState, StatesHeader};
 use ipc_types::plant_to_orchestrator::{LogHeader, Stall};
@@ -44,6 +45,10 @@ pub struct PlantJob {
     /// [us] (0: block at once).
     #[serde(default)]
     pub spin_us: u64,
+    /// The inherited descriptor of the run's [`Doorbell`]: when set, the lockstep wakes through
+    /// its futex words instead of iceoryx2 events.
+    #[serde(default)]
+    pub doorbell_fd: Option<i32>,
     /// When set, time every step (wall clock, for benchmarks only; never logged) and write
     /// [`StepTiming`] as JSON to this file at the end.
     pub timing_path: Option<String>,
@@ -145,6 +150,11 @@ pub fn run(job: &PlantJob) -> Result<()> {
         }
     }
 
+    let bell = job
+        .doorbell_fd
+        .map(|fd| Doorbell::inherit(fd, &job.prefix))
+        .transpose()?;
+    let terminated = || node.wait(Duration::ZERO).is_err();
     let ws = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(iox::err("waitset"))?;
@@ -190,7 +200,12 @@ pub fn run(job: &PlantJob) -> Result<()> {
         let states = plant.states();
         let sample = sample.write_from_fn(|i| states[i]);
         sample.send().map_err(iox::err("send states"))?;
-        states_ntf.notify().map_err(iox::err("notify states"))?;
+        match &bell {
+            Some(b) => b.ring_states(),
+            None => {
+                states_ntf.notify().map_err(iox::err("notify states"))?;
+            }
+        }
         // The record of the previous step goes out while the agents compute this one: it is off
         // the path from the last command to the next states.
         if k > 0 {
@@ -202,11 +217,21 @@ pub fn run(job: &PlantJob) -> Result<()> {
             }
             publish_log(k, states, &cmds)?;
         } else {
+            let wake = match &bell {
+                Some(b) => Wake::Doorbell {
+                    bell: b,
+                    processes: p as u32,
+                    terminated: &terminated,
+                },
+                None => Wake::Events {
+                    lst: &cmd_lst,
+                    ws: &ws,
+                },
+            };
             collect(
                 k,
                 &cmd_sub,
-                &cmd_lst,
-                &ws,
+                &wake,
                 &stall_pub,
                 stall,
                 job.spin_us,
@@ -239,12 +264,26 @@ pub fn run(job: &PlantJob) -> Result<()> {
     Ok(())
 }
 
+/// How the plant learns that commands are published.
+enum Wake<'a> {
+    /// iceoryx2 events, waited on in a WaitSet.
+    Events {
+        lst: &'a iceoryx2::port::listener::Listener<ipc::Service>,
+        ws: &'a iceoryx2::waitset::WaitSet<ipc::Service>,
+    },
+    /// The run's futex doorbell.
+    Doorbell {
+        bell: &'a Doorbell,
+        processes: u32,
+        terminated: &'a dyn Fn() -> bool,
+    },
+}
+
 /// Collects one command of step `k` per robot into `cmds`.
 fn collect(
     k: u64,
     sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, [Command], ()>,
-    lst: &iceoryx2::port::listener::Listener<ipc::Service>,
-    ws: &iceoryx2::waitset::WaitSet<ipc::Service>,
+    wake: &Wake<'_>,
     stall_pub: &iceoryx2::port::publisher::Publisher<ipc::Service, Stall, ()>,
     stall: Duration,
     spin_us: u64,
@@ -255,6 +294,14 @@ fn collect(
     let mut count = 0;
     let mut since = Instant::now();
     loop {
+        // Read before the drain: every process increments the word after it published, so once
+        // all have, every command of the step is visible to the drain that follows.
+        let done = match *wake {
+            Wake::Doorbell {
+                bell, processes, ..
+            } => bell.commands() >= processes,
+            Wake::Events { .. } => false,
+        };
         while let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
             for c in s.payload() {
                 let r = c.robot as usize;
@@ -265,24 +312,49 @@ fn collect(
                 }
             }
         }
-        if count == n {
-            return Ok(());
-        }
-        if spin_us > 0 && iox::spin_until(spin_us, || sub.has_samples().unwrap_or(true)) {
-            continue;
-        }
-        // Drain every pending notification; the subscriber is checked again after each wake.
-        // Short waits: a lost notification (seen rarely in the WaitSet path) costs at most 10 ms;
-        // the stall report below still comes once per stall period.
         let wait = stall.min(Duration::from_millis(10));
-        match ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wait) {
-            Ok(WaitSetRunResult::TerminationRequest) => bail!("terminated at step {k}"),
-            Ok(_) => {}
-            Err(e) => return Err(iox::err("wait for commands")(e).into()),
-        }
-        match lst.try_wait(|_| {}) {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-            Err(e) => return Err(iox::err("drain the commands listener")(e).into()),
+        match *wake {
+            Wake::Doorbell {
+                bell,
+                processes,
+                terminated,
+            } => {
+                if done && count == n {
+                    bell.reset_commands();
+                    return Ok(());
+                }
+                if done {
+                    bail!(
+                        "every agent process is done with step {k} but {} of {n} commands are \
+                         missing",
+                        n - count
+                    );
+                }
+                if !bell.wait_commands(processes, spin_us, wait) && terminated() {
+                    bail!("terminated at step {k}");
+                }
+            }
+            Wake::Events { lst, ws } => {
+                if count == n {
+                    return Ok(());
+                }
+                if spin_us > 0 && iox::spin_until(spin_us, || sub.has_samples().unwrap_or(true)) {
+                    continue;
+                }
+                // Drain every pending notification; the subscriber is checked again after each
+                // wake. Short waits: a lost notification (seen rarely in the WaitSet path) costs
+                // at most 10 ms; the stall report below still comes once per stall period.
+                match ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wait)
+                {
+                    Ok(WaitSetRunResult::TerminationRequest) => bail!("terminated at step {k}"),
+                    Ok(_) => {}
+                    Err(e) => return Err(iox::err("wait for commands")(e).into()),
+                }
+                match lst.try_wait(|_| {}) {
+                    Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                    Err(e) => return Err(iox::err("drain the commands listener")(e).into()),
+                }
+            }
         }
         if since.elapsed() >= stall {
             since = Instant::now();

@@ -201,23 +201,35 @@ fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit() {
 }
 
 #[test]
-fn a_repeated_run_gives_the_same_log_and_hosting_does_not_change_it() {
+fn a_repeated_run_gives_the_same_log_and_hosting_or_waking_does_not_change_it() {
     let tmp = TempDir::new("repeat");
     let s = scenario("chain-10");
-    let dirs: Vec<PathBuf> = (0..3).map(|i| tmp.0.join(format!("r{i}"))).collect();
-    assert_ok(&short_run(&s, &dirs[0], &["--duration", "2"]));
-    assert_ok(&short_run(&s, &dirs[1], &["--duration", "2"]));
-    assert_ok(&short_run(
-        &s,
-        &dirs[2],
-        &["--duration", "2", "--agents-per-process", "4"],
-    ));
-    let first = log_bytes(&dirs[0]);
-    assert!(first == log_bytes(&dirs[1]), "a repeated run differs");
-    assert!(
-        first == log_bytes(&dirs[2]),
-        "hosting 4 robots per process changed the log"
-    );
+    let variants: [(&str, &[&str]); 5] = [
+        ("a repeated run", &[]),
+        (
+            "hosting 4 robots per process",
+            &["--agents-per-process", "4"],
+        ),
+        ("iceoryx2 events", &["--wake", "events"]),
+        (
+            "purely blocking futex waits",
+            &["--wake", "futex", "--spin-us", "0"],
+        ),
+        (
+            "purely blocking event waits",
+            &["--wake", "events", "--spin-us", "0"],
+        ),
+    ];
+    let first_dir = tmp.0.join("first");
+    assert_ok(&short_run(&s, &first_dir, &["--duration", "2"]));
+    let first = log_bytes(&first_dir);
+    for (i, (what, extra)) in variants.iter().enumerate() {
+        let d = tmp.0.join(format!("r{i}"));
+        let mut args = vec!["--duration", "2"];
+        args.extend_from_slice(extra);
+        assert_ok(&short_run(&s, &d, &args));
+        assert!(first == log_bytes(&d), "{what} changed the log");
+    }
 }
 
 #[test]
