@@ -14,7 +14,7 @@
 //! as `summary.json` and printed by [`summary_table`].
 
 use agents::reference::Sampler;
-use agents::{Role, separation_bearing, wrap};
+use agents::{Role, wrap};
 use ipc_types::LogEntry;
 use plant::Pose;
 use serde::{Deserialize, Serialize};
@@ -215,12 +215,32 @@ fn max_nan(m: f64, x: f64) -> f64 {
     if x.is_nan() || x > m { x } else { m }
 }
 
+/// `a` wrapped to (-pi, pi]: by one whole turn when that is enough (a difference of two angles
+/// in range, the usual case), with no trigonometry, unlike [`wrap`] outside its range; by [`wrap`]
+/// otherwise.
+#[inline]
+fn wrap_turns(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let b = if a > PI {
+        a - TAU
+    } else if a <= -PI {
+        a + TAU
+    } else {
+        a
+    };
+    if b > -PI && b <= PI { b } else { wrap(a) }
+}
+
 impl FollowerAcc {
     #[inline]
     fn push(&mut self, step: u64, own: &LogEntry, parent: &LogEntry) {
-        let (l, phi) = separation_bearing(&own.state, &parent.state);
+        // (l, phi) of eq 1 without rotating into the parent's frame: the rotation keeps the
+        // length, and the bearing is the world bearing less the parent's heading (one atan2 and
+        // one sqrt per follower and step, no sin_cos; equal to `separation_bearing` to rounding).
+        let (dx, dy) = (own.state.x - parent.state.x, own.state.y - parent.state.y);
+        let l = (dx * dx + dy * dy).sqrt();
         let e_l = l - self.l_d;
-        let e_phi = wrap(phi - self.phi_d);
+        let e_phi = wrap_turns(wrap_turns(dy.atan2(dx) - parent.state.theta) - self.phi_d);
         self.final_err_l = e_l;
         self.final_err_phi = e_phi;
         self.peak_err_l = max_nan(self.peak_err_l, e_l.abs());
@@ -488,6 +508,38 @@ pub(crate) mod tests {
     use ipc_types::Level;
     use plant::{BodyParams, PlantConfig};
     use std::f64::consts::FRAC_PI_2;
+
+    #[test]
+    fn the_error_without_rotation_equals_the_error_in_the_parents_frame() {
+        // A small deterministic generator: poses all around, slots on every side.
+        let mut x = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..20_000 {
+            let pose = |r: f64, s: f64, t: f64| ipc_types::plant_to_agents::RobotState {
+                x: 1000.0 * r - 500.0,
+                y: 1000.0 * s - 500.0,
+                theta: wrap(7.0 * t - 3.5),
+                ..Default::default()
+            };
+            let own = pose(next(), next(), next());
+            let parent = pose(next(), next(), next());
+            let phi_d = 6.0 * next() - 3.0;
+            let (l, phi) = agents::separation_bearing(&own, &parent);
+            let want = wrap(phi - phi_d);
+            let (dx, dy) = (own.x - parent.x, own.y - parent.y);
+            let got = wrap_turns(wrap_turns(dy.atan2(dx) - parent.theta) - phi_d);
+            assert!(got > -std::f64::consts::PI && got <= std::f64::consts::PI);
+            let d = wrap(got - want).abs();
+            assert!(d < 1e-9, "bearing error {got} vs {want}");
+            assert_relative_eq!((dx * dx + dy * dy).sqrt(), l, max_relative = 1e-14);
+        }
+        assert_eq!(wrap_turns(10.0), wrap(10.0));
+    }
 
     /// A two-robot spec: the leader on the straight line x = 400 upwards at 5 px/s from y = 300,
     /// F1 at l_d = 100 px, phi_d = pi/2 (to its left), band 5 % of l_d and 0.05 rad.

@@ -412,7 +412,7 @@ pub fn run_multi_process(
     let cfg = iox::config(&prefix).map_err(ipc)?;
     let node = iox::node(&cfg, "orchestrator").map_err(ipc)?;
     let entry_bytes = std::mem::size_of::<LogEntry>() * n.max(1);
-    let log_buffer = ((64usize << 20) / entry_bytes).clamp(16, 4096);
+    let log_buffer = ((8usize << 20) / entry_bytes).clamp(16, 4096);
     let sv = Services::create(
         &node,
         &Limits {

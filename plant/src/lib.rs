@@ -163,6 +163,50 @@ impl Plant {
     }
 }
 
+/// `sin` and `cos` of angles close to a base angle `theta0`, from one `sin_cos(theta0)` and the
+/// angle-addition formulas:
+/// `sin(theta0 + d) = sin(theta0) cos(d) + cos(theta0) sin(d)`, with `sin(d)` and `cos(d)` from
+/// their Taylor series to the `d^7` and `d^6` terms when `|d| <= 0.02` rad (truncation below
+/// `1e-18`, so within an ulp or two of `f64::sin_cos`); farther angles use `sin_cos` itself.
+///
+/// An RK4 step evaluates the heading at `theta`, `theta + h/2 w1`, `theta + h/2 w2` and
+/// `theta + h w3`, all within `|h w|` (about `1e-3` rad at dt = 0.5 ms) of `theta`: three of the
+/// four `sin_cos` calls per robot and step become a few multiplications.
+#[derive(Debug, Clone, Copy)]
+pub struct SinCosNear {
+    theta0: f64,
+    s0: f64,
+    c0: f64,
+}
+
+impl SinCosNear {
+    /// Largest `|theta - theta0|` [rad] served by the series.
+    pub const REACH: f64 = 0.02;
+
+    /// Prepares angles near `theta0` [rad].
+    #[inline]
+    pub fn new(theta0: f64) -> Self {
+        let (s0, c0) = theta0.sin_cos();
+        Self { theta0, s0, c0 }
+    }
+
+    /// `(sin theta, cos theta)`.
+    #[inline]
+    pub fn at(&self, theta: f64) -> (f64, f64) {
+        let d = theta - self.theta0;
+        if d == 0.0 {
+            return (self.s0, self.c0);
+        }
+        if d.abs() > Self::REACH {
+            return theta.sin_cos();
+        }
+        let d2 = d * d;
+        let sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
+        let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0));
+        (self.s0 * cd + self.c0 * sd, self.c0 * cd - self.s0 * sd)
+    }
+}
+
 /// One robot from step k to k+1 under a held command (see [`Plant::step`]).
 #[inline]
 pub fn step_robot(
@@ -175,11 +219,13 @@ pub fn step_robot(
     match level {
         Level::Kinematic => {
             let (v, w) = (c.v_d, c.w_d);
+            let near = SinCosNear::new(s.theta);
             let q = rk4::step(
                 nalgebra::Vector3::new(s.x, s.y, s.theta),
                 dt,
                 |q: &nalgebra::Vector3<f64>| {
-                    nalgebra::Vector3::new(v * q.z.cos(), v * q.z.sin(), w)
+                    let (sn, cs) = near.at(q.z);
+                    nalgebra::Vector3::new(v * cs, v * sn, w)
                 },
             );
             RobotState {
@@ -196,11 +242,13 @@ pub fn step_robot(
             let wheels = wheel_torques(body, c.tau_l, c.tau_a);
             let (tau_l, tau_a) = body_forces(body, wheels);
             let (a_v, a_w) = (tau_l / body.mass, tau_a / body.inertia);
+            let near = SinCosNear::new(s.theta);
             let q = rk4::step(
                 nalgebra::Vector5::new(s.x, s.y, s.theta, s.v, s.w),
                 dt,
                 |q: &nalgebra::Vector5<f64>| {
-                    nalgebra::Vector5::new(q[3] * q[2].cos(), q[3] * q[2].sin(), q[4], a_v, a_w)
+                    let (sn, cs) = near.at(q[2]);
+                    nalgebra::Vector5::new(q[3] * cs, q[3] * sn, q[4], a_v, a_w)
                 },
             );
             RobotState {
@@ -221,6 +269,24 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
     use std::f64::consts::PI;
+
+    #[test]
+    fn sin_cos_near_a_base_angle_matches_sin_cos_to_an_ulp_or_two() {
+        let mut worst = 0.0f64;
+        for i in 0..2000 {
+            let theta0 = -PI + 2.0 * PI * f64::from(i) / 2000.0;
+            let near = SinCosNear::new(theta0);
+            for j in -50..=50 {
+                let theta = theta0 + SinCosNear::REACH * f64::from(j) / 50.0;
+                let (s, c) = near.at(theta);
+                let (se, ce) = theta.sin_cos();
+                worst = worst.max((s - se).abs()).max((c - ce).abs());
+            }
+            // Beyond the reach it is sin_cos itself.
+            assert_eq!(near.at(theta0 + 0.5), (theta0 + 0.5).sin_cos());
+        }
+        assert!(worst <= 4.0 * f64::EPSILON, "worst error {worst:e}");
+    }
 
     fn one_robot(level: Level) -> Plant {
         Plant::new(&PlantConfig {
