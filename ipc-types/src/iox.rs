@@ -265,11 +265,15 @@ pub fn pin_from_env() {
 pub fn spin_until(budget_us: u64, mut ready: impl FnMut() -> bool) -> bool {
     let start = std::time::Instant::now();
     let budget = std::time::Duration::from_micros(budget_us);
+    // The clock is read every 8th poll only: with many processes per core each poll is a yield,
+    // and reading the clock at every one measured as a few percent of the whole run.
+    let mut polls = 0u32;
     loop {
         if ready() {
             return true;
         }
-        if start.elapsed() >= budget {
+        polls = polls.wrapping_add(1);
+        if polls.is_multiple_of(8) && start.elapsed() >= budget {
             return false;
         }
         std::thread::yield_now();

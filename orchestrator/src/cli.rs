@@ -125,8 +125,9 @@ pub struct RunArgs {
     /// reports the choice).
     #[arg(long, default_value = "1")]
     pub agents_per_process: crate::multi::Hosting,
-    /// Where the plant and agents run: `os` (the scheduler places them) or `one-core` (plant
-    /// and agents on the last CPU, the orchestrator elsewhere).
+    /// Where the plant and agents run: `os` (the scheduler places them; fastest on 2 cores),
+    /// `one-core` (plant and agents on the last CPU, the orchestrator elsewhere) or `split` (plant
+    /// on the first CPU, agents spread over the others).
     #[arg(long, value_enum, default_value_t = crate::multi::Placement::Os)]
     pub placement: crate::multi::Placement,
     /// Before blocking on its event, a process polls for its input this long, yielding the CPU

@@ -49,8 +49,10 @@ pub struct ProcessLayout {
     pub agent_processes: usize,
     /// Robots' controllers per agent process (the last may host fewer).
     pub robots_per_process: usize,
-    /// The CPU the plant and agents were pinned to, if any.
-    pub pinned_cpu: Option<usize>,
+    /// The CPU the plant was pinned to, if any (`--placement`).
+    pub plant_cpu: Option<usize>,
+    /// The CPUs the agent processes were pinned to, in turn (empty: not pinned).
+    pub agent_cpus: Vec<usize>,
 }
 
 /// What one link (parent state to follower) delivered over the run.

@@ -99,24 +99,68 @@ impl std::str::FromStr for Hosting {
 /// Where the plant and agent processes run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Placement {
-    /// Let the OS place them (the default: with the default short spin, pinning everything to
-    /// one core measured slower on 2 cores; README, "Figures").
+    /// Let the OS place them.
     #[default]
     Os,
-    /// The plant and every agent on the last CPU, the orchestrator and its log writer on the
-    /// others: a wake-up on the same core costs about 3 us, across cores about 60 us here.
+    /// The plant and every agent on the last allowed CPU, the orchestrator and its log writer on
+    /// the others: a wake-up on the same core costs about 3 us, across cores about 60 us here.
     OneCore,
+    /// The plant on the first allowed CPU (the orchestrator may run there too), the agents spread
+    /// over the others: the plant never queues behind agents that poll for the next step, and the
+    /// agents take turns on their own cores.
+    Split,
+}
+
+/// The CPUs this process may run on, in increasing order.
+pub fn allowed_cpus() -> Vec<usize> {
+    #[allow(unsafe_code)]
+    // SAFETY: the cpu_set_t is zero-initialised, filled by sched_getaffinity with its true size,
+    // and read only through the libc macro.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &raw mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
+}
+
+/// The CPU of each process of a run under a placement.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CpuPlan {
+    /// The plant's CPU, if pinned.
+    pub plant: Option<usize>,
+    /// The CPU of agent process i is `agents[i % agents.len()]`; empty: not pinned.
+    pub agents: Vec<usize>,
+}
+
+impl CpuPlan {
+    /// The CPU of agent process `i`, if pinned.
+    pub fn agent(&self, i: usize) -> Option<usize> {
+        (!self.agents.is_empty()).then(|| self.agents[i % self.agents.len()])
+    }
 }
 
 impl Placement {
-    /// The CPU to pin the plant and agents to, if any.
-    pub fn cpu(self) -> Option<usize> {
-        let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
-        let pin = match self {
-            Placement::Os => false,
-            Placement::OneCore => true,
-        };
-        (pin && cpus >= 2).then_some(cpus - 1)
+    /// Where each process goes, given the CPUs allowed (ascending). Fewer than two CPUs: nothing
+    /// is pinned.
+    pub fn plan(self, cpus: &[usize]) -> CpuPlan {
+        match (self, cpus) {
+            (Placement::Os, _) | (_, [] | [_]) => CpuPlan {
+                plant: None,
+                agents: Vec::new(),
+            },
+            (Placement::OneCore, [.., last]) => CpuPlan {
+                plant: Some(*last),
+                agents: vec![*last],
+            },
+            (Placement::Split, [first, rest @ ..]) => CpuPlan {
+                plant: Some(*first),
+                agents: rest.to_vec(),
+            },
+        }
     }
 }
 
@@ -460,8 +504,8 @@ pub fn run_multi_process(
             .as_ref()
             .map(|p| p.to_string_lossy().into_owned()),
     };
-    let cpu = popts.placement.cpu();
-    let mut plant = spawn(&plant_bin, &prefix, "plant".into(), cpu)?;
+    let cpus = popts.placement.plan(&allowed_cpus());
+    let mut plant = spawn(&plant_bin, &prefix, "plant".into(), cpus.plant)?;
     let mut stdin = plant.child.stdin.take().expect("piped stdin");
     let job = serde_json::to_string(&plant_job).expect("a job always serialises");
     running.procs.push(plant);
@@ -474,7 +518,7 @@ pub fn run_multi_process(
         } else {
             format!("agent of robots {}..={}", ids[0], ids[ids.len() - 1])
         };
-        let mut p = spawn(&agent_bin, &prefix, what, cpu)?;
+        let mut p = spawn(&agent_bin, &prefix, what, cpus.agent(i))?;
         let job = AgentJob {
             prefix: prefix.clone(),
             process: i,
@@ -619,7 +663,34 @@ pub fn run_multi_process(
     summary.processes = Some(crate::metrics::ProcessLayout {
         agent_processes: groups.len(),
         robots_per_process: k,
-        pinned_cpu: cpu,
+        plant_cpu: cpus.plant,
+        agent_cpus: cpus.agents.clone(),
     });
     close_run(spec, opts, summary, wall)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{CpuPlan, Placement};
+
+    #[test]
+    fn placements_pin_as_documented() {
+        let none = CpuPlan {
+            plant: None,
+            agents: vec![],
+        };
+        assert_eq!(Placement::Os.plan(&[0, 1]), none);
+        assert_eq!(Placement::Split.plan(&[3]), none);
+        let one = Placement::OneCore.plan(&[0, 1]);
+        assert_eq!(
+            (one.plant, one.agent(0), one.agent(7)),
+            (Some(1), Some(1), Some(1))
+        );
+        let split = Placement::Split.plan(&[2, 4, 6]);
+        assert_eq!(split.plant, Some(2));
+        assert_eq!(
+            (0..4).map(|i| split.agent(i)).collect::<Vec<_>>(),
+            [Some(4), Some(6), Some(4), Some(6)]
+        );
+    }
 }
