@@ -175,7 +175,10 @@ pub fn main(a: &BenchArgs) -> ExitCode {
                     return ExitCode::FAILURE;
                 }
             }
-            if let Some(b) = &base
+            // The baseline starts one process per robot and cannot host several: it is only
+            // comparable (and only feasible) with one process per robot.
+            if a.agents_per_process == crate::multi::Hosting::Fixed(1)
+                && let Some(b) = &base
                 && let Some(s) = run_baseline(b, n, steps)
             {
                 baseline.push(s);
@@ -196,9 +199,14 @@ pub fn main(a: &BenchArgs) -> ExitCode {
     );
     println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for (n, m, p50, p99, ip, b) in rows {
+        // The baseline cannot run every size (it starts one process per robot): say so.
+        let (b, ratio) = if b.is_nan() {
+            ("n/a".to_string(), "n/a".to_string())
+        } else {
+            (format!("{b:.0}"), format!("{:.2}", m / b))
+        };
         println!(
-            "| {n} | {m:.0} | {p50:.1} | {p99:.1} | {ip:.0} | {b:.0} | {:.2} | {:.4} |",
-            m / b,
+            "| {n} | {m:.0} | {p50:.1} | {p99:.1} | {ip:.0} | {b} | {ratio} | {:.4} |",
             m / ip
         );
     }

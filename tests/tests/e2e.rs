@@ -130,9 +130,18 @@ fn kill_descendants_of(parent: u32) {
 fn iox_files_of(pid: u32) -> Vec<String> {
     let prefix = format!("fm_{pid}_");
     let mut out = Vec::new();
-    let mut dirs = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
-    if let Ok(rd) = std::fs::read_dir("/tmp/iceoryx2") {
-        dirs.extend(rd.flatten().map(|e| e.path()));
+    // iceoryx2 keeps node files two levels down (/tmp/iceoryx2/nodes/<node id>/): walk it all.
+    let mut dirs = vec![PathBuf::from("/dev/shm")];
+    let mut todo = vec![PathBuf::from("/tmp/iceoryx2")];
+    while let Some(d) = todo.pop() {
+        if let Ok(rd) = std::fs::read_dir(&d) {
+            todo.extend(
+                rd.flatten()
+                    .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+                    .map(|e| e.path()),
+            );
+        }
+        dirs.push(d);
     }
     for d in dirs {
         if let Ok(rd) = std::fs::read_dir(&d) {
