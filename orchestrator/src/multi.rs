@@ -50,10 +50,10 @@ pub enum Wake {
     Events,
 }
 
-/// Default polling budget before a process blocks on its event [us]. Measured with
-/// `formation bench` on 2 cores: 300 us gives 3.7x the plain event lockstep at N = 3 and 2x at
-/// N = 50, against 0.8-0.9x when blocking at once; the spin yields between polls, so it never
-/// keeps a runnable peer off its core.
+/// Default polling budget before a process blocks on its doorbell or event [us]. Measured with
+/// `formation bench --reps 3` on 2 cores, doorbell: 300 us gives 4.1x / 3.3x / 2.4x the plain
+/// event lockstep at N = 3 / 10 / 50, against 1.7x / 2.0x / 1.9x when blocking at once; the
+/// spin yields between polls, so it never keeps a runnable peer off its core.
 pub const DEFAULT_SPIN_US: u64 = 300;
 
 /// How many robots' controllers one agent process hosts.
