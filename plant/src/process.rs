@@ -302,7 +302,12 @@ fn collect(
             } => bell.commands() >= processes,
             Wake::Events { .. } => false,
         };
-        while let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
+        // With the doorbell, take the commands once, when all are published: each receive scans
+        // every publisher's queue, so draining while they trickle in costs O(M^2) per step. A
+        // stall report needs to know who is missing, so it drains too.
+        let report_due = since.elapsed() >= stall;
+        let drain = done || report_due || matches!(wake, Wake::Events { .. });
+        while drain && let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
             for c in s.payload() {
                 let r = c.robot as usize;
                 if c.step == k && r < n && got[r] != k {
@@ -356,7 +361,7 @@ fn collect(
                 }
             }
         }
-        if since.elapsed() >= stall {
+        if report_due {
             since = Instant::now();
             let mut report = Stall {
                 step: k,
