@@ -126,12 +126,13 @@ pub struct RunArgs {
     #[arg(long, default_value = "1")]
     pub agents_per_process: crate::multi::Hosting,
     /// Where the plant and agents run: `os` (the scheduler places them; fastest on 2 cores),
-    /// `one-core` (plant and agents on the last CPU, the orchestrator elsewhere) or `split` (plant
+    /// `one-core` (plant and agents on the last CPU) or `split` (plant
     /// on the first CPU, agents spread over the others).
     #[arg(long, value_enum, default_value_t = crate::multi::Placement::Os)]
     pub placement: crate::multi::Placement,
-    /// Before blocking on its event, a process polls for its input this long, yielding the CPU
-    /// between polls [us]; 0 blocks at once (purely event-driven, slower: see README).
+    /// Before blocking on its doorbell (or event), a process polls for its input this long,
+    /// yielding the CPU between polls [us]; 0 blocks at once (purely event-driven, slower: see
+    /// README).
     #[arg(long, default_value_t = crate::multi::DEFAULT_SPIN_US)]
     pub spin_us: u64,
     /// How processes wake each other every step: `futex` (a shared futex page: one system call

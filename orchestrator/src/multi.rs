@@ -102,8 +102,8 @@ pub enum Placement {
     /// Let the OS place them.
     #[default]
     Os,
-    /// The plant and every agent on the last allowed CPU, the orchestrator and its log writer on
-    /// the others: a wake-up on the same core costs about 3 us, across cores about 60 us here.
+    /// The plant and every agent on the last allowed CPU (the orchestrator stays unpinned): a
+    /// wake-up on the same core costs about 3 us, across cores about 60 us here.
     OneCore,
     /// The plant on the first allowed CPU (the orchestrator may run there too), the agents spread
     /// over the others: the plant never queues behind agents that poll for the next step, and the
