@@ -45,11 +45,7 @@ const WAIT: Duration = Duration::from_millis(10);
 
 /// Entry point of the `agent` binary: reads the job from standard input and runs it.
 pub fn main() -> std::process::ExitCode {
-    let parent = std::env::var(iox::PARENT_PID_ENV)
-        .ok()
-        .and_then(|p| p.parse().ok());
-    iox::die_with_parent(parent);
-    iox::pin_from_env();
+    iox::start_child();
     let job = std::io::read_to_string(std::io::stdin())
         .context("read the job from standard input")
         .and_then(|s| serde_json::from_str::<AgentJob>(&s).context("parse the job"));

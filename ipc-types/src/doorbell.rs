@@ -189,9 +189,10 @@ impl Doorbell {
     /// Plant: announces a newly published states sample and wakes every waiting agent process.
     #[inline]
     pub fn ring_states(&self) {
+        self.bump(STATES);
         // The kernel reads the count as a signed int: i32::MAX means all (u32::MAX would be -1
         // and wake only one).
-        self.ring(STATES, STATES_WAITERS, i32::MAX as u32);
+        self.wake(STATES, STATES_WAITERS, i32::MAX as u32);
     }
 
     /// Agent: waits until the `states` word differs from `seen`, first polling for up to
@@ -206,10 +207,8 @@ impl Doorbell {
     /// wakes the plant.
     #[inline]
     pub fn commands_done(&self, processes: u32) {
-        if self.word(COMMANDS).fetch_add(1, Ordering::SeqCst) + 1 == processes
-            && self.word(COMMANDS_WAITERS).load(Ordering::SeqCst) > 0
-        {
-            let _ = futex::wake(self.word(COMMANDS), futex::Flags::empty(), 1);
+        if self.bump(COMMANDS) == processes {
+            self.wake(COMMANDS, COMMANDS_WAITERS, 1);
         }
     }
 
@@ -235,17 +234,24 @@ impl Doorbell {
         self.word(COMMANDS).store(0, Ordering::Relaxed);
     }
 
-    /// Bumps the word at `offset` and wakes up to `n` of its waiters, if it has any.
-    ///
-    /// The bump and the waiter count are both sequentially consistent, as are the waiter's
-    /// increment of the count and its check of the word: either the ringer sees the waiter, or the
-    /// waiter sees the new value and does not sleep.
+    /// Adds one to the word at `offset`; returns its new value.
     #[inline]
-    fn ring(&self, offset: usize, waiters: usize, n: u32) {
-        let w = self.word(offset);
-        w.fetch_add(1, Ordering::SeqCst);
+    fn bump(&self, offset: usize) -> u32 {
+        self.word(offset)
+            .fetch_add(1, Ordering::SeqCst)
+            .wrapping_add(1)
+    }
+
+    /// Wakes up to `n` waiters of the word at `offset`, if its count at `waiters` says there are
+    /// any.
+    ///
+    /// The bump before it and the waiter count are both sequentially consistent, as are the
+    /// waiter's increment of the count and its check of the word: either the ringer sees the
+    /// waiter, or the waiter sees the new value and does not sleep.
+    #[inline]
+    fn wake(&self, offset: usize, waiters: usize, n: u32) {
         if self.word(waiters).load(Ordering::SeqCst) > 0 {
-            let _ = futex::wake(w, futex::Flags::empty(), n);
+            let _ = futex::wake(self.word(offset), futex::Flags::empty(), n);
         }
     }
 

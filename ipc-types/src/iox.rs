@@ -251,6 +251,16 @@ pub fn pin_to_cpu(cpu: usize) -> bool {
     }
 }
 
+/// What the plant and every agent process do first: die with the orchestrator whose pid is in
+/// [`PARENT_PID_ENV`] (see [`die_with_parent`]), and pin to the CPU in [`CPU_ENV`], if any.
+pub fn start_child() {
+    let parent = std::env::var(PARENT_PID_ENV)
+        .ok()
+        .and_then(|p| p.parse().ok());
+    die_with_parent(parent);
+    pin_from_env();
+}
+
 /// Pins this process to the CPU named by [`CPU_ENV`], if any.
 pub fn pin_from_env() {
     if let Some(cpu) = std::env::var(CPU_ENV).ok().and_then(|c| c.parse().ok()) {

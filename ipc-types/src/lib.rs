@@ -15,15 +15,20 @@ use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// Wrap an angle to (-pi, pi], the heading convention of every payload:
-/// `wrap(a) = atan2(sin a, cos a)`.
+/// `wrap(a) = atan2(sin a, cos a)` (to rounding).
 ///
-/// Angles already in range (nearly every call) are returned unchanged without any trigonometry;
-/// others go through `atan2(sin a, cos a)`, with -pi mapped to +pi.
+/// Angles already in range (nearly every call) are returned unchanged; one whole turn off brings
+/// back any sum or difference of two wrapped angles (`|a| < 3 pi`) without trigonometry; others go
+/// through `atan2(sin a, cos a)`, with -pi mapped to +pi.
 #[inline]
 pub fn wrap(a: f64) -> f64 {
-    use std::f64::consts::PI;
+    use std::f64::consts::{PI, TAU};
     if a > -PI && a <= PI {
         return a;
+    }
+    let b = if a > PI { a - TAU } else { a + TAU };
+    if b > -PI && b <= PI {
+        return b;
     }
     let w = a.sin().atan2(a.cos());
     if w <= -PI { PI } else { w }
@@ -204,5 +209,29 @@ impl std::str::FromStr for Level {
             "dynamic" => Ok(Self::Dynamic),
             _ => Err(format!("unknown level {s:?}; allowed: kinematic, dynamic")),
         }
+    }
+}
+
+#[cfg(test)]
+mod wrap_tests {
+    use super::wrap;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn wrap_lands_in_range_and_agrees_with_atan2_of_sin_and_cos() {
+        for i in -20_000..=20_000 {
+            let a = f64::from(i) * 0.0007 * PI; // about -44 .. 44 rad
+            let w = wrap(a);
+            assert!(w > -PI && w <= PI, "wrap({a}) = {w}");
+            let r = a.sin().atan2(a.cos());
+            let d = (w - r).abs();
+            // Equal to rounding, except where atan2 gives -pi and wrap +pi.
+            assert!(
+                d < 1e-12 || (d - 2.0 * PI).abs() < 1e-12,
+                "wrap({a}) = {w}, atan2 {r}"
+            );
+        }
+        assert_eq!(wrap(-PI), PI);
+        assert_eq!(wrap(0.25), 0.25);
     }
 }

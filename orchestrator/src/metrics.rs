@@ -217,22 +217,6 @@ fn max_nan(m: f64, x: f64) -> f64 {
     if x.is_nan() || x > m { x } else { m }
 }
 
-/// `a` wrapped to (-pi, pi]: by one whole turn when that is enough (a difference of two angles
-/// in range, the usual case), with no trigonometry, unlike [`wrap`] outside its range; by [`wrap`]
-/// otherwise.
-#[inline]
-fn wrap_turns(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    let b = if a > PI {
-        a - TAU
-    } else if a <= -PI {
-        a + TAU
-    } else {
-        a
-    };
-    if b > -PI && b <= PI { b } else { wrap(a) }
-}
-
 impl FollowerAcc {
     #[inline]
     fn push(&mut self, step: u64, own: &LogEntry, parent: &LogEntry) {
@@ -242,7 +226,7 @@ impl FollowerAcc {
         let (dx, dy) = (own.state.x - parent.state.x, own.state.y - parent.state.y);
         let l = (dx * dx + dy * dy).sqrt();
         let e_l = l - self.l_d;
-        let e_phi = wrap_turns(wrap_turns(dy.atan2(dx) - parent.state.theta) - self.phi_d);
+        let e_phi = wrap(wrap(dy.atan2(dx) - parent.state.theta) - self.phi_d);
         self.final_err_l = e_l;
         self.final_err_phi = e_phi;
         self.peak_err_l = max_nan(self.peak_err_l, e_l.abs());
@@ -534,13 +518,12 @@ pub(crate) mod tests {
             let (l, phi) = agents::separation_bearing(&own, &parent);
             let want = wrap(phi - phi_d);
             let (dx, dy) = (own.x - parent.x, own.y - parent.y);
-            let got = wrap_turns(wrap_turns(dy.atan2(dx) - parent.theta) - phi_d);
+            let got = wrap(wrap(dy.atan2(dx) - parent.theta) - phi_d);
             assert!(got > -std::f64::consts::PI && got <= std::f64::consts::PI);
             let d = wrap(got - want).abs();
             assert!(d < 1e-9, "bearing error {got} vs {want}");
             assert_relative_eq!((dx * dx + dy * dy).sqrt(), l, max_relative = 1e-14);
         }
-        assert_eq!(wrap_turns(10.0), wrap(10.0));
     }
 
     /// A two-robot spec: the leader on the straight line x = 400 upwards at 5 px/s from y = 300,

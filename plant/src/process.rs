@@ -67,11 +67,7 @@ pub struct StepTiming {
 
 /// Entry point of the `plant` binary: reads the job from standard input and runs it.
 pub fn main() -> std::process::ExitCode {
-    let parent = std::env::var(iox::PARENT_PID_ENV)
-        .ok()
-        .and_then(|p| p.parse().ok());
-    iox::die_with_parent(parent);
-    iox::pin_from_env();
+    iox::start_child();
     match read_job().and_then(|j| run(&j)) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
