@@ -15,29 +15,13 @@ use orchestrator::metrics::{FollowerSummary, Summary};
 use orchestrator::run::{RunOptions, run_in_process};
 use orchestrator::scenario::{Loaded, Overrides, resolve};
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, SQRT_2};
-use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// A run folder under the system's temporary directory, unique per run, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        static NEXT: AtomicUsize = AtomicUsize::new(0);
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let p = std::env::temp_dir().join(format!(
-            "formation-behaviour-{}-{n}-{tag}",
-            std::process::id()
-        ));
-        let _ = std::fs::remove_dir_all(&p);
-        Self(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
+/// A fresh folder for one test, removed when the guard drops (also when the test fails).
+fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("formation-behaviour-{tag}-"))
+        .tempdir()
+        .expect("a temporary folder")
 }
 
 /// What a finished run leaves for the assertions.
@@ -73,13 +57,13 @@ fn run(name: &str, scheme: Option<Scheme>) -> Run {
         },
     )
     .expect("a shipped scenario");
-    let dir = TempDir::new(name);
+    let dir = temp_dir(name);
     // Logging every (steps - 1)-th step keeps steps 0, steps - 1 (the last command) and steps.
     let steps = loaded.spec.steps;
     let report = run_in_process(
         &loaded,
         &RunOptions {
-            out: dir.0.clone(),
+            out: dir.path().to_path_buf(),
             log_every: (steps - 1).max(1),
             quiet: true,
             plots: false,
@@ -87,7 +71,7 @@ fn run(name: &str, scheme: Option<Scheme>) -> Run {
         &|| false,
     )
     .expect("the run completes");
-    let records = LogReader::open(&dir.0.join("log.bin"))
+    let records = LogReader::open(&dir.path().join("log.bin"))
         .expect("the log opens")
         .records()
         .expect("the log reads");

@@ -24,7 +24,6 @@ use orchestrator::metrics::Summary;
 use orchestrator::run::{RunOptions, run_in_process};
 use orchestrator::scenario::{Overrides, resolve};
 use std::f64::consts::{FRAC_PI_2, PI};
-use std::path::PathBuf;
 
 // ------------------------------------------------------------------------------------------------
 // Section 12: gains and parameters
@@ -556,21 +555,12 @@ fn run_reference(sc: Scenario, level: Level, h: f64) -> RefRun {
 // The project's run
 // ------------------------------------------------------------------------------------------------
 
-/// A run folder under the system's temporary directory, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("formation-refsim-{}-{tag}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        Self(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
+/// A fresh folder for one test, removed when the guard drops (also when the test fails).
+fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("formation-refsim-{tag}-"))
+        .tempdir()
+        .expect("a temporary folder")
 }
 
 /// What the project's run leaves for the comparison.
@@ -593,11 +583,11 @@ fn run_project(name: &str, level: Level, dt: f64) -> ProjectRun {
         },
     )
     .expect("a shipped scenario");
-    let dir = TempDir::new(&format!("{name}-{level:?}-{dt}"));
+    let dir = temp_dir(&format!("{name}-{level:?}-{dt}"));
     let report = run_in_process(
         &loaded,
         &RunOptions {
-            out: dir.0.clone(),
+            out: dir.path().to_path_buf(),
             log_every: log_every(dt),
             quiet: true,
             plots: false,
@@ -605,7 +595,7 @@ fn run_project(name: &str, level: Level, dt: f64) -> ProjectRun {
         &|| false,
     )
     .expect("the run completes");
-    let records = LogReader::open(&dir.0.join("log.bin"))
+    let records = LogReader::open(&dir.path().join("log.bin"))
         .expect("the log opens")
         .records()
         .expect("the log reads");

@@ -46,27 +46,12 @@ fn scenario(name: &str) -> String {
     format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A fresh temporary folder, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        static SEQ: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
-        let p = std::env::temp_dir().join(format!(
-            "formation-e2e-{}-{tag}-{}",
-            std::process::id(),
-            SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
-        ));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap();
-        Self(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
+/// A fresh folder for one test, removed when the guard drops (also when the test fails).
+fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("formation-e2e-{tag}-"))
+        .tempdir()
+        .expect("a temporary folder")
 }
 
 /// Waits for `child` with a watchdog: past `limit` it is killed and the test fails.
@@ -184,7 +169,7 @@ fn short_run(scen: &str, out: &Path, extra: &[&str]) -> Output {
 
 #[test]
 fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit() {
-    let tmp = TempDir::new("same");
+    let tmp = temp_dir("same");
     for name in [
         "paper-line",
         "paper-triangle",
@@ -194,8 +179,8 @@ fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit() {
         "chain-10",
     ] {
         let (a, b) = (
-            tmp.0.join(format!("{name}-mp")),
-            tmp.0.join(format!("{name}-ip")),
+            tmp.path().join(format!("{name}-mp")),
+            tmp.path().join(format!("{name}-ip")),
         );
         let s = scenario(name);
         assert_ok(&short_run(&s, &a, &["--duration", "3"]));
@@ -211,7 +196,7 @@ fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit() {
 
 #[test]
 fn a_repeated_run_gives_the_same_log_and_hosting_or_waking_does_not_change_it() {
-    let tmp = TempDir::new("repeat");
+    let tmp = temp_dir("repeat");
     let s = scenario("chain-10");
     let variants: [(&str, &[&str]); 5] = [
         ("a repeated run", &[]),
@@ -229,11 +214,11 @@ fn a_repeated_run_gives_the_same_log_and_hosting_or_waking_does_not_change_it() 
             &["--wake", "events", "--spin-us", "0"],
         ),
     ];
-    let first_dir = tmp.0.join("first");
+    let first_dir = tmp.path().join("first");
     assert_ok(&short_run(&s, &first_dir, &["--duration", "2"]));
     let first = log_bytes(&first_dir);
     for (i, (what, extra)) in variants.iter().enumerate() {
-        let d = tmp.0.join(format!("r{i}"));
+        let d = tmp.path().join(format!("r{i}"));
         let mut args = vec!["--duration", "2"];
         args.extend_from_slice(extra);
         assert_ok(&short_run(&s, &d, &args));
@@ -243,9 +228,9 @@ fn a_repeated_run_gives_the_same_log_and_hosting_or_waking_does_not_change_it() 
 
 #[test]
 fn two_runs_at_once_both_succeed_with_the_log_of_a_run_alone() {
-    let tmp = TempDir::new("concurrent");
+    let tmp = temp_dir("concurrent");
     let s = scenario("paper-triangle");
-    let alone = tmp.0.join("alone");
+    let alone = tmp.path().join("alone");
     assert_ok(&short_run(&s, &alone, &["--duration", "3"]));
     let spawn = |d: &Path| {
         formation()
@@ -264,7 +249,7 @@ fn two_runs_at_once_both_succeed_with_the_log_of_a_run_alone() {
             .spawn()
             .unwrap()
     };
-    let (d1, d2) = (tmp.0.join("one"), tmp.0.join("two"));
+    let (d1, d2) = (tmp.path().join("one"), tmp.path().join("two"));
     let (c1, c2) = (spawn(&d1), spawn(&d2));
     let (o1, o2) = (
         wait_with_watchdog(c1, Duration::from_mins(4)),
@@ -347,8 +332,8 @@ fn signal(pid: u32, sig: &str) {
 
 #[test]
 fn kill_9_of_an_agent_is_reported_with_its_robot_and_step_and_leaves_nothing() {
-    let tmp = TempDir::new("kill");
-    let out = tmp.0.join("run");
+    let tmp = temp_dir("kill");
+    let out = tmp.path().join("run");
     let child = start_long_run(&out);
     let orch = child.id();
     signal(agent_pid_of_robot(orch, 4), "-9");
@@ -367,8 +352,8 @@ fn kill_9_of_an_agent_is_reported_with_its_robot_and_step_and_leaves_nothing() {
 
 #[test]
 fn ctrl_c_stops_everything_keeps_the_log_and_leaves_nothing() {
-    let tmp = TempDir::new("sigint");
-    let out = tmp.0.join("run");
+    let tmp = temp_dir("sigint");
+    let out = tmp.path().join("run");
     let child = start_long_run(&out);
     let orch = child.id();
     let t = Instant::now();
@@ -385,8 +370,8 @@ fn ctrl_c_stops_everything_keeps_the_log_and_leaves_nothing() {
 
 #[test]
 fn kill_9_of_the_orchestrator_takes_its_processes_and_the_next_run_starts_clean() {
-    let tmp = TempDir::new("orphans");
-    let out = tmp.0.join("run");
+    let tmp = temp_dir("orphans");
+    let out = tmp.path().join("run");
     let mut child = start_long_run(&out);
     let orch = child.id();
     signal(orch, "-9");
@@ -401,7 +386,7 @@ fn kill_9_of_the_orchestrator_takes_its_processes_and_the_next_run_starts_clean(
         children_of(orch)
     );
     // Its files stay until the next run removes the resources of dead runs.
-    let after = tmp.0.join("after");
+    let after = tmp.path().join("after");
     assert_ok(&short_run(
         &scenario("paper-line"),
         &after,
@@ -416,14 +401,14 @@ fn kill_9_of_the_orchestrator_takes_its_processes_and_the_next_run_starts_clean(
 
 #[test]
 fn a_bad_scenario_exits_2_before_any_process_starts() {
-    let tmp = TempDir::new("bad");
-    let bad = tmp.0.join("bad.toml");
+    let tmp = temp_dir("bad");
+    let bad = tmp.path().join("bad.toml");
     std::fs::write(
         &bad,
         std::fs::read_to_string(scenario("paper-line")).unwrap() + "\nbogus_field = 1\n",
     )
     .unwrap();
-    let out = tmp.0.join("run");
+    let out = tmp.path().join("run");
     let o = short_run(bad.to_str().unwrap(), &out, &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "stderr: {err}");
@@ -439,8 +424,8 @@ fn a_bad_scenario_exits_2_before_any_process_starts() {
 
 #[test]
 fn the_default_run_writes_the_whole_run_folder() {
-    let tmp = TempDir::new("default");
-    let out = tmp.0.join("run");
+    let tmp = temp_dir("default");
+    let out = tmp.path().join("run");
     let o = run(
         &[
             "run",
@@ -486,9 +471,9 @@ fn the_default_run_writes_the_whole_run_folder() {
 
 #[test]
 fn impaired_links_are_deterministic_across_runs_and_processes_and_seeds_differ() {
-    let tmp = TempDir::new("lossy");
+    let tmp = temp_dir("lossy");
     let s = scenario("triangle-lossy");
-    let d: Vec<PathBuf> = (0..4).map(|i| tmp.0.join(format!("r{i}"))).collect();
+    let d: Vec<PathBuf> = (0..4).map(|i| tmp.path().join(format!("r{i}"))).collect();
     assert_ok(&short_run(&s, &d[0], &["--duration", "3"]));
     assert_ok(&short_run(&s, &d[1], &["--duration", "3"]));
     assert_ok(&short_run(&s, &d[2], &["--duration", "3", "--in-process"]));
@@ -518,8 +503,8 @@ fn impaired_links_are_deterministic_across_runs_and_processes_and_seeds_differ()
 
 #[test]
 fn a_chain_of_200_robots_runs_with_one_process_each() {
-    let tmp = TempDir::new("n200");
-    let out = tmp.0.join("run");
+    let tmp = temp_dir("n200");
+    let out = tmp.path().join("run");
     let o = short_run(
         &scenario("chain-100"),
         &out,
@@ -534,8 +519,8 @@ fn a_chain_of_200_robots_runs_with_one_process_each() {
 
 #[test]
 fn a_sweep_runs_its_grid_multi_process_and_writes_csv_and_plots() {
-    let tmp = TempDir::new("sweep");
-    let out = tmp.0.join("sweep");
+    let tmp = temp_dir("sweep");
+    let out = tmp.path().join("sweep");
     let o = run(
         &[
             "sweep",
@@ -574,8 +559,8 @@ fn a_sweep_runs_its_grid_multi_process_and_writes_csv_and_plots() {
 
 #[test]
 fn a_hung_agent_is_named_within_the_step_deadline_and_leaves_nothing() {
-    let tmp = TempDir::new("hang");
-    let out = tmp.0.join("run");
+    let tmp = temp_dir("hang");
+    let out = tmp.path().join("run");
     let child = start_long_run(&out);
     let orch = child.id();
     let t = Instant::now();
