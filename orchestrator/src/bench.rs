@@ -120,7 +120,18 @@ pub fn main(a: &BenchArgs) -> ExitCode {
             "note: baseline not found (give --baseline or --baseline-src); its column stays empty"
         );
     }
-    let tmp = std::env::temp_dir().join(format!("formation-bench-{}", std::process::id()));
+    // Removed when it drops, also on the early error returns below.
+    let tmp_guard = match tempfile::Builder::new()
+        .prefix("formation-bench-")
+        .tempdir()
+    {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: cannot create a temporary folder: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let tmp = tmp_guard.path();
     let mut rows = Vec::new();
     for &n in &a.robots {
         let text = chain_toml(n, a.seconds);
@@ -193,7 +204,7 @@ pub fn main(a: &BenchArgs) -> ExitCode {
             median(&mut baseline),
         ));
     }
-    let _ = std::fs::remove_dir_all(&tmp);
+    drop(tmp_guard);
     println!(
         "| robots | multi-process steps/s | us/step p50 | us/step p99 | in-process steps/s | baseline steps/s | multi / baseline | multi / in-process |"
     );
