@@ -36,7 +36,7 @@ pub struct BenchArgs {
     #[arg(long, default_value = "1")]
     pub agents_per_process: crate::multi::Hosting,
     /// Where the processes run.
-    #[arg(long, value_enum, default_value_t = Placement::Os)]
+    #[arg(long, value_enum, default_value_t = Placement::Spread)]
     pub placement: Placement,
     /// Poll before blocking this long [us], yielding between polls (0: block at once).
     #[arg(long, default_value_t = crate::multi::DEFAULT_SPIN_US)]

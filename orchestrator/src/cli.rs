@@ -125,10 +125,8 @@ pub struct RunArgs {
     /// reports the choice).
     #[arg(long, default_value = "1")]
     pub agents_per_process: crate::multi::Hosting,
-    /// Where the plant and agents run: `os` (the scheduler places them; fastest on 2 cores),
-    /// `one-core` (plant and agents on the last CPU) or `split` (plant
-    /// on the first CPU, agents spread over the others).
-    #[arg(long, value_enum, default_value_t = crate::multi::Placement::Os)]
+    /// Where the plant and agents run (pinned with sched_setaffinity; the summary reports it).
+    #[arg(long, value_enum, default_value_t = crate::multi::Placement::Spread)]
     pub placement: crate::multi::Placement,
     /// Before blocking on its doorbell (or event), a process polls for its input this long,
     /// yielding the CPU between polls [us]; 0 blocks at once (purely event-driven, slower: see

@@ -51,7 +51,7 @@ pub struct ProcessLayout {
     pub robots_per_process: usize,
     /// The CPU the plant was pinned to, if any (`--placement`).
     pub plant_cpu: Option<usize>,
-    /// The CPUs the agent processes were pinned to, in turn (empty: not pinned).
+    /// Agent process i was pinned to `agent_cpus[i % len]` (empty: not pinned).
     pub agent_cpus: Vec<usize>,
 }
 

@@ -99,8 +99,8 @@ impl std::str::FromStr for Hosting {
 /// Where the plant and agent processes run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Placement {
-    /// Let the OS place them.
-    #[default]
+    /// Let the OS place them (what `formation sweep --jobs 2` and more uses, so that runs at
+    /// once do not pile onto the same CPUs).
     Os,
     /// The plant and every agent on the last allowed CPU (the orchestrator stays unpinned): a
     /// wake-up on the same core costs about 3 us, across cores about 60 us here.
@@ -109,6 +109,13 @@ pub enum Placement {
     /// over the others: the plant never queues behind agents that poll for the next step, and the
     /// agents take turns on their own cores.
     Split,
+    /// The plant on the first allowed CPU, the agent processes dealt out over every allowed CPU
+    /// (the plant's included) in equal contiguous blocks. Each core then runs the same share of
+    /// agents every step, in a fixed order, and no process migrates: a migrated process starts
+    /// with cold caches and TLB. The default: measured fastest here from N = 3 to N = 200 (see
+    /// README, "Speed").
+    #[default]
+    Spread,
 }
 
 /// The CPUs this process may run on, in increasing order.
@@ -144,9 +151,9 @@ impl CpuPlan {
 }
 
 impl Placement {
-    /// Where each process goes, given the CPUs allowed (ascending). Fewer than two CPUs: nothing
-    /// is pinned.
-    pub fn plan(self, cpus: &[usize]) -> CpuPlan {
+    /// Where each process goes, given the CPUs allowed (ascending) and the number of agent
+    /// processes. Fewer than two CPUs: nothing is pinned.
+    pub fn plan(self, cpus: &[usize], agent_processes: usize) -> CpuPlan {
         match (self, cpus) {
             (Placement::Os, _) | (_, [] | [_]) => CpuPlan {
                 plant: None,
@@ -159,6 +166,12 @@ impl Placement {
             (Placement::Split, [first, rest @ ..]) => CpuPlan {
                 plant: Some(*first),
                 agents: rest.to_vec(),
+            },
+            (Placement::Spread, [first, ..]) => CpuPlan {
+                plant: Some(*first),
+                agents: (0..agent_processes.max(1))
+                    .map(|i| cpus[i * cpus.len() / agent_processes.max(1)])
+                    .collect(),
             },
         }
     }
@@ -524,7 +537,7 @@ pub fn run_multi_process(
             .as_ref()
             .map(|p| p.to_string_lossy().into_owned()),
     };
-    let cpus = popts.placement.plan(&allowed_cpus());
+    let cpus = popts.placement.plan(&allowed_cpus(), groups.len());
     let mut plant = spawn(&plant_bin, &prefix, "plant".into(), cpus.plant)?;
     let mut stdin = plant.child.stdin.take().expect("piped stdin");
     let job = serde_json::to_string(&plant_job).expect("a job always serialises");
@@ -699,14 +712,24 @@ mod tests {
             plant: None,
             agents: vec![],
         };
-        assert_eq!(Placement::Os.plan(&[0, 1]), none);
-        assert_eq!(Placement::Split.plan(&[3]), none);
-        let one = Placement::OneCore.plan(&[0, 1]);
+        assert_eq!(Placement::Os.plan(&[0, 1], 5), none);
+        assert_eq!(Placement::Split.plan(&[3], 5), none);
+        assert_eq!(Placement::Spread.plan(&[3], 5), none);
+        let one = Placement::OneCore.plan(&[0, 1], 5);
         assert_eq!(
             (one.plant, one.agent(0), one.agent(7)),
             (Some(1), Some(1), Some(1))
         );
-        let split = Placement::Split.plan(&[2, 4, 6]);
+        let spread = Placement::Spread.plan(&[0, 1], 5);
+        assert_eq!(spread.plant, Some(0));
+        assert_eq!(
+            (0..5).map(|i| spread.agent(i)).collect::<Vec<_>>(),
+            [Some(0), Some(0), Some(0), Some(1), Some(1)]
+        );
+        let spread = Placement::Spread.plan(&[2, 4, 6], 50);
+        let on = |c| (0..50).filter(|&i| spread.agent(i) == Some(c)).count();
+        assert_eq!((on(2), on(4), on(6)), (17, 17, 16));
+        let split = Placement::Split.plan(&[2, 4, 6], 4);
         assert_eq!(split.plant, Some(2));
         assert_eq!(
             (0..4).map(|i| split.agent(i)).collect::<Vec<_>>(),

@@ -6,7 +6,7 @@
 //! the seed of the repetition. The rows of `sweep.csv` are one per (run, follower).
 
 use crate::metrics::Summary;
-use crate::multi::{ProcessOptions, run_multi_process};
+use crate::multi::{Placement, ProcessOptions, run_multi_process};
 use crate::run::{RunOptions, run_in_process};
 use crate::scenario::{self, Overrides};
 use clap::Args;
@@ -239,6 +239,12 @@ pub fn main(a: &SweepArgs) -> ExitCode {
                     } else {
                         let popts = ProcessOptions {
                             step_deadline: Duration::from_secs(5),
+                            // Runs at once would pin their plants to the same CPU.
+                            placement: if a.jobs > 1 {
+                                Placement::Os
+                            } else {
+                                Placement::Spread
+                            },
                             ..ProcessOptions::default()
                         };
                         run_multi_process(&loaded[i], &opts, &popts, &|| false)

@@ -85,6 +85,23 @@ fn run(args: &[&str], limit: Duration) -> Output {
     wait_with_watchdog(child, limit)
 }
 
+/// The CPUs this test may run on, ascending.
+fn allowed_cpus() -> Vec<usize> {
+    #[allow(unsafe_code)]
+    // SAFETY: the cpu_set_t is zero-initialised, filled by sched_getaffinity with its true size,
+    // and read only through the libc macro.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        assert_eq!(
+            libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &raw mut set),
+            0
+        );
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
+}
+
 /// Pids of live processes started by the orchestrator with pid `parent`.
 fn children_of(parent: u32) -> Vec<u32> {
     let needle = format!("FORMATION_PARENT_PID={parent}");
@@ -198,8 +215,10 @@ fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit() {
 fn a_repeated_run_gives_the_same_log_and_hosting_or_waking_does_not_change_it() {
     let tmp = temp_dir("repeat");
     let s = scenario("chain-10");
-    let variants: [(&str, &[&str]); 5] = [
+    let variants: [(&str, &[&str]); 7] = [
         ("a repeated run", &[]),
+        ("placement by the OS", &["--placement", "os"]),
+        ("everything on one core", &["--placement", "one-core"]),
         (
             "hosting 4 robots per process",
             &["--agents-per-process", "4"],
@@ -459,6 +478,17 @@ fn the_default_run_writes_the_whole_run_folder() {
     assert_eq!(s["scenario"], "paper-line");
     assert_eq!(s["steps"], 4000);
     assert_eq!(s["followers"].as_array().unwrap().len(), 2);
+    // The default placement, `spread`: the plant on the first allowed CPU, the three agent
+    // processes in contiguous blocks over all of them.
+    let cpus = allowed_cpus();
+    let p = &s["processes"];
+    if cpus.len() >= 2 {
+        assert_eq!(p["plant_cpu"], cpus[0]);
+        let blocks: Vec<usize> = (0..3).map(|i| cpus[i * cpus.len() / 3]).collect();
+        assert_eq!(p["agent_cpus"], serde_json::json!(blocks));
+    } else {
+        assert!(p["plant_cpu"].is_null(), "{p}");
+    }
     let o = run(
         &["export", out.to_str().unwrap(), "--csv", "--every", "100"],
         Duration::from_mins(1),
