@@ -141,13 +141,17 @@ pub fn run(job: &AgentJob) -> Result<()> {
                 break;
             }
         }
+        // No polling before step 0: while the orchestrator is still starting the others, a
+        // polling agent only takes the CPU from them (N = 200: 1.0 million sched_yield calls in
+        // a 1.5 s start-up).
+        let spin_us = if next == 0 { 0 } else { job.spin_us };
         if let (Some(b), Some(seen)) = (&bell, seen) {
-            if !b.wait_states(seen, job.spin_us, WAIT) && node.wait(Duration::ZERO).is_err() {
+            if !b.wait_states(seen, spin_us, WAIT) && node.wait(Duration::ZERO).is_err() {
                 bail!("terminated at step {next}");
             }
             continue;
         }
-        if job.spin_us > 0 && iox::spin_until(job.spin_us, || sub.has_samples().unwrap_or(true)) {
+        if spin_us > 0 && iox::spin_until(spin_us, || sub.has_samples().unwrap_or(true)) {
             continue;
         }
         // A signal (a debugger attaching, SIGSTOP/SIGCONT) interrupts the wait harmlessly; the
