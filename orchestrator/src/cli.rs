@@ -121,7 +121,7 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 1000)]
     pub step_deadline_ms: u64,
     /// Robots hosted per agent process: a count (1 = one process per robot, the default) or
-    /// `auto` (1 up to 64 robots, above that about two agent processes per CPU; the summary
+    /// `auto` (1 up to 64 robots, above that one agent process per CPU; the summary
     /// reports the choice).
     #[arg(long, default_value = "1")]
     pub agents_per_process: crate::multi::Hosting,

@@ -61,7 +61,9 @@ pub const DEFAULT_SPIN_US: u64 = 300;
 pub enum Hosting {
     /// Exactly this many (the last process may host fewer).
     Fixed(usize),
-    /// One per robot up to 64 robots; above, about two agent processes per CPU.
+    /// One per robot up to 64 robots; above, one agent process per CPU (N = 1,000 on 2 CPUs,
+    /// pinned by the default placement: 3,600-4,200 steps/s, against 3,300-3,500 with two
+    /// processes per CPU).
     Auto,
 }
 
@@ -76,7 +78,7 @@ impl Hosting {
                 } else {
                     let cpus =
                         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
-                    n.div_ceil(2 * cpus)
+                    n.div_ceil(cpus)
                 }
             }
         }
@@ -704,7 +706,19 @@ pub fn run_multi_process(
 
 #[cfg(test)]
 mod tests {
-    use super::{CpuPlan, Placement};
+    use super::{CpuPlan, Hosting, Placement};
+
+    #[test]
+    fn auto_hosting_is_one_process_per_robot_up_to_64_then_one_per_cpu() {
+        let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+        assert_eq!(Hosting::Auto.per_process(3), 1);
+        assert_eq!(Hosting::Auto.per_process(64), 1);
+        assert_eq!(Hosting::Auto.per_process(1000), 1000_usize.div_ceil(cpus));
+        assert_eq!(Hosting::Fixed(4).per_process(10), 4);
+        assert_eq!(Hosting::Fixed(40).per_process(10), 10);
+        assert_eq!("auto".parse::<Hosting>(), Ok(Hosting::Auto));
+        assert!("0".parse::<Hosting>().is_err());
+    }
 
     #[test]
     fn placements_pin_as_documented() {
