@@ -565,7 +565,11 @@ pub fn run_multi_process(
         };
         let mut stdin = p.child.stdin.take().expect("piped stdin");
         running.procs.push(p);
-        serde_json::to_writer(&mut stdin, &job)
+        // One write: serde_json straight into the pipe makes a system call per token, and the
+        // agent a read per call (N = 10,000 in 2 agent processes: 5.9 s of start-up).
+        let job = serde_json::to_vec(&job).expect("a job always serialises");
+        stdin
+            .write_all(&job)
             .map_err(|e| RunError::Process(format!("agent job: {e}")))?;
         drop(stdin);
     }
