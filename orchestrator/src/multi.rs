@@ -112,7 +112,8 @@ pub enum Placement {
     /// agents take turns on their own cores.
     Split,
     /// The plant on the first allowed CPU, the agent processes dealt out over every allowed CPU
-    /// (the plant's included) in equal contiguous blocks. Each core then runs the same share of
+    /// (the plant's included) in equal contiguous blocks; with more CPUs than processes, each
+    /// process on a CPU of its own. Each core then runs the same share of
     /// agents every step, in a fixed order, and no process migrates: a migrated process starts
     /// with cold caches and TLB. The default: measured fastest here from N = 3 to N = 200 (see
     /// README, "Speed").
@@ -169,10 +170,15 @@ impl Placement {
                 plant: Some(*first),
                 agents: rest.to_vec(),
             },
+            // A core of its own for every process when there are enough.
+            (Placement::Spread, [first, rest @ ..]) if agent_processes <= rest.len() => CpuPlan {
+                plant: Some(*first),
+                agents: rest[..agent_processes.max(1)].to_vec(),
+            },
             (Placement::Spread, [first, ..]) => CpuPlan {
                 plant: Some(*first),
-                agents: (0..agent_processes.max(1))
-                    .map(|i| cpus[i * cpus.len() / agent_processes.max(1)])
+                agents: (0..agent_processes)
+                    .map(|i| cpus[i * cpus.len() / agent_processes])
                     .collect(),
             },
         }
@@ -744,6 +750,10 @@ mod tests {
             (0..5).map(|i| spread.agent(i)).collect::<Vec<_>>(),
             [Some(0), Some(0), Some(0), Some(1), Some(1)]
         );
+        let own = Placement::Spread.plan(&[0, 1, 2, 3, 4, 5, 6, 7], 3);
+        assert_eq!((own.plant, own.agents), (Some(0), vec![1, 2, 3]));
+        let spread = Placement::Spread.plan(&[0, 1], 1);
+        assert_eq!((spread.plant, spread.agents), (Some(0), vec![1]));
         let spread = Placement::Spread.plan(&[2, 4, 6], 50);
         let on = |c| (0..50).filter(|&i| spread.agent(i) == Some(c)).count();
         assert_eq!((on(2), on(4), on(6)), (17, 17, 16));

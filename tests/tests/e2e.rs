@@ -479,13 +479,17 @@ fn the_default_run_writes_the_whole_run_folder() {
     assert_eq!(s["steps"], 4000);
     assert_eq!(s["followers"].as_array().unwrap().len(), 2);
     // The default placement, `spread`: the plant on the first allowed CPU, the three agent
-    // processes in contiguous blocks over all of them.
+    // processes on CPUs of their own if there are enough, else in contiguous blocks over all.
     let cpus = allowed_cpus();
     let p = &s["processes"];
     if cpus.len() >= 2 {
         assert_eq!(p["plant_cpu"], cpus[0]);
-        let blocks: Vec<usize> = (0..3).map(|i| cpus[i * cpus.len() / 3]).collect();
-        assert_eq!(p["agent_cpus"], serde_json::json!(blocks));
+        let agents: Vec<usize> = if cpus.len() > 3 {
+            cpus[1..4].to_vec()
+        } else {
+            (0..3).map(|i| cpus[i * cpus.len() / 3]).collect()
+        };
+        assert_eq!(p["agent_cpus"], serde_json::json!(agents));
     } else {
         assert!(p["plant_cpu"].is_null(), "{p}");
     }
