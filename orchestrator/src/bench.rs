@@ -89,16 +89,67 @@ fn baseline_bin(a: &BenchArgs) -> Option<PathBuf> {
 }
 
 /// Steps/s of the baseline lockstep with `n` agent processes, or None when it cannot run.
+///
+/// The baseline has no timeouts, and its event lockstep can lose a wake-up and hang for ever (seen
+/// here once in a few hundred runs): after a deadline generous for its speed, its whole process
+/// group is killed and the repetition has no baseline figure.
 fn run_baseline(bin: &PathBuf, n: usize, steps: u64) -> Option<f64> {
+    let deadline = std::time::Duration::from_secs(30)
+        + std::time::Duration::from_micros(20 * steps * n as u64);
+    run_baseline_within(bin, n, steps, deadline)
+}
+
+/// [`run_baseline`] with its deadline given.
+fn run_baseline_within(
+    bin: &PathBuf,
+    n: usize,
+    steps: u64,
+    deadline: std::time::Duration,
+) -> Option<f64> {
+    use std::os::unix::process::CommandExt;
     let prefix = format!("fmbase_{}_", std::process::id());
-    let out = std::process::Command::new(bin)
+    let mut child = std::process::Command::new(bin)
         .args(["lockstep", &n.to_string(), &steps.to_string(), "event"])
         .env("IOX_STUDY_PREFIX", &prefix)
-        .output()
+        .stdout(std::process::Stdio::piped())
+        .process_group(0)
+        .spawn()
         .ok()?;
+    let mut stdout = child.stdout.take()?;
+    let reader = std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = std::io::Read::read_to_string(&mut stdout, &mut text);
+        text
+    });
+    let start = std::time::Instant::now();
+    let finished = loop {
+        match child.try_wait() {
+            Ok(Some(_)) => break true,
+            Ok(None) if start.elapsed() < deadline => {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            _ => break false,
+        }
+    };
+    if !finished {
+        #[allow(unsafe_code)]
+        // SAFETY: killpg has no memory-safety preconditions; the group is the baseline's own
+        // (process_group(0) above), so its agents go too.
+        unsafe {
+            libc::killpg(child.id() as libc::pid_t, libc::SIGKILL);
+        }
+        let _ = child.wait();
+        eprintln!(
+            "warning: the baseline (N = {n}) made no end within {deadline:?} and was killed \
+             (its event lockstep can lose a wake-up); this repetition has no baseline figure"
+        );
+    }
+    let text = reader.join().unwrap_or_default();
     // The baseline leaves its global management segment behind; it is not ours to keep.
     crate::multi::remove_files_with_prefix(&prefix);
-    let text = String::from_utf8_lossy(&out.stdout);
+    if !finished {
+        return None;
+    }
     text.split_whitespace()
         .find_map(|w| w.strip_prefix("steps/s="))
         .and_then(|v| v.parse().ok())
@@ -222,4 +273,64 @@ pub fn main(a: &BenchArgs) -> ExitCode {
         );
     }
     ExitCode::SUCCESS
+}
+
+#[cfg(test)]
+mod tests {
+    use super::run_baseline_within;
+    use std::time::{Duration, Instant};
+
+    /// A stand-in baseline: prints a figure, or hangs with a child of its own.
+    fn script(dir: &std::path::Path, body: &str) -> std::path::PathBuf {
+        use std::os::unix::fs::PermissionsExt;
+        let p = dir.join("ioxbench");
+        std::fs::write(&p, format!("#!/bin/sh\n{body}\n")).unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+        p
+    }
+
+    #[test]
+    fn a_baseline_figure_is_read_from_its_output() {
+        let dir = tempfile::tempdir().unwrap();
+        let bin = script(dir.path(), "echo \"lockstep n=$2 steps/s=1234.5\"");
+        let got = run_baseline_within(&bin, 3, 100, Duration::from_secs(20));
+        assert_eq!(got, Some(1234.5));
+    }
+
+    #[test]
+    fn a_hung_baseline_is_killed_with_its_children_at_the_deadline() {
+        let dir = tempfile::tempdir().unwrap();
+        let pid_file = dir.path().join("child.pid");
+        let bin = script(
+            dir.path(),
+            &format!("sleep 1000 & echo $! > {}\nwait", pid_file.display()),
+        );
+        let start = Instant::now();
+        let got = run_baseline_within(&bin, 3, 100, Duration::from_millis(500));
+        assert_eq!(got, None);
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "{:?}",
+            start.elapsed()
+        );
+        let child: i32 = std::fs::read_to_string(&pid_file)
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap();
+        // Gone, or a zombie waiting for init: either way no longer running.
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            let stat = std::fs::read_to_string(format!("/proc/{child}/stat")).unwrap_or_default();
+            let state = stat.rsplit(") ").next().and_then(|r| r.chars().next());
+            if matches!(state, None | Some('Z' | 'X')) {
+                break;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "the baseline's child {child} survived: {stat}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
 }

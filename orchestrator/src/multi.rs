@@ -51,9 +51,9 @@ pub enum Wake {
 }
 
 /// Default polling budget before a process blocks on its doorbell or event [us]. Measured with
-/// `formation bench --reps 3` on 2 cores, doorbell: 300 us gives 4.1x / 3.3x / 2.4x the plain
-/// event lockstep at N = 3 / 10 / 50, against 1.7x / 2.0x / 1.9x when blocking at once; the
-/// spin yields between polls, so it never keeps a runnable peer off its core.
+/// `formation bench --reps 3` on 2 cores, doorbell, `spread` placement: 300 us gives 4.4x / 4.5x
+/// / 3.2x the plain event lockstep at N = 3 / 10 / 50, against 2.5x / 2.2x / 2.1x when blocking
+/// at once; the spin yields between polls, so it never keeps a runnable peer off its core.
 pub const DEFAULT_SPIN_US: u64 = 300;
 
 /// How many robots' controllers one agent process hosts.
@@ -76,9 +76,8 @@ impl Hosting {
                 if n <= 64 {
                     1
                 } else {
-                    let cpus =
-                        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
-                    n.div_ceil(cpus)
+                    // The CPUs the processes are pinned to (affinity), as in [`Placement::plan`].
+                    n.div_ceil(allowed_cpus().len().max(1))
                 }
             }
         }
@@ -101,8 +100,8 @@ impl std::str::FromStr for Hosting {
 /// Where the plant and agent processes run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Placement {
-    /// Let the OS place them (what `formation sweep --jobs 2` and more uses, so that runs at
-    /// once do not pile onto the same CPUs).
+    /// Let the OS place them. What `formation sweep --jobs 2` and more uses, and what to use for
+    /// runs started side by side by hand: pinned runs at once would pile onto the same CPUs.
     Os,
     /// The plant and every agent on the last allowed CPU (the orchestrator stays unpinned): a
     /// wake-up on the same core costs about 3 us, across cores about 60 us here.
@@ -112,11 +111,12 @@ pub enum Placement {
     /// agents take turns on their own cores.
     Split,
     /// The plant on the first allowed CPU, the agent processes dealt out over every allowed CPU
-    /// (the plant's included) in equal contiguous blocks; with more CPUs than processes, each
-    /// process on a CPU of its own. Each core then runs the same share of
-    /// agents every step, in a fixed order, and no process migrates: a migrated process starts
-    /// with cold caches and TLB. The default: measured fastest here from N = 3 to N = 200 (see
-    /// README, "Speed").
+    /// (the plant's included) in contiguous blocks whose sizes differ by at most one, the
+    /// smaller ones first, beside the plant; with more CPUs than agent processes, each process
+    /// on a CPU of its own. Each core then runs the same share of agents every step, in a fixed
+    /// order, and no process migrates: a migrated process starts with cold caches and TLB. The
+    /// default: measured fastest here from N = 10 to N = 200 and on par at N = 3 (README,
+    /// "Lockstep speed").
     #[default]
     Spread,
 }
@@ -173,12 +173,12 @@ impl Placement {
             // A core of its own for every process when there are enough.
             (Placement::Spread, [first, rest @ ..]) if agent_processes <= rest.len() => CpuPlan {
                 plant: Some(*first),
-                agents: rest[..agent_processes.max(1)].to_vec(),
+                agents: rest[..agent_processes].to_vec(),
             },
             (Placement::Spread, [first, ..]) => CpuPlan {
                 plant: Some(*first),
                 agents: (0..agent_processes)
-                    .map(|i| cpus[i * cpus.len() / agent_processes])
+                    .map(|i| cpus[(i * cpus.len() + cpus.len() - 1) / agent_processes])
                     .collect(),
             },
         }
@@ -720,7 +720,7 @@ mod tests {
 
     #[test]
     fn auto_hosting_is_one_process_per_robot_up_to_64_then_one_per_cpu() {
-        let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+        let cpus = super::allowed_cpus().len().max(1);
         assert_eq!(Hosting::Auto.per_process(3), 1);
         assert_eq!(Hosting::Auto.per_process(64), 1);
         assert_eq!(Hosting::Auto.per_process(1000), 1000_usize.div_ceil(cpus));
@@ -748,7 +748,7 @@ mod tests {
         assert_eq!(spread.plant, Some(0));
         assert_eq!(
             (0..5).map(|i| spread.agent(i)).collect::<Vec<_>>(),
-            [Some(0), Some(0), Some(0), Some(1), Some(1)]
+            [Some(0), Some(0), Some(1), Some(1), Some(1)]
         );
         let own = Placement::Spread.plan(&[0, 1, 2, 3, 4, 5, 6, 7], 3);
         assert_eq!((own.plant, own.agents), (Some(0), vec![1, 2, 3]));
@@ -756,7 +756,7 @@ mod tests {
         assert_eq!((spread.plant, spread.agents), (Some(0), vec![1]));
         let spread = Placement::Spread.plan(&[2, 4, 6], 50);
         let on = |c| (0..50).filter(|&i| spread.agent(i) == Some(c)).count();
-        assert_eq!((on(2), on(4), on(6)), (17, 17, 16));
+        assert_eq!((on(2), on(4), on(6)), (16, 17, 17));
         let split = Placement::Split.plan(&[2, 4, 6], 4);
         assert_eq!(split.plant, Some(2));
         assert_eq!(

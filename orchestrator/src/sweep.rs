@@ -243,7 +243,7 @@ pub fn main(a: &SweepArgs) -> ExitCode {
                             placement: if a.jobs > 1 {
                                 Placement::Os
                             } else {
-                                Placement::Spread
+                                Placement::default()
                             },
                             ..ProcessOptions::default()
                         };

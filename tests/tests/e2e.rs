@@ -479,7 +479,8 @@ fn the_default_run_writes_the_whole_run_folder() {
     assert_eq!(s["steps"], 4000);
     assert_eq!(s["followers"].as_array().unwrap().len(), 2);
     // The default placement, `spread`: the plant on the first allowed CPU, the three agent
-    // processes on CPUs of their own if there are enough, else in contiguous blocks over all.
+    // processes on CPUs of their own if there are enough, else in contiguous blocks over all,
+    // the smaller ones first.
     let cpus = allowed_cpus();
     let p = &s["processes"];
     if cpus.len() >= 2 {
@@ -487,7 +488,9 @@ fn the_default_run_writes_the_whole_run_folder() {
         let agents: Vec<usize> = if cpus.len() > 3 {
             cpus[1..4].to_vec()
         } else {
-            (0..3).map(|i| cpus[i * cpus.len() / 3]).collect()
+            (0..3)
+                .map(|i| cpus[(i * cpus.len() + cpus.len() - 1) / 3])
+                .collect()
         };
         assert_eq!(p["agent_cpus"], serde_json::json!(agents));
     } else {
