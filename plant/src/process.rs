@@ -301,7 +301,9 @@ fn collect(
         // With the doorbell, take the commands once, when all are published: each receive scans
         // every publisher's queue, so draining while they trickle in costs O(M^2) per step. A
         // stall report needs to know who is missing, so it drains too.
-        let report_due = since.elapsed() >= stall;
+        // Once every process is done the step ends below (taken, or an error), so no report is
+        // due and the clock is not read.
+        let report_due = !done && since.elapsed() >= stall;
         let drain = done || report_due || matches!(wake, Wake::Events { .. });
         while drain && let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
             for c in s.payload() {

@@ -85,21 +85,22 @@ fn run(args: &[&str], limit: Duration) -> Output {
     wait_with_watchdog(child, limit)
 }
 
-/// The CPUs this test may run on, ascending.
+/// The CPUs this test may run on, ascending, read from `Cpus_allowed_list` in
+/// `/proc/self/status` (e.g. `0-1,4`): a source independent of the orchestrator's own
+/// `sched_getaffinity` call.
 fn allowed_cpus() -> Vec<usize> {
-    #[allow(unsafe_code)]
-    // SAFETY: the cpu_set_t is zero-initialised, filled by sched_getaffinity with its true size,
-    // and read only through the libc macro.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        assert_eq!(
-            libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &raw mut set),
-            0
-        );
-        (0..libc::CPU_SETSIZE as usize)
-            .filter(|&c| libc::CPU_ISSET(c, &set))
-            .collect()
+    let status = std::fs::read_to_string("/proc/self/status").expect("/proc/self/status");
+    let list = status
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+        .expect("Cpus_allowed_list")
+        .trim();
+    let mut cpus = Vec::new();
+    for part in list.split(',') {
+        let (a, b) = part.split_once('-').unwrap_or((part, part));
+        cpus.extend(a.parse::<usize>().unwrap()..=b.parse::<usize>().unwrap());
     }
+    cpus
 }
 
 /// Pids of live processes started by the orchestrator with pid `parent`.
