@@ -36,7 +36,7 @@ Examples:
   formation run triangle-lossy                   50 ms latency, jitter, 20 % loss, dead reckoning
   formation run paper-line --latency 100ms --loss 0.3 --stale predict
   formation sweep paper-triangle --latency 0,20,50,100ms --loss 0,0.1,0.3 --seeds 3
-  formation export runs/paper-line --csv --every 100
+  formation export runs/paper-line --format csv,parquet,mcap
   formation bench                                steps/s multi-process vs in-process vs plain iceoryx2";
 
 /// The subcommands.
@@ -141,15 +141,47 @@ pub struct RunArgs {
 
 /// Arguments of `formation export`.
 #[derive(Debug, Args)]
+#[command(after_help = "\
+Examples:
+  formation export runs/paper-line                         log.csv
+  formation export runs/paper-line --format parquet,mcap   log.parquet (pandas) and log.mcap (Foxglove)
+  formation export runs/chain-10 --format csv --every 100  every 100th logged step
+
+The columns and channels are listed in docs/log-format.md. A log of a killed run exports every
+complete step and says where it ends.")]
 pub struct ExportArgs {
-    /// The run folder.
+    /// The run folder (holding log.bin).
     pub dir: PathBuf,
-    /// Write `log.csv` (the only format so far).
-    #[arg(long)]
+    /// Formats to write, comma-separated: csv (log.csv), parquet (log.parquet), mcap (log.mcap,
+    /// for Foxglove).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "csv")]
+    pub format: Vec<crate::export::Format>,
+    /// Same as --format csv (kept for scripts written before --format).
+    #[arg(long, hide = true)]
     pub csv: bool,
     /// Export every K-th logged step.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub every: u64,
+}
+
+fn export(a: &ExportArgs) -> ExitCode {
+    let mut formats = a.format.clone();
+    formats.dedup();
+    for f in formats {
+        match crate::export::export(&a.dir, f, a.every) {
+            Ok(x) => {
+                if let Some(why) = x.end.describe(x.header.steps) {
+                    eprintln!("warning: {}: {why}", a.dir.join("log.bin").display());
+                }
+                println!("{}", x.path.display());
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(if e.is_bad_input() { 2 } else { 1 });
+            }
+        }
+    }
+    ExitCode::SUCCESS
 }
 
 fn overrides(a: &RunArgs) -> Overrides {
@@ -281,22 +313,7 @@ pub fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Cmd::Export(a) => {
-            if !a.csv {
-                eprintln!("error: say which format: --csv");
-                return ExitCode::from(2);
-            }
-            match crate::export::export_csv(&a.dir, a.every) {
-                Ok(p) => {
-                    println!("{}", p.display());
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(2)
-                }
-            }
-        }
+        Cmd::Export(a) => export(&a),
         Cmd::Bench(a) => crate::bench::main(&a),
         Cmd::Sweep(a) => crate::sweep::main(&a),
     }

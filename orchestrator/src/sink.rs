@@ -86,8 +86,8 @@ impl LogSink {
         self.tx = None;
         match self.handle.take().map(JoinHandle::join) {
             Some(Ok(r)) => r?,
-            Some(Err(_)) => return Err(LogError::Codec("the log writer thread panicked".into())),
-            None => return Err(LogError::Codec("log sink already finished".into())),
+            Some(Err(_)) => return Err(LogError::Writer("the log writer thread panicked".into())),
+            None => return Err(LogError::Writer("log sink already finished".into())),
         }
         Ok(self.metrics.finish())
     }
