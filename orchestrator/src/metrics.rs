@@ -496,8 +496,10 @@ pub(crate) mod tests {
     use std::f64::consts::FRAC_PI_2;
 
     #[test]
-    fn the_error_without_rotation_equals_the_error_in_the_parents_frame() {
-        // A small deterministic generator: poses all around, slots on every side.
+    fn the_follower_errors_of_a_step_are_those_of_equation_one_in_the_parents_frame() {
+        // FollowerAcc::push computes (l, phi) without rotating into the parent's frame; here it
+        // must give the errors of eq 1 in that frame (separation_bearing), for poses all around
+        // and slots on every side.
         let mut x = 0x2545_f491_4f6c_dd1d_u64;
         let mut next = || {
             x ^= x << 13;
@@ -505,24 +507,33 @@ pub(crate) mod tests {
             x ^= x << 17;
             (x >> 11) as f64 / (1u64 << 53) as f64
         };
-        for _ in 0..20_000 {
-            let pose = |r: f64, s: f64, t: f64| ipc_types::plant_to_agents::RobotState {
-                x: 1000.0 * r - 500.0,
-                y: 1000.0 * s - 500.0,
-                theta: wrap(7.0 * t - 3.5),
-                ..Default::default()
+        let spec = two_robot_spec(20_000, Level::Kinematic);
+        let mut m = Metrics::new(&spec);
+        for k in 0..20_000 {
+            let entry = |r: f64, s: f64, t: f64| LogEntry {
+                state: ipc_types::plant_to_agents::RobotState {
+                    x: 1000.0 * r - 500.0,
+                    y: 1000.0 * s - 500.0,
+                    theta: wrap(7.0 * t - 3.5),
+                    ..Default::default()
+                },
+                ..LogEntry::default()
             };
-            let own = pose(next(), next(), next());
-            let parent = pose(next(), next(), next());
-            let phi_d = 6.0 * next() - 3.0;
-            let (l, phi) = agents::separation_bearing(&own, &parent);
-            let want = wrap(phi - phi_d);
-            let (dx, dy) = (own.x - parent.x, own.y - parent.y);
-            let got = wrap(wrap(dy.atan2(dx) - parent.theta) - phi_d);
+            let own = entry(next(), next(), next());
+            let parent = entry(next(), next(), next());
+            let f = &mut m.followers[0];
+            f.phi_d = 6.0 * next() - 3.0;
+            f.l_d = 400.0 * next();
+            f.push(k, &own, &parent);
+            let (l, phi) = agents::separation_bearing(&own.state, &parent.state);
+            let want = wrap(phi - f.phi_d);
+            let got = f.final_err_phi;
             assert!(got > -std::f64::consts::PI && got <= std::f64::consts::PI);
-            let d = wrap(got - want).abs();
-            assert!(d < 1e-9, "bearing error {got} vs {want}");
-            assert_relative_eq!((dx * dx + dy * dy).sqrt(), l, max_relative = 1e-14);
+            assert!(
+                wrap(got - want).abs() < 1e-9,
+                "bearing error {got} vs {want}"
+            );
+            assert_relative_eq!(f.final_err_l, l - f.l_d, epsilon = 1e-9);
         }
     }
 
