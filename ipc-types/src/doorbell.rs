@@ -329,6 +329,34 @@ mod tests {
     use super::*;
     use std::sync::Arc;
 
+    /// The timed wait of the tests below. A ring ends a wait at once; only a lost wake-up lets
+    /// it run out. A wait that lasted the whole timeout is therefore a lost wake-up, whatever it
+    /// returned: after its timeout the wait still reports a word that moved on, so its result
+    /// alone cannot tell a ring from the timeout. Two seconds is far beyond any scheduling delay
+    /// of a woken thread, even on a loaded machine, and a lost wake-up fails the test after it.
+    const WATCHDOG: Duration = Duration::from_secs(2);
+
+    /// Runs `wait` (a timed wait of [`WATCHDOG`]) and fails if it timed out rather than being
+    /// woken, or if the word never got ready.
+    fn woken(what: &str, wait: impl FnOnce(Duration) -> bool) {
+        let t = Instant::now();
+        let ok = wait(WATCHDOG);
+        let took = t.elapsed();
+        assert!(
+            took < WATCHDOG,
+            "{what}: lost wake-up (the wait ran out its {WATCHDOG:?} timeout)"
+        );
+        assert!(ok, "{what}: woken but the word is not ready");
+    }
+
+    /// Spins until `n` threads are counted as blocked (or about to block) on the word whose
+    /// waiter count is at `waiters`.
+    fn until_waiting(bell: &Doorbell, waiters: usize, n: u32) {
+        while bell.word(waiters).load(Ordering::SeqCst) < n {
+            std::thread::yield_now();
+        }
+    }
+
     #[test]
     fn a_ring_wakes_a_blocked_waiter_and_none_is_lost() {
         let bell = Arc::new(Doorbell::create("fm_test_").unwrap());
@@ -336,7 +364,7 @@ mod tests {
         let waiter = std::thread::spawn(move || {
             let mut seen = 0;
             for _ in 0..2000 {
-                while !b.wait_states(seen, 0, Duration::from_secs(5)) {}
+                woken("agent", |t| b.wait_states(seen, 0, t));
                 seen = b.states();
                 b.commands_done(1);
             }
@@ -344,13 +372,32 @@ mod tests {
         });
         for _ in 0..2000 {
             bell.ring_states();
-            assert!(
-                bell.wait_commands(1, 0, Duration::from_secs(5)),
-                "lost wake-up"
-            );
+            woken("plant", |t| bell.wait_commands(1, 0, t));
             bell.reset_commands();
         }
         assert_eq!(waiter.join().unwrap(), 2000);
+    }
+
+    #[test]
+    fn a_waiter_blocked_in_the_kernel_is_woken_by_the_ring_not_by_its_timeout() {
+        // The ring comes only once the waiter has counted itself as waiting, so the wake-up
+        // path (not the check before blocking) is what ends each wait.
+        let bell = Arc::new(Doorbell::create("fm_test4_").unwrap());
+        for round in 0..20u32 {
+            let b = bell.clone();
+            let agent = std::thread::spawn(move || woken("agent", |t| b.wait_states(round, 0, t)));
+            until_waiting(&bell, STATES_WAITERS, 1);
+            bell.ring_states();
+            agent.join().unwrap();
+
+            let b = bell.clone();
+            let plant = std::thread::spawn(move || woken("plant", |t| b.wait_commands(2, 0, t)));
+            until_waiting(&bell, COMMANDS_WAITERS, 1);
+            bell.commands_done(2);
+            bell.commands_done(2);
+            plant.join().unwrap();
+            bell.reset_commands();
+        }
     }
 
     #[test]
