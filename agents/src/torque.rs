@@ -208,26 +208,93 @@ mod tests {
         assert_relative_eq!(tau, 375.0, epsilon = 1e-12);
     }
 
+    /// The Lyapunov function of one channel for the true parameter `m` (m or I) and gains
+    /// `(T, gamma_a, gamma_b)`, at plant velocity `x`:
+    /// `V = e^2/2 + (theta1 - m)^2/(2 gamma_a m) + (theta2 - T m)^2/(2 gamma_b m)`, `e = x - x_m`.
+    fn channel_v(c: &Channel, x: f64, m: f64, (t, ga, gb): (f64, f64, f64)) -> f64 {
+        let e = x - c.model;
+        0.5 * e * e
+            + (c.theta1 - m).powi(2) / (2.0 * ga * m)
+            + (c.theta2 - t * m).powi(2) / (2.0 * gb * m)
+    }
+
+    /// Checks one closed-loop step of one channel, from `(c0, x0)` to `(c1, x1)`.
+    ///
+    /// The channel states and the plant velocity (`m x' = tau` with tau held: exact) all move by
+    /// one Euler increment `dt f(s_0)` of the state `s_0` at the step's start, and V is quadratic,
+    /// so exactly `V(s_1) - V(s_0) = dt grad V(s_0) . f(s_0) + R`, with the second-order term
+    /// `R = (de^2 + dtheta1^2/(gamma_a m) + dtheta2^2/(gamma_b m))/2 >= 0` of the increments
+    /// seen. The law makes `grad V . f = -T e^2` (less where the projection holds a parameter),
+    /// so `V(s_1) - V(s_0) <= -dt T e_0^2 + R`, up to rounding of 1e-10 (1 + V).
+    fn check_channel_step(
+        (c0, x0): (&Channel, f64),
+        (c1, x1): (&Channel, f64),
+        m: f64,
+        gains: (f64, f64, f64),
+        dt: f64,
+    ) -> Result<(), TestCaseError> {
+        let (t, ga, gb) = gains;
+        let (v0, v1) = (channel_v(c0, x0, m, gains), channel_v(c1, x1, m, gains));
+        let e0 = x0 - c0.model;
+        let de = (x1 - c1.model) - e0;
+        let r = 0.5
+            * (de * de
+                + (c1.theta1 - c0.theta1).powi(2) / (ga * m)
+                + (c1.theta2 - c0.theta2).powi(2) / (gb * m));
+        let bound = -dt * t * e0 * e0 + r + 1e-10 * (1.0 + v0);
+        prop_assert!(
+            v1 - v0 <= bound,
+            "V {} -> {}: rose by {:e} > bound {:e}",
+            v0,
+            v1,
+            v1 - v0,
+            bound
+        );
+        Ok(())
+    }
+
     proptest! {
-        /// With the continuous-time law, V' = -T e_v^2 exactly (no projection active):
-        /// V = e^2/2 + (m^ - m)^2/(2 g1 m) + (k - T m)^2/(2 g2 m).
+        /// The production controller ([`Mrac::step`]) on the plant m v' = tau_l, I w' = tau_a,
+        /// from random controller states, estimates, true parameters and demands: the Lyapunov
+        /// function of section 10 of each channel never rises beyond the second-order term of
+        /// the Euler step (see `check_channel_step`), and falls by dt T e^2 to first order.
         #[test]
-        fn mrac_lyapunov_never_increases(
-            m in 1.0f64..50.0, mh in 1.0f64..50.0, k in 10.0f64..500.0,
-            v in -10.0f64..10.0, vm in -10.0f64..10.0, vd in -10.0f64..10.0, r in -50.0f64..50.0,
+        fn mrac_lyapunov_never_increases_along_closed_loop_steps(
+            m_hat0 in 2.0f64..40.0, m_frac in 0.2f64..5.0, i_hat0 in 200.0f64..8000.0,
+            i_frac in 0.2f64..5.0,
+            (f1, f2, f3, f4) in (0.2f64..5.0, 0.2f64..5.0, 0.2f64..5.0, 0.2f64..5.0),
+            (v0, vm0, vf0) in (-20.0f64..20.0, -20.0f64..20.0, -20.0f64..20.0),
+            (w0, wm0, wf0) in (-2.0f64..2.0, -2.0f64..2.0, -2.0f64..2.0),
+            (av, aw, om) in (0.0f64..20.0, 0.0f64..2.0, 0.1f64..20.0),
+            dt in 1e-4f64..2e-3,
         ) {
             let p = MracParams::default();
-            let t = p.t_v;
-            let tau = mh * r + k * (vd - v);
-            let dv = tau / m;
-            let dvm = r + t * (vd - vm);
-            let e = v - vm;
-            let dmh = -p.gamma1 * e * r;
-            let dk = -p.gamma2 * e * (vd - v);
-            let vdot = e * (dv - dvm) + (mh - m) * dmh / (p.gamma1 * m) + (k - t * m) * dk / (p.gamma2 * m);
-            let expect = -t * e * e;
-            prop_assert!(vdot <= 1e-9 * (1.0 + expect.abs()));
-            prop_assert!((vdot - expect).abs() <= 1e-7 * (1.0 + expect.abs()));
+            let (m, inertia) = (m_frac * m_hat0, i_frac * i_hat0);
+            let mut c = Mrac::new(p, m_hat0, i_hat0);
+            // The first call starts the filters and models; then the states are set at random
+            // (inside the projection bounds, which hold the true parameters as well).
+            c.step(0.0, 0.0, 0.0, 0.0, dt);
+            c.lin.filt = vf0;
+            c.lin.model = vm0;
+            c.lin.theta1 = f1 * m_hat0;
+            c.lin.theta2 = f2 * p.t_v * m_hat0;
+            c.ang.filt = wf0;
+            c.ang.model = wm0;
+            c.ang.theta1 = f3 * i_hat0;
+            c.ang.theta2 = f4 * p.t_w * i_hat0;
+            let (mut v, mut w) = (v0, w0);
+            let lin = (p.t_v, p.gamma1, p.gamma2);
+            let ang = (p.t_w, p.gamma3, p.gamma4);
+            for k in 0..50 {
+                let t = f64::from(k) * dt;
+                let (vd, wd) = (av * (om * t).sin() + v0, aw * (1.3 * om * t).cos());
+                let before = c;
+                let (tau_l, tau_a, _, _) = c.step(vd, wd, v, w, dt);
+                let (v1, w1) = (v + dt * tau_l / m, w + dt * tau_a / inertia);
+                check_channel_step((&before.lin, v), (&c.lin, v1), m, lin, dt)?;
+                check_channel_step((&before.ang, w), (&c.ang, w1), inertia, ang, dt)?;
+                (v, w) = (v1, w1);
+            }
         }
     }
 
