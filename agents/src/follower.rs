@@ -572,17 +572,6 @@ mod tests {
         }
     }
 
-    /// Error dynamics (eq 6, sign-corrected) for a parent with constant (v_L, w_L):
-    /// x_e' = w_L y_e - v_F cos(theta_e) + f1, y_e' = -w_L x_e - v_F sin(theta_e) + f2,
-    /// theta_e' = w_F - w_L.
-    fn error_rates(e: &Errors, v: f64, w: f64) -> (f64, f64, f64) {
-        (
-            e.w_l * e.ye - v * e.the.cos() + e.f1,
-            -e.w_l * e.xe - v * e.the.sin() + e.f2,
-            w - e.w_l,
-        )
-    }
-
     fn errors_at(xe: f64, ye: f64, the: f64, vl: f64, wl: f64, slot: Slot) -> Errors {
         // Parent at the origin heading 0; follower placed so that the errors are (xe, ye, the).
         let parent = state(0.0, 0.0, 0.0, vl, wl);
@@ -701,67 +690,223 @@ mod tests {
         assert_eq!(f.command(202, &own, &straight).2, mode::STRAIGHT);
     }
 
+    /// One RK4 step of `h` [s] of the unicycle `x' = v cos(theta)`, `y' = v sin(theta)`,
+    /// `theta' = w` with `v`, `w` changing at the constant rates `a_v`, `a_w` of `s` (a robot under
+    /// a held command has `a_v = a_w = 0`).
+    fn advance(s: &RobotState, h: f64) -> RobotState {
+        let rate = |th: f64, t: f64| {
+            let v = s.v + s.a_v * t;
+            (v * th.cos(), v * th.sin(), s.w + s.a_w * t)
+        };
+        let k1 = rate(s.theta, 0.0);
+        let k2 = rate(s.theta + h / 2.0 * k1.2, h / 2.0);
+        let k3 = rate(s.theta + h / 2.0 * k2.2, h / 2.0);
+        let k4 = rate(s.theta + h * k3.2, h);
+        let d = |i: fn(&(f64, f64, f64)) -> f64| {
+            h / 6.0 * (i(&k1) + 2.0 * i(&k2) + 2.0 * i(&k3) + i(&k4))
+        };
+        RobotState {
+            x: s.x + d(|k| k.0),
+            y: s.y + d(|k| k.1),
+            theta: wrap(s.theta + d(|k| k.2)),
+            v: s.v + s.a_v * h,
+            w: s.w + s.a_w * h,
+            ..*s
+        }
+    }
+
+    /// Substeps of one control step at which V is evaluated.
+    const SUB: u32 = 8;
+
+    /// One closed-loop step of `dt`: the follower moves under its held command `(v, w)` while the
+    /// parent moves on (its `a_v`, `a_w` held). Returns both states at the end and
+    /// `(V(end) - V(start), bound)`, `V` evaluated by `lyap` at [`SUB`] substeps.
+    ///
+    /// The bound: along the step `V' (t) = grad V . f(x(t), u_k)` with `u_k` held, and
+    /// `V'(0) <= 0` is the continuous-time property of the law at the sampled state, so
+    /// `V(dt) - V(0) = dt V'(0) + dt^2/2 V''(xi) <= dt^2/2 max |V''|`: a discretisation term
+    /// of second order in dt, nothing of first order. `max |V''|` is taken from the central second
+    /// differences of V at the substeps, doubled (the estimate of V'' is exact to O(h^2) and V''
+    /// barely changes over one step), plus an allowance for rounding in V of 1e-12 (1 + |V|).
+    fn closed_loop_step(
+        own: &RobotState,
+        parent: &RobotState,
+        (v, w): (f64, f64),
+        dt: f64,
+        lyap: impl Fn(&RobotState, &RobotState) -> f64,
+    ) -> (RobotState, RobotState, f64, f64) {
+        let h = dt / f64::from(SUB);
+        let mut own = RobotState {
+            v,
+            w,
+            a_v: 0.0,
+            a_w: 0.0,
+            ..*own
+        };
+        let mut parent = *parent;
+        let mut vs = vec![lyap(&own, &parent)];
+        for _ in 0..SUB {
+            own = advance(&own, h);
+            parent = advance(&parent, h);
+            vs.push(lyap(&own, &parent));
+        }
+        let second = vs
+            .windows(3)
+            .map(|t| (t[2] - 2.0 * t[1] + t[0]).abs())
+            .fold(0.0, f64::max);
+        let big = vs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let bound = 0.5 * dt * dt * 2.0 * second / (h * h) + 1e-12 * (1.0 + big);
+        (own, parent, vs[vs.len() - 1] - vs[0], bound)
+    }
+
+    /// The follower whose errors to the slot of `parent` are `(xe, ye, the)`.
+    fn placed(parent: &RobotState, slot: Slot, xe: f64, ye: f64, the: f64) -> RobotState {
+        let (lxd, lyd) = slot.offset();
+        let (lx, ly) = (lxd - xe, lyd - ye);
+        let (s, c) = parent.theta.sin_cos();
+        state(
+            parent.x + c * lx - s * ly,
+            parent.y + s * lx + c * ly,
+            wrap(parent.theta + the),
+            0.0,
+            0.0,
+        )
+    }
+
+    /// Closed-loop steps of the production follower of `scheme` from a random state, in a random
+    /// frame, behind a parent moving as `parent` says; every step V (by `lyap`) may rise at most
+    /// by the discretisation bound of [`closed_loop_step`]. Stops early if `stop` says the
+    /// law's assumptions no longer hold.
+    fn lyapunov_along_closed_loop(
+        scheme: Scheme,
+        gains: FollowerGains,
+        slot: Slot,
+        parent: RobotState,
+        (xe, ye, the): (f64, f64, f64),
+        dt: f64,
+        want_mode: u32,
+        lyap: impl Fn(&Errors) -> f64,
+        stop: impl Fn(&Errors) -> bool,
+    ) -> Result<(), TestCaseError> {
+        let mut f = Follower::new(slot, scheme, gains, dt);
+        let mut own = placed(&parent, slot, xe, ye, the);
+        let mut parent = parent;
+        let v_of = |o: &RobotState, p: &RobotState| lyap(&slot.errors(o, p));
+        for k in 0..25 {
+            let e = slot.errors(&own, &parent);
+            if stop(&e) {
+                break;
+            }
+            let (v, w, m) = f.command(k, &own, &parent);
+            prop_assert_eq!(m, want_mode);
+            let (o, p, dv, bound) = closed_loop_step(&own, &parent, (v, w), dt, v_of);
+            prop_assert!(
+                dv <= bound,
+                "step {}: V rose by {:e} > bound {:e} (errors {:?}, command ({}, {}))",
+                k,
+                dv,
+                bound,
+                e,
+                v,
+                w
+            );
+            (own, parent) = (o, p);
+        }
+        Ok(())
+    }
+
+    /// Law U's V as the production `lyapunov` takes it: `psi = wrap(theta_e - beta)`,
+    /// `beta = atan2(f2, f1)` the direction of the slot's velocity.
+    fn unified_v(g: &UnifiedGains, e: &Errors) -> f64 {
+        g.lyapunov(e.xe, e.ye, wrap(e.the - e.f2.atan2(e.f1)))
+    }
+
     proptest! {
-        /// C2: V' = -c1 S^2 - (c3/c2) sin^2(theta_e) <= 0 for a straight-moving parent.
+        /// C2 (corrected scheme, straight case) behind a parent on a straight line at any speed
+        /// and acceleration: V = rho ln cosh(x_e/rho) + rho ln cosh(y_e/rho)
+        /// + (1 - cos theta_e)/c2 has V' = -c1 S^2 - (c3/c2) sin^2(theta_e) <= 0 for
+        /// w_L = 0 (section 6), so along closed-loop steps it rises at most by O(dt^2).
         #[test]
-        fn c2_lyapunov_never_increases(
+        fn c2_lyapunov_never_increases_along_closed_loop_steps(
             xe in -400.0f64..400.0, ye in -400.0f64..400.0, the in -3.1f64..3.1,
-            vl in 0.5f64..20.0, phi_d in -3.1f64..3.1,
+            (px, py, pth) in (-1000.0f64..1000.0, -1000.0f64..1000.0, -PI..PI),
+            vl in 0.5f64..20.0, avl in -2.0f64..2.0,
+            l_d in 20.0f64..300.0, phi_d in -3.1f64..3.1, dt in 1e-4f64..5e-3,
         ) {
-            let g = C2Gains::default();
-            let slot = Slot { l_d: 100.0, phi_d };
-            let e = errors_at(xe, ye, the, vl, 0.0, slot);
-            let (v, w) = g.command(&e);
-            let (dx, dy, dth) = error_rates(&e, v, w);
-            let a = (xe / g.rho).tanh();
-            let b = (ye / g.rho).tanh();
-            let vdot = a * dx + b * dy + the.sin() * dth / g.c2;
-            prop_assert!(vdot <= 1e-9, "V' = {vdot}");
+            let gains = FollowerGains::default();
+            let parent = RobotState { a_v: avl, ..state(px, py, pth, vl, 0.0) };
+            lyapunov_along_closed_loop(
+                Scheme::Corrected, gains, Slot { l_d, phi_d }, parent, (xe, ye, the), dt,
+                mode::STRAIGHT, |e| gains.c2.lyapunov(e.xe, e.ye, e.the), |_| false,
+            )?;
         }
 
-        /// U: V' = -c1 g^2 p^2 - (c3/c2) sin^2(psi) <= 0 for a parent at any constant (v_L, w_L).
+        /// U (unified scheme, the default, use_dbeta = false) behind a parent at any constant
+        /// (v_L, w_L): V = rho (sqrt(rho^2 + x_e^2 + y_e^2) - rho) + (1 - cos psi)/c2 has
+        /// V' = -c1 g^2 p^2 - (c3/c2) sin^2(psi) <= 0 (section 8), so along closed-loop steps it
+        /// rises at most by O(dt^2). The slot must move (v_r >= v_rmin), or beta is held.
         #[test]
-        fn unified_lyapunov_never_increases(
+        fn unified_lyapunov_never_increases_along_closed_loop_steps(
             xe in -400.0f64..400.0, ye in -400.0f64..400.0, the in -3.1f64..3.1,
-            vl in 0.5f64..20.0, wl in -0.05f64..0.05, phi_d in -3.1f64..3.1,
+            (px, py, pth) in (-1000.0f64..1000.0, -1000.0f64..1000.0, -PI..PI),
+            vl in 0.5f64..20.0, wl in -0.2f64..0.2,
+            l_d in 20.0f64..200.0, phi_d in -3.1f64..3.1, dt in 1e-4f64..5e-3,
         ) {
-            let g = UnifiedGains::default();
-            let slot = Slot { l_d: 100.0, phi_d };
-            let e = errors_at(xe, ye, the, vl, wl, slot);
-            prop_assume!(e.f1.hypot(e.f2) > g.v_rmin);
-            let mut beta = (1.0, 0.0);
-            let (v, w) = g.command(&e, &mut beta);
-            let beta = beta.1.atan2(beta.0);
-            let (dx, dy, dth) = error_rates(&e, v, w);
-            let gg = 1.0 / (1.0 + (xe * xe + ye * ye) / (g.rho * g.rho)).sqrt();
-            let psi = wrap(the - beta);
-            // beta is constant for a parent at constant (v_L, w_L), so psi' = theta_e'.
-            let vdot = gg * (xe * dx + ye * dy) + psi.sin() * dth / g.c2;
-            let (s, c) = the.sin_cos();
-            let p = xe * c + ye * s;
-            let expect = -g.c1 * gg * gg * p * p - g.c3 / g.c2 * psi.sin().powi(2);
-            prop_assert!(vdot <= 1e-9, "V' = {vdot}");
-            prop_assert!((vdot - expect).abs() <= 1e-7 * (1.0 + expect.abs()));
+            let gains = FollowerGains::default();
+            let g = gains.unified;
+            prop_assert!(!g.use_dbeta);
+            let parent = state(px, py, pth, vl, wl);
+            lyapunov_along_closed_loop(
+                Scheme::Unified, gains, Slot { l_d, phi_d }, parent, (xe, ye, the), dt,
+                mode::UNIFIED, |e| unified_v(&g, e), |e| e.f1.hypot(e.f2) < 2.0 * g.v_rmin,
+            )?;
         }
 
-        /// Corrected eq 12 on the reduced system (theta_e = 0): V = (y_e^2 + z^2)/2 has
-        /// V' = -k1 y_e^2 - k2 z^2 for a parent in a steady turn.
+        /// U with use_dbeta = true behind an accelerating, turning parent: with beta' in w_r,
+        /// V' = -c1 g^2 p^2 - (c3/c2) sin^2(psi) <= 0 holds for any w_L(t), f1(t), f2(t)
+        /// (section 8), so along closed-loop steps V rises at most by O(dt^2).
         #[test]
-        fn case1_lyapunov_never_increases(
+        fn unified_with_dbeta_lyapunov_never_increases_behind_an_accelerating_parent(
+            xe in -400.0f64..400.0, ye in -400.0f64..400.0, the in -3.1f64..3.1,
+            (px, py, pth) in (-1000.0f64..1000.0, -1000.0f64..1000.0, -PI..PI),
+            vl in 0.5f64..20.0, wl in -0.2f64..0.2, avl in -2.0f64..2.0, awl in -0.05f64..0.05,
+            l_d in 20.0f64..200.0, phi_d in -3.1f64..3.1, dt in 1e-4f64..5e-3,
+        ) {
+            let mut gains = FollowerGains::default();
+            gains.unified.use_dbeta = true;
+            let g = gains.unified;
+            let parent = RobotState { a_v: avl, a_w: awl, ..state(px, py, pth, vl, wl) };
+            lyapunov_along_closed_loop(
+                Scheme::Unified, gains, Slot { l_d, phi_d }, parent, (xe, ye, the), dt,
+                mode::UNIFIED, |e| unified_v(&g, e), |e| e.f1.hypot(e.f2) < 2.0 * g.v_rmin,
+            )?;
+        }
+
+        /// Corrected eq 12 (corrected scheme, turning case) behind a parent in a steady turn,
+        /// started on the reduced system theta_e = 0, which the closed loop keeps
+        /// (theta_e' = w_F - w_L = -k3 theta_e): V = (y_e^2 + z^2)/2 with
+        /// z = x_e - (k1 y_e + f2)/w_L has V' = -k1 y_e^2 - k2 z^2 (section 5), so along
+        /// closed-loop steps it rises at most by O(dt^2). Case 1 has no production
+        /// `lyapunov()` (its V needs w_L), so V is written here.
+        #[test]
+        fn case1_lyapunov_never_increases_along_closed_loop_steps(
             xe in -200.0f64..200.0, ye in -200.0f64..200.0,
-            vl in 1.0f64..20.0, wl in 0.02f64..0.2,
+            (px, py, pth) in (-1000.0f64..1000.0, -1000.0f64..1000.0, -PI..PI),
+            vl in 1.0f64..20.0, wl in 0.02f64..0.2, left: bool,
+            l_d in 20.0f64..200.0, phi_d in -3.1f64..3.1, dt in 1e-4f64..5e-3,
         ) {
-            let g = Case1Gains::default();
-            let slot = Slot { l_d: 100.0, phi_d: PI / 2.0 };
-            let e = errors_at(xe, ye, 0.0, vl, wl, slot);
-            let (v, w) = case1_corrected(&g, &e);
-            let (dx, dy, _) = error_rates(&e, v, w);
-            let z = e.xe - (g.k1 * e.ye + e.f2) / e.w_l;
-            // alpha' = 0 for constant w_L and f2, so z' = x_e' - k1 y_e'/w_L.
-            let dz = dx - g.k1 * dy / e.w_l;
-            let vdot = e.ye * dy + z * dz;
-            let expect = -g.k1 * e.ye * e.ye - g.k2 * z * z;
-            prop_assert!((vdot - expect).abs() <= 1e-6 * (1.0 + expect.abs()), "{vdot} vs {expect}");
+            let gains = FollowerGains::default();
+            let g = gains.case1;
+            let wl = if left { wl } else { -wl };
+            let parent = state(px, py, pth, vl, wl);
+            let v = |e: &Errors| {
+                let z = e.xe - (g.k1 * e.ye + e.f2) / e.w_l;
+                0.5 * (e.ye * e.ye + z * z)
+            };
+            lyapunov_along_closed_loop(
+                Scheme::Corrected, gains, Slot { l_d, phi_d }, parent, (xe, ye, 0.0), dt,
+                mode::TURNING, v, |_| false,
+            )?;
         }
     }
 }

@@ -64,6 +64,7 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
     use proptest::prelude::*;
+    use std::f64::consts::PI;
 
     #[test]
     fn kanayama_matches_hand_computed_values() {
@@ -93,25 +94,81 @@ mod tests {
         assert_relative_eq!(w, 0.1 + 0.125 + 0.5 * 0.5f64.sin(), epsilon = 1e-12);
     }
 
+    /// A robot or the reference point: pose, speeds.
+    #[derive(Debug, Clone, Copy)]
+    struct Unicycle {
+        x: f64,
+        y: f64,
+        theta: f64,
+        v: f64,
+        w: f64,
+    }
+
+    /// One RK4 step of `h` [s] of `x' = v cos(theta)`, `y' = v sin(theta)`, `theta' = w` at
+    /// constant `(v, w)`.
+    fn advance(s: Unicycle, h: f64) -> Unicycle {
+        let rate = |th: f64| (s.v * th.cos(), s.v * th.sin());
+        let k1 = rate(s.theta);
+        let k2 = rate(s.theta + h / 2.0 * s.w);
+        let k4 = rate(s.theta + h * s.w);
+        Unicycle {
+            x: s.x + h / 6.0 * (k1.0 + 4.0 * k2.0 + k4.0),
+            y: s.y + h / 6.0 * (k1.1 + 4.0 * k2.1 + k4.1),
+            theta: wrap(s.theta + h * s.w),
+            ..s
+        }
+    }
+
+    /// Substeps of one control step at which V is evaluated.
+    const SUB: u32 = 8;
+
     proptest! {
-        /// V' = dV/dx (x' ) along the closed loop error dynamics is never positive:
-        /// x_Le' = w y_Le - v + v_R cos(theta_Le), y_Le' = -w x_Le + v_R sin(theta_Le),
-        /// theta_Le' = w_R - w.
+        /// Closed-loop steps of the production law from random errors, in a random frame, on a
+        /// random reference line or circle: V = (x_Le^2 + y_Le^2)/2 + (1 - cos theta_Le)/k2
+        /// (the production `lyapunov`) has V' = -k1 x_Le^2 - (k3/k2) v_R sin^2(theta_Le) <= 0
+        /// at the sampled state. With the command held over the step,
+        /// V(dt) - V(0) = dt V'(0) + dt^2/2 V''(xi) <= dt^2/2 max |V''|: V may rise only by
+        /// that second-order term. max |V''| is the largest central second difference of V at
+        /// 8 substeps, doubled as a margin for the estimate, plus 1e-12 (1 + |V|) for rounding.
         #[test]
-        fn kanayama_lyapunov_never_increases(
+        fn kanayama_lyapunov_never_increases_along_closed_loop_steps(
             xe in -300.0f64..300.0, ye in -300.0f64..300.0, the in -3.1f64..3.1,
-            vr in 0.1f64..20.0, wr in -0.5f64..0.5,
+            (x, y, th) in (-1000.0f64..1000.0, -1000.0f64..1000.0, -PI..PI),
+            vr in 0.1f64..20.0, wr in -0.5f64..0.5, dt in 1e-4f64..5e-3,
         ) {
             let g = KanayamaGains::default();
-            let r = RefPoint { x: xe, y: ye, theta: the, v: vr, w: wr };
-            let (v, w) = g.command(&r, 0.0, 0.0, 0.0);
-            let dx = w * ye - v + vr * the.cos();
-            let dy = -w * xe + vr * the.sin();
-            let dth = wr - w;
-            let vdot = xe * dx + ye * dy + the.sin() * dth / g.k2;
-            let expect = -g.k1 * xe * xe - g.k3 / g.k2 * vr * the.sin().powi(2);
-            prop_assert!(vdot <= 1e-9 * (1.0 + expect.abs()));
-            prop_assert!((vdot - expect).abs() <= 1e-7 * (1.0 + expect.abs()));
+            let (s, c) = th.sin_cos();
+            let mut robot = Unicycle { x, y, theta: th, v: 0.0, w: 0.0 };
+            let mut reference = Unicycle {
+                x: x + c * xe - s * ye,
+                y: y + s * xe + c * ye,
+                theta: wrap(th + the),
+                v: vr,
+                w: wr,
+            };
+            let point = |r: Unicycle| RefPoint { x: r.x, y: r.y, theta: r.theta, v: r.v, w: r.w };
+            let v_of = |r: Unicycle, robot: Unicycle| {
+                let (xe, ye, the) = tracking_error(&point(r), robot.x, robot.y, robot.theta);
+                g.lyapunov(xe, ye, the)
+            };
+            let h = dt / f64::from(SUB);
+            for k in 0..25 {
+                (robot.v, robot.w) = g.command(&point(reference), robot.x, robot.y, robot.theta);
+                let mut vs = vec![v_of(reference, robot)];
+                for _ in 0..SUB {
+                    robot = advance(robot, h);
+                    reference = advance(reference, h);
+                    vs.push(v_of(reference, robot));
+                }
+                let second = vs
+                    .windows(3)
+                    .map(|t| (t[2] - 2.0 * t[1] + t[0]).abs())
+                    .fold(0.0, f64::max);
+                let big = vs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let bound = 0.5 * dt * dt * 2.0 * second / (h * h) + 1e-12 * (1.0 + big);
+                let dv = vs[vs.len() - 1] - vs[0];
+                prop_assert!(dv <= bound, "step {}: V rose by {:e} > bound {:e}", k, dv, bound);
+            }
         }
     }
 }
