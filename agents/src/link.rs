@@ -352,6 +352,159 @@ mod tests {
         );
     }
 
+    /// Mean and standard deviation of the delays `fate(k) - k` [steps] of `n` messages on a
+    /// lossless link that may reorder (so every delay is the drawn one, not pushed back behind an
+    /// earlier message).
+    fn delay_moments(model: LinkModel, n: u64) -> (f64, f64, Vec<u64>) {
+        let model = LinkModel {
+            reorder: true,
+            ..model
+        };
+        let d: Vec<u64> = run(model, 11, n)
+            .iter()
+            .enumerate()
+            .map(|(k, &f)| f - k as u64)
+            .collect();
+        let mean = d.iter().sum::<u64>() as f64 / n as f64;
+        let var = d.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+        (mean, var.sqrt(), d)
+    }
+
+    /// Checks a sample's mean and standard deviation against a distribution's `mean`, `std`
+    /// and kurtosis `kurt` (E(X - mu)^4 / sigma^4). The delay is rounded to whole steps, which
+    /// adds variance 1/12 (Sheppard) and leaves the mean alone to well below the tolerances.
+    /// Tolerances: 3.29 standard errors (two-sided 99.9 %) of the mean, sigma/sqrt(n), and of the
+    /// standard deviation, sigma sqrt((kurt - 1)/(4 n)), plus 1 % of sigma for the rounding.
+    fn assert_moments(what: &str, (mean, std, n): (f64, f64, u64), want: (f64, f64, f64)) {
+        let (mu, sigma, kurt) = want;
+        let sigma = (sigma * sigma + 1.0 / 12.0).sqrt();
+        let n = n as f64;
+        let tol_mean = Z999 * sigma / n.sqrt() + 0.01 * sigma;
+        let tol_std = Z999 * sigma * ((kurt - 1.0) / (4.0 * n)).sqrt() + 0.01 * sigma;
+        assert!(
+            (mean - mu).abs() < tol_mean,
+            "{what}: mean delay {mean} vs {mu} +- {tol_mean}"
+        );
+        assert!(
+            (std - sigma).abs() < tol_std,
+            "{what}: delay std {std} vs {sigma} +- {tol_std}"
+        );
+    }
+
+    #[test]
+    fn uniform_jitter_has_the_mean_and_spread_of_its_parameters() {
+        let n = 200_000;
+        for (delay, max) in [(10, 20.0), (0, 60.0)] {
+            let (mean, std, d) = delay_moments(
+                LinkModel {
+                    delay,
+                    jitter: Jitter::Uniform { max },
+                    max_delay: 200,
+                    ..LinkModel::default()
+                },
+                n,
+            );
+            // U[delay, delay + max]: mean delay + max/2, variance max^2/12, kurtosis 9/5.
+            let want = (delay as f64 + max / 2.0, max / 12f64.sqrt(), 1.8);
+            assert_moments("uniform", (mean, std, n), want);
+            assert_eq!(*d.iter().min().unwrap(), delay);
+            assert_eq!(*d.iter().max().unwrap(), delay + max as u64);
+        }
+    }
+
+    #[test]
+    fn normal_jitter_has_the_mean_and_spread_of_its_parameters() {
+        let n = 200_000;
+        for (delay, std) in [(50, 10.0), (100, 3.0)] {
+            // Truncation at 0 and at max_delay is 5 sigma away or more: negligible.
+            let m = LinkModel {
+                delay,
+                jitter: Jitter::Normal { std },
+                max_delay: 400,
+                ..LinkModel::default()
+            };
+            let (mean, sd, d) = delay_moments(m, n);
+            assert_moments("normal", (mean, sd, n), (delay as f64, std, 3.0));
+            // Symmetric: as many messages early as late.
+            let early = d.iter().filter(|&&x| x < delay).count() as f64;
+            let late = d.iter().filter(|&&x| x > delay).count() as f64;
+            let half = Z999 * (early + late).sqrt();
+            assert!((early - late).abs() < half, "{early} early, {late} late");
+        }
+    }
+
+    #[test]
+    fn pareto_jitter_has_the_mean_spread_and_tail_of_its_parameters() {
+        let n = 400_000;
+        // shape 5: finite moments up to the fourth, so the sample std converges; the cap
+        // (10 000 steps) is (1 + 10000/200)^-5, about 3e-9, out in the tail.
+        let (delay, scale, shape) = (5u64, 200.0, 5.0);
+        let (mean, std, d) = delay_moments(
+            LinkModel {
+                delay,
+                jitter: Jitter::Pareto { scale, shape },
+                max_delay: 10_000,
+                ..LinkModel::default()
+            },
+            n,
+        );
+        // Lomax: mean scale/(a-1), variance scale^2 a/((a-1)^2 (a-2)),
+        // kurtosis 3 + 6 (a^3 + a^2 - 6a - 2)/(a (a-3) (a-4)).
+        let a: f64 = shape;
+        let mu = scale / (a - 1.0);
+        let sigma = scale * (a / ((a - 1.0).powi(2) * (a - 2.0))).sqrt();
+        let kurt = 3.0 + 6.0 * (a.powi(3) + a * a - 6.0 * a - 2.0) / (a * (a - 3.0) * (a - 4.0));
+        assert_moments("pareto", (mean, std, n), (delay as f64 + mu, sigma, kurt));
+        // The tail: P(extra > x) = (1 + x/scale)^-shape, at x = 2 and 5 scales.
+        for x in [400u64, 1000] {
+            let p = (1.0 + x as f64 / scale).powf(-shape);
+            let got = d.iter().filter(|&&v| v > delay + x).count() as f64 / n as f64;
+            let half = Z999 * (p * (1.0 - p) / n as f64).sqrt() + 1e-4 * p;
+            assert!(
+                (got - p).abs() < half,
+                "P(extra > {x}) = {got} vs {p} +- {half}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_fault_generator_gives_the_published_draws_for_a_fixed_key() {
+        // Golden values, recorded from the generator as it is: a refactor that changes any draw
+        // changes every published experiment with impairments, and must fail here.
+        let (seed, link, step) = (20_240_611_u64, 3_u64, 123_456_u64);
+        let u = uniform(seed, link, step, STREAM_LOSS);
+        // The generator's 53 bits, exactly (u is k / 2^53).
+        let bits = (u * (1u64 << 53) as f64) as u64;
+        assert_eq!(bits, GOLDEN_BITS);
+        assert_eq!(u.to_bits(), GOLDEN_U.to_bits(), "{u:e}");
+        let z = normal(seed, link, step);
+        assert_eq!(z.to_bits(), GOLDEN_NORMAL.to_bits(), "{z:e}");
+        let mut r = LinkReceiver::new(
+            LinkModel {
+                delay: 7,
+                jitter: Jitter::Pareto {
+                    scale: 3.0,
+                    shape: 2.5,
+                },
+                loss: Loss::Bernoulli { p: 0.2 },
+                reorder: true,
+                max_delay: 500,
+            },
+            seed,
+            link,
+        );
+        let fates: Vec<u64> = (step..step + 8).map(|k| r.fate(k)).collect();
+        assert_eq!(fates, GOLDEN_FATES);
+    }
+
+    /// Recorded at commit 6c0e0a5 (the generator of every experiment published so far).
+    const GOLDEN_BITS: u64 = 1_697_585_001_311_713;
+    const GOLDEN_U: f64 = 0.18846979547145903;
+    const GOLDEN_NORMAL: f64 = 0.39564472011857155;
+    const GOLDEN_FATES: [u64; 8] = [
+        DROPPED, 123_466, 123_465, 123_466, 123_467, 123_470, 123_472, DROPPED,
+    ];
+
     #[test]
     fn fixed_delay_is_exact_in_steps() {
         let mut r = LinkReceiver::new(
