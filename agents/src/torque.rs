@@ -298,6 +298,43 @@ mod tests {
         }
     }
 
+    /// Runs the controller against the true plant (m = 10 kg, I = 2000 kg px^2) for `secs` [s]
+    /// under persistently exciting demands, and returns the estimates `(m^, I^)` every second.
+    fn estimates_under_excitation(m_hat0: f64, i_hat0: f64, secs: u32) -> Vec<(f64, f64)> {
+        let (m, inertia, dt) = (10.0, 2000.0, 0.0005);
+        let mut c = Mrac::new(MracParams::default(), m_hat0, i_hat0);
+        let (mut v, mut w) = (0.0, 0.0);
+        let mut out = vec![(m_hat0, i_hat0)];
+        for k in 1..=secs * 2000 {
+            let t = f64::from(k) * dt;
+            let vd = 5.0 + 5.0 * (2.0 * t).sin() + 2.0 * (5.3 * t).sin();
+            let wd = (1.7 * t).sin() + 0.5 * (4.1 * t).cos();
+            let (tl, ta, _, _) = c.step(vd, wd, v, w, dt);
+            v += dt * tl / m;
+            w += dt * ta / inertia;
+            if k % 2000 == 0 {
+                out.push((c.lin.theta1, c.ang.theta1));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn mrac_estimates_move_toward_the_true_mass_and_inertia_under_excitation() {
+        // m^0 and I^0 50 % wrong either way, as the reference starts them.
+        for (m_hat0, i_hat0) in [(5.0, 3000.0), (15.0, 1000.0)] {
+            let est = estimates_under_excitation(m_hat0, i_hat0, 60);
+            let (m_err0, i_err0) = ((m_hat0 - 10.0f64).abs(), (i_hat0 - 2000.0f64).abs());
+            let (m_end, i_end) = est[est.len() - 1];
+            let (m_mid, i_mid) = est[est.len() / 2];
+            // Halfway the error has shrunk, and by the end it is a small part of what it was.
+            assert!((m_mid - 10.0).abs() < 0.5 * m_err0, "m^: {est:?}");
+            assert!((i_mid - 2000.0).abs() < 0.5 * i_err0, "I^: {est:?}");
+            assert!((m_end - 10.0).abs() < 0.1 * m_err0, "m^: {est:?}");
+            assert!((i_end - 2000.0).abs() < 0.1 * i_err0, "I^: {est:?}");
+        }
+    }
+
     #[test]
     fn mrac_tracks_a_velocity_step_with_fifty_percent_wrong_mass() {
         // Simulate m v' = tau with m = 10 and m^0 = 5 (50 % low): v follows v_d = 5 px/s.
