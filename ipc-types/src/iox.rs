@@ -63,6 +63,21 @@ pub fn node(cfg: &Config, name: &str) -> Result<Node<ipc::Service>, IpcError> {
         .map_err(err(format!("create node {name}")))
 }
 
+/// A node of the run named `name` that registers no signal handler: the orchestrator's own
+/// handlers decide what each signal does.
+pub fn node_without_signal_handling(
+    cfg: &Config,
+    name: &str,
+) -> Result<Node<ipc::Service>, IpcError> {
+    set_log_level(LogLevel::Error);
+    NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(err(format!("node name {name:?}")))?)
+        .config(cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(err(format!("create node {name}")))
+}
+
 /// Sizes the creator gives the services.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Limits {

@@ -6,8 +6,6 @@ use crate::scenario::{self, Overrides};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 /// Leader-follower formation control of differential-drive robots, as a real multi-process system.
@@ -201,7 +199,7 @@ fn overrides(a: &RunArgs) -> Overrides {
     }
 }
 
-/// Exit code of a run that was stopped with Ctrl-C.
+/// Exit code of a run that was stopped with Ctrl-C (128 + SIGINT); SIGTERM gives 143, SIGHUP 129.
 pub const EXIT_INTERRUPTED: u8 = 130;
 
 fn run(a: &RunArgs) -> ExitCode {
@@ -221,12 +219,13 @@ fn run(a: &RunArgs) -> ExitCode {
         quiet: a.quiet,
         plots: !a.no_plots,
     };
-    let flag = Arc::new(AtomicBool::new(false));
-    {
-        let flag = flag.clone();
-        let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+    if let Err(e) = crate::signals::install() {
+        eprintln!("warning: signal handlers not installed: {e}");
     }
-    let stop = move || flag.load(Ordering::SeqCst);
+    let stop = || {
+        crate::signals::suspend_if_asked();
+        crate::signals::stop_signal().is_some()
+    };
     if !a.quiet {
         eprintln!(
             "{}: {} robots, {} steps of {} s ({} s), {}, into {}",
@@ -277,12 +276,9 @@ fn run(a: &RunArgs) -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Err(RunError::Interrupted { step }) => {
-            eprintln!(
-                "interrupted at step {step}; the log in {} holds steps 0..{step}",
-                opts.out.display()
-            );
-            ExitCode::from(EXIT_INTERRUPTED)
+        Err(e @ RunError::Interrupted { signal, .. }) => {
+            eprintln!("{e} (in {})", opts.out.display());
+            ExitCode::from(signal.map_or(EXIT_INTERRUPTED, |s| 128 + s as u8))
         }
         Err(e) => {
             eprintln!("error: {e}");

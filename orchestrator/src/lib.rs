@@ -11,6 +11,7 @@ pub mod multi;
 pub mod plots;
 pub mod run;
 pub mod scenario;
+pub mod signals;
 pub mod sink;
 pub mod spec;
 pub mod sweep;

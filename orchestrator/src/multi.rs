@@ -495,7 +495,7 @@ pub fn run_multi_process(
     };
     let ipc = |e: iox::IpcError| RunError::Process(e.to_string());
     let cfg = iox::config(&prefix).map_err(ipc)?;
-    let node = iox::node(&cfg, "orchestrator").map_err(ipc)?;
+    let node = iox::node_without_signal_handling(&cfg, "orchestrator").map_err(ipc)?;
     let entry_bytes = std::mem::size_of::<LogEntry>() * n.max(1);
     let log_buffer = ((8usize << 20) / entry_bytes).clamp(16, 4096);
     let sv = Services::create(
@@ -580,6 +580,8 @@ pub fn run_multi_process(
         drop(stdin);
     }
 
+    crate::signals::set_children(running.procs.iter().map(|p| p.child.id() as i32).collect());
+    let mut resumed = crate::signals::resumed_count();
     let mut progress = Progress::new(spec.steps, opts.quiet);
     let start = Instant::now();
     let mut next = 0u64; // the next step whose record we expect
@@ -663,12 +665,22 @@ pub fn run_multi_process(
             )));
             break;
         }
-        if stop() || node.wait(Duration::from_millis(1)).is_err() {
-            failure = Some(RunError::Interrupted { step: next });
+        if stop() {
+            failure = Some(RunError::Interrupted {
+                step: next,
+                signal: crate::signals::stop_signal(),
+            });
             break;
         }
+        if crate::signals::resumed_count() != resumed {
+            // The run was suspended (Ctrl-Z): the pause is not a hang.
+            resumed = crate::signals::resumed_count();
+            last_progress = Instant::now();
+        }
+        std::thread::sleep(Duration::from_millis(1));
     }
     progress.finish();
+    crate::signals::set_children(Vec::new());
     let wall = start.elapsed();
     if failure.is_none() {
         // Let the plant go (it waits for its stdin to close), then every agent ends by itself.

@@ -66,11 +66,14 @@ pub enum RunError {
     /// The plots failed.
     #[error("plots: {0}")]
     Plot(String),
-    /// The run was stopped before its end (Ctrl-C); the log holds every finished step.
-    #[error("interrupted at step {step}; the log holds steps 0..{step}")]
+    /// The run was stopped before its end (Ctrl-C, SIGTERM, SIGHUP); the log holds every
+    /// finished step.
+    #[error("interrupted by {} at step {step}; the log holds steps 0 to {}", signal.map_or("a stop request", crate::signals::name), step.saturating_sub(1))]
     Interrupted {
         /// The first step that did not finish.
         step: u64,
+        /// The signal that stopped it, if a signal did.
+        signal: Option<i32>,
     },
     /// A process of the multi-process run failed.
     #[error("{0}")]
@@ -252,7 +255,10 @@ pub fn run_in_process(
     let wall = start.elapsed();
     let summary = sink.finish()?;
     if let Some(step) = interrupted {
-        return Err(RunError::Interrupted { step });
+        return Err(RunError::Interrupted {
+            step,
+            signal: crate::signals::stop_signal(),
+        });
     }
     close_run(spec, opts, summary, wall)
 }
