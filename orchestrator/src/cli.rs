@@ -45,8 +45,19 @@ pub enum Cmd {
     Run(RunArgs),
     /// List the shipped scenarios.
     Scenarios,
-    /// Export a run's log.
+    /// Export a run's log to CSV, Parquet (pandas) or MCAP (Foxglove).
     Export(ExportArgs),
+    /// Rebuild a run folder's summary.json from its scenario.toml and log.bin (after a run was
+    /// killed before it wrote one).
+    Summarize {
+        /// The run folder.
+        dir: PathBuf,
+    },
+    /// Print a shell completion script: `formation completions bash > ~/.local/share/bash-completion/completions/formation`.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
     /// Run a grid of latency x loss x seed and plot how the formation error grows.
     Sweep(crate::sweep::SweepArgs),
     /// Measure steps/s of the multi-process lockstep beside the in-process run and the plain
@@ -112,6 +123,9 @@ pub struct RunArgs {
     /// No progress bar and no summary table.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Print summary.json on stdout at the end (for scripts: `formation run -q --json | jq`).
+    #[arg(long)]
+    pub json: bool,
     /// Skip the plots.
     #[arg(long)]
     pub no_plots: bool,
@@ -162,6 +176,33 @@ pub struct ExportArgs {
     pub every: u64,
 }
 
+fn summarize(dir: &std::path::Path) -> ExitCode {
+    use crate::summarize::SummarizeError;
+    match crate::summarize::summarize(dir) {
+        Ok(r) => {
+            if let Some(why) = r.end.describe(r.run_steps) {
+                eprintln!("note: {why}");
+            }
+            if r.log_every > 1 {
+                eprintln!(
+                    "note: the log holds every {}th step only; the metrics come from those",
+                    r.log_every
+                );
+            }
+            if let Some(d) = &r.file.diverged {
+                eprintln!("note: {d}");
+            }
+            println!("{}", dir.join("summary.json").display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            let bad_input = !matches!(e, SummarizeError::Write(_));
+            ExitCode::from(if bad_input { 2 } else { 1 })
+        }
+    }
+}
+
 fn export(a: &ExportArgs) -> ExitCode {
     let mut formats = a.format.clone();
     formats.dedup();
@@ -196,6 +237,20 @@ fn overrides(a: &RunArgs) -> Overrides {
         loss: a.loss,
         reorder: a.reorder,
         stale: a.stale.clone(),
+    }
+}
+
+/// Exit code of a run whose state or command diverged (the program worked, the controller did
+/// not): the run stops at that step, summary.json says where.
+pub const EXIT_DIVERGED: u8 = 3;
+
+/// With `--json`, prints the run's summary.json on stdout.
+fn print_json(a: &RunArgs, out: &std::path::Path) {
+    if a.json {
+        match std::fs::read_to_string(out.join("summary.json")) {
+            Ok(s) => print!("{s}"),
+            Err(e) => eprintln!("warning: cannot read summary.json: {e}"),
+        }
     }
 }
 
@@ -263,6 +318,17 @@ fn run(a: &RunArgs) -> ExitCode {
         run_multi_process(&loaded, &opts, &popts, &stop)
     };
     match result {
+        Ok(r) if r.diverged.is_some() => {
+            let d = r.diverged.as_ref().expect("checked");
+            eprintln!(
+                "diverged: {d}; the run stopped there (the log holds steps 0 to {}); summary.json \
+                 and the plots in {} show it up to that step",
+                d.step,
+                r.out.display()
+            );
+            print_json(a, &r.out);
+            ExitCode::from(EXIT_DIVERGED)
+        }
         Ok(r) => {
             if !a.quiet {
                 let sps = loaded.spec.steps as f64 / r.wall.as_secs_f64().max(1e-9);
@@ -274,6 +340,7 @@ fn run(a: &RunArgs) -> ExitCode {
                     r.out.display()
                 );
             }
+            print_json(a, &r.out);
             ExitCode::SUCCESS
         }
         Err(e @ RunError::Interrupted { signal, .. }) => {
@@ -310,6 +377,17 @@ pub fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Cmd::Export(a) => export(&a),
+        Cmd::Summarize { dir } => summarize(&dir),
+        Cmd::Completions { shell } => {
+            use clap::CommandFactory;
+            clap_complete::generate(
+                shell,
+                &mut Cli::command(),
+                "formation",
+                &mut std::io::stdout(),
+            );
+            ExitCode::SUCCESS
+        }
         Cmd::Bench(a) => crate::bench::main(&a),
         Cmd::Sweep(a) => crate::sweep::main(&a),
     }

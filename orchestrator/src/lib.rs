@@ -4,15 +4,18 @@
 
 pub mod bench;
 pub mod cli;
+pub mod diverge;
 pub mod export;
 pub mod log;
 pub mod metrics;
 pub mod multi;
 pub mod plots;
+pub mod provenance;
 pub mod run;
 pub mod scenario;
 pub mod signals;
 pub mod sink;
 pub mod spec;
+pub mod summarize;
 pub mod sweep;
 pub mod sweep_plots;

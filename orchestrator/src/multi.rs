@@ -7,6 +7,7 @@
 
 use crate::run::{Progress, RunError, RunOptions, RunReport, close_run, open_run};
 use crate::scenario::Loaded;
+use crate::sink::Recorded;
 use agents::process::AgentJob;
 use ipc_types::iox::{self, Limits, Services};
 use ipc_types::{LogEntry, plant_to_orchestrator::Stall};
@@ -588,6 +589,7 @@ pub fn run_multi_process(
     let mut last_progress = Instant::now();
     let mut last_stall: Option<Stall> = None;
     let mut failure: Option<RunError> = None;
+    let mut diverged = false;
     let startup_grace = Duration::from_secs(30) + Duration::from_millis(20 * groups.len() as u64);
     let mut polls = 0u64;
     'outer: loop {
@@ -608,10 +610,15 @@ pub fn run_multi_process(
                 )));
                 break 'outer;
             }
-            let ok = sink.record(step, sample.payload());
+            let recorded = sink.record(step, sample.payload());
             drop(sample);
-            if !ok {
-                break 'outer;
+            match recorded {
+                Recorded::Kept => {}
+                Recorded::WriterStopped => break 'outer,
+                Recorded::Diverged => {
+                    diverged = true;
+                    break 'outer;
+                }
             }
             got_any = true;
             next += 1;
@@ -682,7 +689,7 @@ pub fn run_multi_process(
     progress.finish();
     crate::signals::set_children(Vec::new());
     let wall = start.elapsed();
-    if failure.is_none() {
+    if failure.is_none() && !diverged {
         // Let the plant go (it waits for its stdin to close), then every agent ends by itself.
         running.plant_stdin = None;
         let deadline = Instant::now() + Duration::from_secs(5);
@@ -712,7 +719,7 @@ pub fn run_multi_process(
     drop(node);
     drop(running);
     drop(bell);
-    let summary = sink.finish()?;
+    let (summary, divergence) = sink.finish()?;
     if let Some(f) = failure {
         return Err(f);
     }
@@ -723,7 +730,7 @@ pub fn run_multi_process(
         plant_cpu: cpus.plant,
         agent_cpus: cpus.agents.clone(),
     });
-    close_run(spec, opts, summary, wall)
+    close_run(loaded, opts, summary, divergence, wall)
 }
 
 #[cfg(test)]

@@ -4,10 +4,12 @@
 //! of step k; all commands of step k are held while the plant integrates from k to k+1. Step k's
 //! log record holds the states of step k and the commands computed from them.
 
+use crate::diverge::Divergence;
 use crate::log::{LogError, LogHeader};
 use crate::metrics::{Metrics, Summary, summary_table};
+use crate::provenance::{Provenance, SCHEMA_VERSION, SummaryFile};
 use crate::scenario::Loaded;
-use crate::sink::LogSink;
+use crate::sink::{LogSink, Recorded};
 use crate::spec::RunSpec;
 use agents::{Agent, AgentError};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -35,6 +37,8 @@ pub struct RunOptions {
 pub struct RunReport {
     /// The metrics of the run.
     pub summary: Summary,
+    /// Where the run diverged, if it did (it then stopped at that step).
+    pub diverged: Option<Divergence>,
     /// The run folder.
     pub out: PathBuf,
     /// Wall-clock time of the stepping loop.
@@ -119,19 +123,28 @@ pub fn open_run(loaded: &Loaded, opts: &RunOptions) -> Result<LogSink, RunError>
     )?)
 }
 
-/// Writes `summary.json` and the plots, prints the table unless quiet.
+/// Writes `summary.json` (with provenance and divergence) and the plots, prints the table
+/// unless quiet. A diverged run's plots show it up to the step it diverged.
 pub fn close_run(
-    spec: &RunSpec,
+    loaded: &Loaded,
     opts: &RunOptions,
     summary: Summary,
+    diverged: Option<Divergence>,
     wall: Duration,
 ) -> Result<RunReport, RunError> {
+    let spec = &loaded.spec;
     let mut files = vec![opts.out.join("scenario.toml"), opts.out.join("log.bin")];
     let path = opts.out.join("summary.json");
-    let json = serde_json::to_string_pretty(&summary).expect("a summary always serialises");
-    let tmp = opts.out.join(".summary.json.tmp");
-    std::fs::write(&tmp, json + "\n").map_err(io_err(&tmp))?;
-    std::fs::rename(&tmp, &path).map_err(io_err(&path))?;
+    let file = SummaryFile {
+        schema_version: SCHEMA_VERSION,
+        summary,
+        diverged,
+        provenance: Some(Provenance::of_this_process(
+            &loaded.resolved_toml,
+            spec.seed,
+        )),
+    };
+    write_summary(&opts.out, &file)?;
     files.push(path);
     if opts.plots {
         let plots = crate::plots::write_plots(&opts.out, &opts.out.join("log.bin"), spec)
@@ -139,14 +152,24 @@ pub fn close_run(
         files.extend(plots);
     }
     if !opts.quiet {
-        eprintln!("{}", summary_table(&summary));
+        eprintln!("{}", summary_table(&file.summary));
     }
     Ok(RunReport {
-        summary,
+        summary: file.summary,
+        diverged: file.diverged,
         out: opts.out.clone(),
         wall,
         files,
     })
+}
+
+/// Writes `dir/summary.json` through a temporary file, so a reader never sees half of it.
+pub fn write_summary(dir: &Path, file: &SummaryFile) -> Result<(), RunError> {
+    let path = dir.join("summary.json");
+    let json = serde_json::to_string_pretty(file).expect("a summary always serialises");
+    let tmp = dir.join(".summary.json.tmp");
+    std::fs::write(&tmp, json + "\n").map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(io_err(&path))
 }
 
 /// A progress bar that appears once a run has taken longer than a second.
@@ -237,8 +260,9 @@ pub fn run_in_process(
                 .zip(&cmds)
                 .map(|(s, c)| LogEntry { state: *s, cmd: *c }),
         );
-        if !sink.record(k, &entries) {
-            break;
+        match sink.record(k, &entries) {
+            Recorded::Kept => {}
+            Recorded::WriterStopped | Recorded::Diverged => break,
         }
         if k < spec.steps {
             plant.step(&cmds)?;
@@ -253,12 +277,12 @@ pub fn run_in_process(
     }
     progress.finish();
     let wall = start.elapsed();
-    let summary = sink.finish()?;
+    let (summary, diverged) = sink.finish()?;
     if let Some(step) = interrupted {
         return Err(RunError::Interrupted {
             step,
             signal: crate::signals::stop_signal(),
         });
     }
-    close_run(spec, opts, summary, wall)
+    close_run(loaded, opts, summary, diverged, wall)
 }

@@ -8,6 +8,7 @@
 //! allocates, and the stepping side never waits on the disk unless the writer falls a whole queue
 //! behind.
 
+use crate::diverge::Divergence;
 use crate::log::{LogError, LogHeader, LogWriter, StepRecord};
 use crate::metrics::{Metrics, Summary};
 use crossbeam_channel::{Receiver, Sender, bounded};
@@ -27,6 +28,8 @@ pub struct LogSink {
     metrics: Metrics,
     every: u64,
     last: u64,
+    dt: f64,
+    diverged: Option<Divergence>,
 }
 
 impl LogSink {
@@ -57,17 +60,36 @@ impl LogSink {
             metrics,
             every: header.log_every.max(1),
             last: header.steps,
+            dt: header.dt,
+            diverged: None,
         })
     }
 
-    /// Records step `step`: metrics always, the log when the step is logged. Returns false when
-    /// the writer has stopped (it failed; the error comes from [`LogSink::finish`]).
+    /// Records step `step`: metrics always, the log when the step is logged. A step whose state
+    /// or command diverged ([`crate::diverge::check`]) is logged whatever `log_every` says, is
+    /// kept out of the metrics, and ends the run ([`Recorded::Diverged`]).
     #[inline]
-    pub fn record(&mut self, step: u64, entries: &[LogEntry]) -> bool {
-        self.metrics.push(step, entries);
-        if !(step.is_multiple_of(self.every) || step == self.last) {
-            return true;
+    pub fn record(&mut self, step: u64, entries: &[LogEntry]) -> Recorded {
+        let diverged = crate::diverge::check(step, self.dt, entries);
+        if diverged.is_none() {
+            self.metrics.push(step, entries);
+            if !(step.is_multiple_of(self.every) || step == self.last) {
+                return Recorded::Kept;
+            }
         }
+        if !self.send(step, entries) {
+            return Recorded::WriterStopped;
+        }
+        match diverged {
+            None => Recorded::Kept,
+            Some(d) => {
+                self.diverged = Some(d);
+                Recorded::Diverged
+            }
+        }
+    }
+
+    fn send(&mut self, step: u64, entries: &[LogEntry]) -> bool {
         let mut buf = match self.pool.try_recv() {
             Ok(mut v) => {
                 v.clear();
@@ -81,14 +103,27 @@ impl LogSink {
             .is_some_and(|tx| tx.send(StepRecord { step, entries: buf }).is_ok())
     }
 
-    /// Closes the channel, waits for the writer to flush, and returns the run's summary.
-    pub fn finish(mut self) -> Result<Summary, LogError> {
+    /// Closes the channel, waits for the writer to flush, and returns the run's summary and
+    /// where it diverged, if it did.
+    pub fn finish(mut self) -> Result<(Summary, Option<Divergence>), LogError> {
         self.tx = None;
         match self.handle.take().map(JoinHandle::join) {
             Some(Ok(r)) => r?,
             Some(Err(_)) => return Err(LogError::Writer("the log writer thread panicked".into())),
             None => return Err(LogError::Writer("log sink already finished".into())),
         }
-        Ok(self.metrics.finish())
+        Ok((self.metrics.finish(), self.diverged))
     }
+}
+
+/// What [`LogSink::record`] did with a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[must_use]
+pub enum Recorded {
+    /// Taken; the run goes on.
+    Kept,
+    /// The writer has stopped (it failed; the error comes from [`LogSink::finish`]).
+    WriterStopped,
+    /// The step diverged: it is logged and the run must stop.
+    Diverged,
 }
