@@ -2,9 +2,10 @@
 //!
 //! A scenario goes through three stages, so that every later stage holds only valid values:
 //! 1. **parse**: `toml` and serde into raw structs, every table `deny_unknown_fields` and every
-//!    value [`Spanned`], so that an error can point at it;
+//!    value [`Spanned`](toml::Spanned), so that an error can point at it;
 //! 2. **validate and resolve**: defaults, command-line [`Overrides`], range checks, the parent
-//!    graph (exactly one leader, no cycles) and the reference path ([`Path::sampler`]);
+//!    graph (exactly one leader, no cycles) and the reference path
+//!    ([`Path::sampler`](agents::reference::Path::sampler));
 //! 3. **build**: the [`RunSpec`] and the *resolved* TOML, the same scenario with every default
 //!    filled in and every expression evaluated, which loads back to a bit-identical [`RunSpec`].
 //!
