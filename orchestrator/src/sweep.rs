@@ -8,7 +8,7 @@
 use crate::metrics::Summary;
 use crate::multi::{Placement, ProcessOptions, run_multi_process};
 use crate::run::{RunOptions, run_in_process};
-use crate::scenario::{self, Overrides};
+use crate::scenario::{self, Dur, Overrides};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write as _;
@@ -57,36 +57,14 @@ pub struct SweepArgs {
     pub quiet: bool,
 }
 
-/// Parses `0,10,50,100ms` (a unit at the end applies to every bare number) into milliseconds.
-pub fn parse_latencies(s: &str) -> Result<Vec<f64>, String> {
-    let s = s.trim();
-    let (body, unit) = if let Some(b) = s.strip_suffix("ms") {
-        (b, 1.0)
-    } else if let Some(b) = s.strip_suffix('s') {
-        (b, 1000.0)
-    } else {
-        (s, 1.0)
-    };
-    body.split(',')
-        .map(|v| {
-            let v = v.trim();
-            let (num, scale) = if let Some(n) = v.strip_suffix("ms") {
-                (n, 1.0)
-            } else if let Some(n) = v.strip_suffix('s') {
-                (n, 1000.0)
-            } else {
-                (v, unit)
-            };
-            num.trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite() && *x >= 0.0)
-                .map(|x| x * scale)
-                .ok_or_else(|| {
-                    format!("--latency: {v:?} is not a duration >= 0 (like 10ms or 0.01s)")
-                })
-        })
-        .collect()
+/// Parses `0,10,50,100ms` or `0,40 steps` (a unit at the end applies to every bare number) with
+/// the scenario's one duration parser, [`Dur::parse_list`]; every latency must be >= 0.
+pub fn parse_latencies(s: &str) -> Result<Vec<Dur>, String> {
+    let lat = Dur::parse_list(s).map_err(|e| format!("--latency: {e}"))?;
+    match lat.iter().find(|d| d.value() < 0.0) {
+        Some(d) => Err(format!("--latency: {d} is not a duration >= 0")),
+        None => Ok(lat),
+    }
 }
 
 /// One grid point's result.
@@ -185,7 +163,10 @@ pub fn main(a: &SweepArgs) -> ExitCode {
             duration: a.duration,
             scheme: a.scheme,
             seed: Some(seed),
-            latency: Some(format!("{l}ms")),
+            latency: Some(
+                l.millis()
+                    .map_or_else(|| l.to_string(), |ms| format!("{ms}ms")),
+            ),
             loss: Some(p),
             stale: a.stale.clone(),
             ..Overrides::default()
@@ -224,6 +205,7 @@ pub fn main(a: &SweepArgs) -> ExitCode {
                         break;
                     }
                     let (l, p, seed) = grid[i];
+                    let l = l.millis().unwrap_or(l.value() * loaded[i].spec.dt * 1000.0);
                     let dir = a
                         .out
                         .join("runs")
@@ -350,12 +332,29 @@ mod tests {
 
     #[test]
     fn latencies_take_a_unit_on_the_list_or_on_each_value() {
+        let ms = |s: &str| {
+            parse_latencies(s)
+                .unwrap()
+                .into_iter()
+                .map(Dur::millis)
+                .collect::<Vec<_>>()
+        };
         assert_eq!(
-            parse_latencies("0,10,50,100ms").unwrap(),
-            vec![0.0, 10.0, 50.0, 100.0]
+            ms("0,10,50,100ms"),
+            [Some(0.0), Some(10.0), Some(50.0), Some(100.0)]
         );
-        assert_eq!(parse_latencies("0.01s,20ms").unwrap(), vec![10.0, 20.0]);
+        assert_eq!(ms("0.01s,20ms"), [Some(10.0), Some(20.0)]);
         assert!(parse_latencies("-5ms").is_err());
+        // The units of `formation run --latency`, steps included (issue 10).
+        let steps = parse_latencies("0,40 steps").unwrap();
+        assert_eq!(
+            steps,
+            [
+                Dur::parse("0 steps").unwrap(),
+                Dur::parse("40 steps").unwrap()
+            ]
+        );
+        assert_eq!(steps[1].steps(0.0005), 40.0);
     }
 
     #[test]

@@ -93,6 +93,7 @@ use raw::RawScenario;
 use validate::validate;
 
 pub use builtin::builtin;
+pub use duration::{Dur, Unit};
 pub use errors::ScenarioError;
 
 /// Largest number of robots, the leader included, that a scenario may describe.
