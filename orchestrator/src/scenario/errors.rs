@@ -39,6 +39,20 @@ pub enum ScenarioError {
         /// What is wrong.
         what: String,
     },
+    /// The file is not UTF-8 text.
+    #[error("{file}:{line}:{col}: not UTF-8 text: byte {byte:#04x} at byte offset {offset}")]
+    NotUtf8 {
+        /// File label.
+        file: String,
+        /// Line, from 1.
+        line: usize,
+        /// Column in characters, from 1.
+        col: usize,
+        /// Offset of the first byte that is not UTF-8, from 0.
+        offset: usize,
+        /// That byte.
+        byte: u8,
+    },
     /// A value or a table of the file is not allowed.
     #[error("{file}:{line}:{col}: {field}: {what}")]
     Invalid {
@@ -123,6 +137,20 @@ pub(super) struct Cx<'a> {
 }
 
 impl Cx<'_> {
+    /// The error for `bytes`, a file that is not UTF-8: where its first invalid byte is.
+    pub(super) fn not_utf8(file: &str, bytes: &[u8], e: &std::str::Utf8Error) -> ScenarioError {
+        let offset = e.valid_up_to();
+        let text = std::str::from_utf8(&bytes[..offset]).expect("valid up to here");
+        let (line, col) = Cx { file, text }.line_col(offset);
+        ScenarioError::NotUtf8 {
+            file: file.to_owned(),
+            line,
+            col,
+            offset,
+            byte: bytes[offset],
+        }
+    }
+
     /// Line and column (in characters), both from 1, of a byte offset.
     pub(super) fn line_col(&self, offset: usize) -> (usize, usize) {
         let mut offset = offset.min(self.text.len());
@@ -193,6 +221,13 @@ impl Cx<'_> {
             };
         };
         let (line, col) = self.line_col(span.start);
+        // The parser says only "duplicate key"; its span is the key as written.
+        let what = match self.text.get(span.clone()).map(str::trim) {
+            Some(key) if what == "duplicate key" && !key.is_empty() => {
+                format!("duplicate key `{key}`: a key may be given only once in a table")
+            }
+            _ => what,
+        };
         match field_at(self.text, &span) {
             Some(field) => ScenarioError::Invalid {
                 file: self.file.to_owned(),
@@ -343,5 +378,29 @@ phi_d = "-pi/2"
             .unwrap_err()
             .to_string();
         assert!(e.starts_with("t.toml:2:1: "), "{e}");
+    }
+    #[test]
+    fn a_duplicate_key_is_named_where_it_repeats() {
+        for (text, at, key) in [
+            ("followers = []\ndt = 0.001\ndt = 0.002\n", "3:1", "dt"),
+            (
+                "followers = []\n[leader]\nmass = 1\nmass = 2\n",
+                "4:1",
+                "mass",
+            ),
+            ("followers = []\n[leader]\n[leader]\n", "3:2", "leader"),
+            (
+                "followers = []\n[leader]\npath = { kind = \"line\", v = 1, v = 2 }\n",
+                "3:32",
+                "v",
+            ),
+        ] {
+            assert_eq!(
+                load(text).unwrap_err().to_string(),
+                format!(
+                    "{LABEL}:{at}: duplicate key `{key}`: a key may be given only once in a table"
+                )
+            );
+        }
     }
 }

@@ -91,6 +91,41 @@ impl<'de> Deserialize<'de> for NumList {
     }
 }
 
+/// Exactly `N` [`Num`]s, an array such as a pose `[x, y, theta]` or a point `[x, y]`: fewer or
+/// more elements are an error (serde's arrays would ignore the extra ones).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Nums<const N: usize>(pub(super) [Num; N]);
+
+impl<'de, const N: usize> Deserialize<'de> for Nums<N> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V<const N: usize>;
+        impl<'de, const N: usize> Visitor<'de> for V<N> {
+            type Value = Nums<N>;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                let names = if N == 2 { "[x, y]" } else { "[x, y, theta]" };
+                write!(f, "an array of exactly {N} numbers {names}")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Nums<N>, A::Error> {
+                let mut out = [Num(0.0); N];
+                for (i, slot) in out.iter_mut().enumerate() {
+                    *slot = seq
+                        .next_element()?
+                        .ok_or_else(|| de::Error::invalid_length(i, &self))?;
+                }
+                let mut len = N;
+                while seq.next_element::<de::IgnoredAny>()?.is_some() {
+                    len += 1;
+                }
+                if len > N {
+                    return Err(de::Error::invalid_length(len, &self));
+                }
+                Ok(Nums(out))
+            }
+        }
+        d.deserialize_seq(V::<N>)
+    }
+}
+
 /// Evaluates a tiny arithmetic expression:
 /// ```text
 /// sum     := product (("+" | "-") product)*
@@ -294,7 +329,10 @@ impl Expr<'_> {
 
 #[cfg(test)]
 mod tests {
+    use plant::Pose;
+
     use super::*;
+    use crate::scenario::test_util::{assert_error, load};
 
     #[test]
     fn expressions_evaluate_as_rust_does_bit_for_bit() {
@@ -340,5 +378,53 @@ mod tests {
         }
         let deep = "(".repeat(1000) + "1" + &")".repeat(1000);
         assert!(eval(&deep).unwrap_err().contains("nested too deeply"));
+    }
+    #[test]
+    fn an_array_with_extra_elements_is_refused_at_the_field() {
+        let follower = "[leader]\n[[followers]]\nparent = 0\nl_d = 10\nphi_d = 0\n";
+        let says = "invalid length 4, expected an array of exactly 3 numbers [x, y, theta]";
+        assert_error(
+            &format!("{follower}pose = [100, 0, 1, \"garbage\"]\n"),
+            6,
+            "followers[0].pose",
+            says,
+        );
+        assert_error(
+            "followers = []\n[leader]\npose = [1, 2, 3, 4]\n",
+            3,
+            "leader.pose",
+            says,
+        );
+        assert_error(
+            "[formation]\nkind = \"chain\"\nfollowers = 2\nl_d = 10\nphi_d = 0\n\
+             offset = [1, 2, 3, [4]]\n",
+            6,
+            "formation.offset",
+            says,
+        );
+        assert_error(
+            "followers = []\n[leader.path]\nkind = \"polyline\"\npoints = [[0, 0], [10, 0, 5]]\n",
+            4,
+            "leader.path.points[1]",
+            "invalid length 3, expected an array of exactly 2 numbers [x, y]",
+        );
+        // Too few is refused as before, and exactly enough is read.
+        assert_error(
+            &format!("{follower}pose = [1, 2]\n"),
+            6,
+            "followers[0].pose",
+            "invalid length 2, expected an array of exactly 3 numbers",
+        );
+        let spec = load(&format!("{follower}pose = [100, 0, 1]\n"))
+            .unwrap()
+            .spec;
+        assert_eq!(
+            spec.plant.initial[1],
+            Pose {
+                x: 100.0,
+                y: 0.0,
+                theta: 1.0
+            }
+        );
     }
 }

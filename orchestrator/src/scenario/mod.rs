@@ -157,11 +157,13 @@ pub fn load_str(file_label: &str, text: &str, ov: &Overrides) -> Result<Loaded, 
 
 /// Loads a scenario file.
 pub fn load_file(path: &FsPath, ov: &Overrides) -> Result<Loaded, ScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+    let bytes = std::fs::read(path).map_err(|source| ScenarioError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    load_str(&path.display().to_string(), &text, ov)
+    let label = path.display().to_string();
+    let text = std::str::from_utf8(&bytes).map_err(|e| Cx::not_utf8(&label, &bytes, &e))?;
+    load_str(&label, text, ov)
 }
 
 /// A builtin scenario by name (`"paper-line"`), otherwise the file at that path.
@@ -217,6 +219,32 @@ mod tests {
             e.to_string()
                 .starts_with("cannot read scenario file /nonexistent/x.toml: "),
             "{e}"
+        );
+    }
+    #[test]
+    fn a_file_that_is_not_utf8_is_refused_at_its_first_bad_byte() {
+        let dir = std::env::temp_dir().join(format!("formation-utf8-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("latin1.toml");
+        std::fs::write(&file, b"followers = []\n# caf\xe9 au lait\n").unwrap();
+        let e = load_file(&file, &Overrides::default()).unwrap_err();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(matches!(
+            e,
+            ScenarioError::NotUtf8 {
+                line: 2,
+                col: 6,
+                offset: 20,
+                byte: 0xe9,
+                ..
+            }
+        ));
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "{}:2:6: not UTF-8 text: byte 0xe9 at byte offset 20",
+                file.display()
+            )
         );
     }
 }

@@ -10,13 +10,14 @@ use toml::Spanned;
 
 use super::duration::Dur;
 use super::errors::{Cx, Rule, ScenarioError, join};
-use super::expr::{Num, NumList};
+use super::expr::{Num, NumList, Nums};
 
 /// A scenario file. Every field is optional unless it says *required*.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, rename = "scenario")]
 pub(super) struct RawScenario {
-    /// Scenario name, used in reports and for the run folder; no `/` or `\`.
+    /// Scenario name, used in reports and for the run folder: 1 to 200 bytes, not `.` or `..`,
+    /// no `/`, `\` or control characters.
     /// Default: the file stem (`paper-line` for `scenarios/paper-line.toml`).
     pub(super) name: Option<Spanned<String>>,
     /// One line saying what the scenario shows. Default: none.
@@ -63,7 +64,7 @@ pub(super) struct RawScenario {
 #[serde(deny_unknown_fields, rename = "leader")]
 pub(super) struct RawLeader {
     /// Initial pose `[x [px], y [px], theta [rad]]`. Default: the path's reference pose at t = 0.
-    pub(super) pose: Option<[Num; 3]>,
+    pub(super) pose: Option<Nums<3>>,
     /// Reference path, an inline table or `[leader.path]`. Default: `{ kind = "line" }`, a line
     /// from the leader's pose at 5 px/s.
     pub(super) path: Option<Spanned<RawPath>>,
@@ -109,7 +110,7 @@ pub(super) struct RawPath {
     pub(super) period: Option<Spanned<Num>>,
     /// polyline: waypoints `[[x, y], ...]` [px], at least two, each distinct from the one before;
     /// straight on after the last. *Required* for a polyline.
-    pub(super) points: Option<Spanned<Vec<[Num; 2]>>>,
+    pub(super) points: Option<Spanned<Vec<Nums<2>>>>,
     /// polyline: radius of the arcs that round the corners [px], zero or positive (shrunk where a
     /// segment is too short). Default: 0 (sharp corners).
     pub(super) corner_radius: Option<Spanned<Num>>,
@@ -132,7 +133,7 @@ pub(super) struct RawFollower {
     pub(super) phi_d: Option<Spanned<Num>>,
     /// Initial pose `[x [px], y [px], theta [rad]]`. Default: exactly in the slot, with the
     /// parent's heading (needs `l_d` and `phi_d`).
-    pub(super) pose: Option<[Num; 3]>,
+    pub(super) pose: Option<Nums<3>>,
     /// Follower law: `"paper"`, `"corrected"` or `"unified"`. Default: the top-level `scheme`.
     pub(super) scheme: Option<Spanned<String>>,
     /// True mass m [kg], positive. Default: `robot.mass`.
@@ -245,7 +246,7 @@ pub(super) struct RawFormation {
     pub(super) phi_d: Option<Spanned<NumList>>,
     /// Start offset `[dx [px], dy [px], dtheta [rad]]` from the nominal pose, in the world frame,
     /// dx and dtheta with alternating sign. Default: `[0, 0, 0]`.
-    pub(super) offset: Option<[Num; 3]>,
+    pub(super) offset: Option<Nums<3>>,
 }
 
 /// `[robot]`: the body of every robot (the leader and followers may override mass and inertia).

@@ -15,17 +15,18 @@ use plant::{BodyParams, Pose};
 use toml::Spanned;
 
 use super::errors::{Cx, Rule, ScenarioError, join};
-use super::expr::Num;
+use super::expr::{Num, Nums};
 use super::raw::{RawGains, RawLeader, RawPath, RawRobot};
 
 const DEFAULT_SPEED: f64 = 5.0;
 const DEFAULT_FACTORS: [f64; 2] = [1.5, 0.5];
 
-pub(super) fn pose_of(p: &[Num; 3]) -> Pose {
+pub(super) fn pose_of(p: &Nums<3>) -> Pose {
+    let [x, y, theta] = p.0;
     Pose {
-        x: p[0].0,
-        y: p[1].0,
-        theta: p[2].0,
+        x: x.0,
+        y: y.0,
+        theta: theta.0,
     }
 }
 
@@ -403,7 +404,7 @@ impl RawPath {
                     })?
                     .get_ref()
                     .iter()
-                    .map(|p| [p[0].0, p[1].0])
+                    .map(|Nums([x, y])| [x.0, y.0])
                     .collect(),
                 v: get(&self.v, DEFAULT_SPEED),
                 corner_radius: get(&self.corner_radius, 0.0),

@@ -130,29 +130,47 @@ pub(super) fn validate(
     })
 }
 
-/// `name`, checked, or the file stem.
+/// Longest scenario name [bytes]: it names the default run folder, `runs/<name>`.
+const MAX_NAME_BYTES: usize = 200;
+
+/// `name`, checked, or the file stem (`"scenario"` when the stem would not be a valid name).
 fn scenario_name(cx: &Cx, raw: &RawScenario) -> Result<String, ScenarioError> {
-    Ok(match &raw.name {
-        Some(n) => {
-            let s = n.get_ref();
-            if s.is_empty() || s.contains(['/', '\\']) || s.chars().any(char::is_control) {
-                return Err(cx.at(
-                    n.span(),
-                    "name",
-                    format!(
-                        "must be non-empty, without `/`, `\\` or control characters; got {s:?}"
-                    ),
-                ));
-            }
-            s.clone()
-        }
-        None => FsPath::new(cx.file)
-            .file_stem()
-            .and_then(|s| s.to_str())
-            .filter(|s| !s.is_empty())
-            .unwrap_or("scenario")
-            .to_owned(),
-    })
+    if let Some(n) = &raw.name {
+        return name_problem(n.get_ref()).map_or_else(
+            || Ok(n.get_ref().clone()),
+            |what| Err(cx.at(n.span(), "name", what)),
+        );
+    }
+    Ok(FsPath::new(cx.file)
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .filter(|s| name_problem(s).is_none())
+        .unwrap_or("scenario")
+        .to_owned())
+}
+
+/// Why `s` cannot name a scenario (and with it the default run folder), if it cannot.
+fn name_problem(s: &str) -> Option<String> {
+    if s.len() > MAX_NAME_BYTES {
+        let start: String = s.chars().take(40).collect();
+        return Some(format!(
+            "must be at most {MAX_NAME_BYTES} bytes (it names the run folder), got {} bytes \
+             starting {start:?}",
+            s.len()
+        ));
+    }
+    if s.is_empty()
+        || s == "."
+        || s == ".."
+        || s.contains(['/', '\\'])
+        || s.chars().any(char::is_control)
+    {
+        return Some(format!(
+            "must be non-empty, not `.` or `..`, without `/`, `\\` or control characters (it \
+             names the run folder); got {s:?}"
+        ));
+    }
+    None
 }
 
 /// `(duration [s], dt [s], steps)` with the overrides applied: at least one step.
@@ -287,7 +305,7 @@ mod tests {
 
     use super::*;
     use crate::scenario::test_util::*;
-    use crate::scenario::{load_str, resolve};
+    use crate::scenario::{Overrides, load_str, resolve};
 
     #[test]
     fn duration_and_step_must_be_positive() {
@@ -421,5 +439,45 @@ mod tests {
             "formation.followers",
             "missing; the number of followers",
         );
+    }
+    #[test]
+    fn a_name_that_cannot_name_a_run_folder_is_refused() {
+        for name in [".", "..", "", "a/b", "a\\\\b", "tab\\there"] {
+            assert_error(
+                &format!("name = \"{name}\"\nfollowers = []\n"),
+                1,
+                "name",
+                "must be non-empty, not `.` or `..`, without `/`",
+            );
+        }
+        let long = "x".repeat(MAX_NAME_BYTES + 1);
+        assert_error(
+            &format!("name = \"{long}\"\nfollowers = []\n"),
+            1,
+            "name",
+            "must be at most 200 bytes (it names the run folder), got 201 bytes",
+        );
+        let e = load(&format!(
+            "name = \"{}\"\nfollowers = []\n",
+            "y".repeat(1 << 20)
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(e.len() < 300, "the message does not repeat a 1 MB name");
+        // Allowed: dots inside, 200 bytes, any other character.
+        for name in [
+            "a..b",
+            ".hidden",
+            "x".repeat(MAX_NAME_BYTES).as_str(),
+            "chaîne-10",
+        ] {
+            let text = format!("name = \"{name}\"\nfollowers = []\n");
+            assert_eq!(load(&text).unwrap().spec.name, name);
+        }
+        // A file stem that could not name a folder falls back to "scenario".
+        let spec = load_str("..toml", "followers = []\n", &Overrides::default())
+            .unwrap()
+            .spec;
+        assert_eq!(spec.name, "scenario");
     }
 }
