@@ -9,6 +9,7 @@ use toml::Spanned;
 use super::duration::Dur;
 use super::errors::{Cx, Rule, ScenarioError, join};
 use super::expr::Num;
+use super::names::{JITTER_KINDS, JitterKind, STALE, allowed, lookup};
 use super::raw::{RawJitter, RawLink, RawLoss};
 
 pub(super) const DEFAULT_PARETO_SHAPE: f64 = 2.5;
@@ -57,43 +58,76 @@ pub(super) fn check_dur(cx: &Cx, v: &Spanned<Dur>, field: &str) -> Result<Dur, S
 }
 
 pub(super) fn parse_stale(s: &str) -> Result<Stale, String> {
-    match s {
-        "hold" => Ok(Stale::Hold),
-        "predict" => Ok(Stale::Predict),
-        other => Err(format!("must be one of hold, predict; got {other:?}")),
+    lookup(STALE, s).ok_or_else(|| format!("must be one of {}; got {s:?}", allowed(STALE)))
+}
+
+/// The kind of a tagged table (jitter, loss) and the fields it takes.
+pub(super) trait TableKind: Copy {
+    /// The fields of a table of this kind, `kind` aside.
+    fn fields(self) -> &'static [&'static str];
+}
+
+impl TableKind for JitterKind {
+    fn fields(self) -> &'static [&'static str] {
+        JitterKind::fields(self)
     }
 }
 
-/// The `kind` of a tagged table (jitter, loss), checked: given, one of `kinds` (each with the
-/// fields it takes), and every `present` field taken by it.
-pub(super) fn check_kind<'a>(
+/// A loss model, `link.loss.kind`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum LossKind {
+    None,
+    Bernoulli,
+    GilbertElliott,
+}
+
+impl TableKind for LossKind {
+    fn fields(self) -> &'static [&'static str] {
+        match self {
+            LossKind::None => &[],
+            LossKind::Bernoulli => &["p"],
+            LossKind::GilbertElliott => &["p_gb", "p_bg", "loss_good", "loss_bad"],
+        }
+    }
+}
+
+/// `link.loss.kind`.
+pub(super) const LOSS_KINDS: &[(&str, LossKind)] = &[
+    ("none", LossKind::None),
+    ("bernoulli", LossKind::Bernoulli),
+    ("gilbert-elliott", LossKind::GilbertElliott),
+];
+
+/// The `kind` of a tagged table (jitter, loss), checked: given, one of `kinds`, and every
+/// `present` field one that it takes.
+pub(super) fn check_kind<'a, T: TableKind>(
     cx: &Cx,
     span: &Range<usize>,
     at: &str,
     what: &str,
     kind: Option<&'a Spanned<String>>,
-    kinds: &[(&str, &[&str])],
+    kinds: &[(&str, T)],
     present: &[(&str, Range<usize>)],
-) -> Result<&'a str, ScenarioError> {
-    let names: Vec<&str> = kinds.iter().map(|k| k.0).collect();
+) -> Result<(&'a str, T), ScenarioError> {
     let Some(kind) = kind else {
         return Err(cx.at(
             span.clone(),
             join(at, "kind"),
-            format!("missing; one of {}", names.join(", ")),
+            format!("missing; one of {}", allowed(kinds)),
         ));
     };
-    let Some((_, takes)) = kinds.iter().find(|k| k.0 == kind.get_ref()) else {
+    let Some(found) = lookup(kinds, kind.get_ref()) else {
         return Err(cx.at(
             kind.span(),
             join(at, "kind"),
             format!(
                 "must be one of {}; got {:?}",
-                names.join(", "),
+                allowed(kinds),
                 kind.get_ref()
             ),
         ));
     };
+    let takes = found.fields();
     if let Some((name, field_span)) = present.iter().find(|(n, _)| !takes.contains(n)) {
         let takes = if takes.is_empty() {
             "no parameters".to_owned()
@@ -109,7 +143,7 @@ pub(super) fn check_kind<'a>(
             ),
         ));
     }
-    Ok(kind.get_ref().as_str())
+    Ok((kind.get_ref().as_str(), found))
 }
 
 impl RawJitter {
@@ -132,13 +166,15 @@ impl RawJitter {
         if let Some(v) = &self.shape {
             present.push(("shape", v.span()));
         }
-        let kinds: &[(&str, &[&str])] = &[
-            ("none", &[]),
-            ("uniform", &["max"]),
-            ("normal", &["std"]),
-            ("pareto", &["scale", "shape"]),
-        ];
-        let kind = check_kind(cx, span, at, "jitter", self.kind.as_ref(), kinds, &present)?;
+        let (kind, found) = check_kind(
+            cx,
+            span,
+            at,
+            "jitter",
+            self.kind.as_ref(),
+            JITTER_KINDS,
+            &present,
+        )?;
         let need = |v: &Option<Spanned<Dur>>, name: &str| {
             let field = join(at, name);
             let v = v.as_ref().ok_or_else(|| {
@@ -150,15 +186,15 @@ impl RawJitter {
             })?;
             Ok::<_, ScenarioError>(check_dur(cx, v, &field)?.steps(clock.dt))
         };
-        Ok(match kind {
-            "none" => Jitter::None,
-            "uniform" => Jitter::Uniform {
+        Ok(match found {
+            JitterKind::None => Jitter::None,
+            JitterKind::Uniform => Jitter::Uniform {
                 max: need(&self.max, "max")?,
             },
-            "normal" => Jitter::Normal {
+            JitterKind::Normal => Jitter::Normal {
                 std: need(&self.std, "std")?,
             },
-            _ => Jitter::Pareto {
+            JitterKind::Pareto => Jitter::Pareto {
                 scale: need(&self.scale, "scale")?,
                 shape: cx.opt(
                     self.shape.as_ref(),
@@ -189,15 +225,15 @@ impl RawLoss {
             .iter()
             .filter_map(|(n, v)| v.as_ref().map(|v| (*n, v.span())))
             .collect();
-        let kinds: &[(&str, &[&str])] = &[
-            ("none", &[]),
-            ("bernoulli", &["p"]),
-            (
-                "gilbert-elliott",
-                &["p_gb", "p_bg", "loss_good", "loss_bad"],
-            ),
-        ];
-        let kind = check_kind(cx, span, at, "loss", self.kind.as_ref(), kinds, &present)?;
+        let (kind, found) = check_kind(
+            cx,
+            span,
+            at,
+            "loss",
+            self.kind.as_ref(),
+            LOSS_KINDS,
+            &present,
+        )?;
         let need = |v: &Option<Spanned<Num>>, name: &str| {
             let field = join(at, name);
             let v = v.as_ref().ok_or_else(|| {
@@ -212,12 +248,12 @@ impl RawLoss {
         let opt = |v: &Option<Spanned<Num>>, name: &str, default: f64| {
             cx.opt(v.as_ref(), &join(at, name), Rule::Probability, default)
         };
-        Ok(match kind {
-            "none" => Loss::None,
-            "bernoulli" => Loss::Bernoulli {
+        Ok(match found {
+            LossKind::None => Loss::None,
+            LossKind::Bernoulli => Loss::Bernoulli {
                 p: need(&self.p, "p")?,
             },
-            _ => Loss::GilbertElliott {
+            LossKind::GilbertElliott => Loss::GilbertElliott {
                 p_gb: need(&self.p_gb, "p_gb")?,
                 p_bg: need(&self.p_bg, "p_bg")?,
                 loss_good: opt(&self.loss_good, "loss_good", 0.0)?,

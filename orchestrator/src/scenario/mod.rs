@@ -59,6 +59,7 @@
 //!
 //! # Layout
 //! One job per file, each using only the files listed before it:
+//! - `names`: the names accepted for level, scheme, stale policy and jitter, one list each;
 //! - `expr`: numbers and expressions; `duration`: the one duration parser (files and command line);
 //! - `errors`: [`ScenarioError`] and the file being loaded, which turns a span into `line:col`;
 //! - `raw`: the serde structs of the format; `resolve`: bodies, gains, the leader and its path;
@@ -73,6 +74,7 @@ mod errors;
 mod expr;
 mod formation;
 mod link;
+pub mod names;
 mod net;
 mod output;
 mod raw;

@@ -7,6 +7,7 @@ use super::Overrides;
 use super::duration::Dur;
 use super::errors::{Cx, Rule, ScenarioError};
 use super::link::{Clock, DEFAULT_PARETO_SHAPE, LinkFields, parse_stale};
+use super::names::{JITTER_DISTS, JitterKind, allowed, lookup};
 
 /// `ceil(latency + J)` steps, J the jitter's bound (see [`RawLink::max_delay`]), at least the
 /// latency and cut at `limit`.
@@ -62,17 +63,18 @@ impl LinkOverrides {
             }
             (Some(t), dist) => {
                 let scale = dur("jitter", t)?.steps(clock.dt);
-                Some(match dist.as_deref().unwrap_or("normal") {
-                    "uniform" => Jitter::Uniform { max: scale },
-                    "normal" => Jitter::Normal { std: scale },
-                    "pareto" => Jitter::Pareto {
+                let dist = dist.as_deref().unwrap_or("normal");
+                Some(match lookup(JITTER_DISTS, dist) {
+                    Some(JitterKind::Uniform) => Jitter::Uniform { max: scale },
+                    Some(JitterKind::Normal) => Jitter::Normal { std: scale },
+                    Some(JitterKind::Pareto) => Jitter::Pareto {
                         scale,
                         shape: DEFAULT_PARETO_SHAPE,
                     },
-                    other => {
+                    Some(JitterKind::None) | None => {
                         return Err(bad(
                             "jitter-dist",
-                            format!("must be one of uniform, normal, pareto; got {other:?}"),
+                            format!("must be one of {}; got {dist:?}", allowed(JITTER_DISTS)),
                         ));
                     }
                 })

@@ -16,6 +16,7 @@ use toml::Spanned;
 
 use super::errors::{Cx, Rule, ScenarioError, join};
 use super::expr::{Num, Nums};
+use super::names::{LEVELS, SCHEMES, allowed, lookup};
 use super::raw::{RawGains, RawLeader, RawPath, RawRobot};
 
 const DEFAULT_SPEED: f64 = 5.0;
@@ -58,15 +59,13 @@ pub(super) fn measure(own: Pose, parent: Pose) -> (f64, f64) {
 }
 
 pub(super) fn parse_level(cx: &Cx, s: &Spanned<String>) -> Result<Level, ScenarioError> {
-    match s.get_ref().as_str() {
-        "kinematic" => Ok(Level::Kinematic),
-        "dynamic" => Ok(Level::Dynamic),
-        other => Err(cx.at(
+    lookup(LEVELS, s.get_ref()).ok_or_else(|| {
+        cx.at(
             s.span(),
             "level",
-            format!("must be one of kinematic, dynamic; got {other:?}"),
-        )),
-    }
+            format!("must be one of {}; got {:?}", allowed(LEVELS), s.get_ref()),
+        )
+    })
 }
 
 pub(super) fn parse_scheme(
@@ -74,16 +73,13 @@ pub(super) fn parse_scheme(
     s: &Spanned<String>,
     field: &str,
 ) -> Result<Scheme, ScenarioError> {
-    match s.get_ref().as_str() {
-        "paper" => Ok(Scheme::Paper),
-        "corrected" => Ok(Scheme::Corrected),
-        "unified" => Ok(Scheme::Unified),
-        other => Err(cx.at(
+    lookup(SCHEMES, s.get_ref()).ok_or_else(|| {
+        cx.at(
             s.span(),
             field,
-            format!("must be one of {}; got {other:?}", Scheme::NAMES),
-        )),
-    }
+            format!("must be one of {}; got {:?}", allowed(SCHEMES), s.get_ref()),
+        )
+    })
 }
 
 /// One robot, resolved.
