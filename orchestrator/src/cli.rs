@@ -132,10 +132,11 @@ pub struct RunArgs {
     /// A step that takes longer than this is a hang [ms].
     #[arg(long, default_value_t = 1000)]
     pub step_deadline_ms: u64,
-    /// Robots hosted per agent process: a count (1 = one process per robot, the default) or
-    /// `auto` (1 up to 64 robots, above that one agent process per CPU; the summary
-    /// reports the choice).
-    #[arg(long, default_value = "1")]
+    /// Robots hosted per agent process: `auto` (the default: one process per robot up to 64
+    /// robots, above that one agent process per CPU, so 1,000 followers on 2 cores run in 2
+    /// agent processes) or a count (1 = one process per robot at any N). The choice is printed
+    /// and reported in summary.json `processes`.
+    #[arg(long, default_value = "auto")]
     pub agents_per_process: crate::multi::Hosting,
     /// Where the plant and agents run (pinned with sched_setaffinity; the summary reports it).
     #[arg(long, value_enum, default_value_t = crate::multi::Placement::Spread)]
@@ -240,6 +241,37 @@ fn overrides(a: &RunArgs) -> Overrides {
     }
 }
 
+/// The one line that says how the robots are hosted, e.g. "multi-process (2 agent processes of
+/// up to 500 robots, auto)".
+fn hosting_line(h: crate::multi::Hosting, n: usize) -> String {
+    let k = h.per_process(n);
+    let procs = n.div_ceil(k);
+    let how = match h {
+        crate::multi::Hosting::Auto => "auto",
+        crate::multi::Hosting::Fixed(_) => "--agents-per-process",
+    };
+    if k == 1 {
+        format!("multi-process (one agent process per robot, {how})")
+    } else {
+        format!("multi-process ({procs} agent processes of up to {k} robots, {how})")
+    }
+}
+
+/// A warning when the requested hosting starts far more processes than `auto` would, on this
+/// machine's CPUs (each extra process costs a context switch per step).
+fn hosting_warning(h: crate::multi::Hosting, n: usize) -> Option<String> {
+    use crate::multi::Hosting;
+    let asked = n.div_ceil(h.per_process(n));
+    let auto = n.div_ceil(Hosting::Auto.per_process(n));
+    (matches!(h, Hosting::Fixed(_)) && asked >= 4 * auto && asked > 64).then(|| {
+        format!(
+            "{asked} agent processes for {n} robots on {} CPUs will be far slower than the {auto} \
+             that --agents-per-process auto (the default) starts",
+            crate::multi::allowed_cpus().len()
+        )
+    })
+}
+
 /// Exit code of a run whose state or command diverged (the program worked, the controller did
 /// not): the run stops at that step, summary.json says where.
 pub const EXIT_DIVERGED: u8 = 3;
@@ -281,6 +313,11 @@ fn run(a: &RunArgs) -> ExitCode {
         crate::signals::suspend_if_asked();
         crate::signals::stop_signal().is_some()
     };
+    if !a.in_process
+        && let Some(w) = hosting_warning(a.agents_per_process, loaded.spec.robots())
+    {
+        eprintln!("warning: {w}");
+    }
     if !a.quiet {
         eprintln!(
             "{}: {} robots, {} steps of {} s ({} s), {}, into {}",
@@ -292,13 +329,7 @@ fn run(a: &RunArgs) -> ExitCode {
             if a.in_process {
                 "in-process".to_string()
             } else {
-                format!(
-                    "multi-process ({} agent processes)",
-                    loaded
-                        .spec
-                        .robots()
-                        .div_ceil(a.agents_per_process.per_process(loaded.spec.robots()))
-                )
+                hosting_line(a.agents_per_process, loaded.spec.robots())
             },
             opts.out.display()
         );

@@ -49,6 +49,9 @@ pub struct ProcessLayout {
     pub agent_processes: usize,
     /// Robots' controllers per agent process (the last may host fewer).
     pub robots_per_process: usize,
+    /// How that was chosen: `auto` (the default) or `fixed` (`--agents-per-process K`).
+    #[serde(default)]
+    pub hosting: String,
     /// The CPU the plant was pinned to, if any (`--placement`).
     pub plant_cpu: Option<usize>,
     /// Agent process i was pinned to `agent_cpus[i % len]` (empty: not pinned).

@@ -191,7 +191,7 @@ impl Default for ProcessOptions {
         Self {
             bin_dir: None,
             step_deadline: Duration::from_secs(1),
-            agents_per_process: Hosting::Fixed(1),
+            agents_per_process: Hosting::Auto,
             timing_path: None,
             placement: Placement::default(),
             spin_us: DEFAULT_SPIN_US,
@@ -727,6 +727,10 @@ pub fn run_multi_process(
     summary.processes = Some(crate::metrics::ProcessLayout {
         agent_processes: groups.len(),
         robots_per_process: k,
+        hosting: match popts.agents_per_process {
+            Hosting::Auto => "auto".into(),
+            Hosting::Fixed(_) => "fixed".into(),
+        },
         plant_cpu: cpus.plant,
         agent_cpus: cpus.agents.clone(),
     });
