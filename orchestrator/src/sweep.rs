@@ -55,6 +55,10 @@ pub struct SweepArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Print the grid on stdout as JSON: one object per run (latency_ms, loss, seed, status,
+    /// reason, summary).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Parses `0,10,50,100ms` or `0,40 steps` (a unit at the end applies to every bare number) with
@@ -78,6 +82,10 @@ pub struct Point {
     pub seed: u64,
     /// The run's summary (None when the run failed).
     pub summary: Option<Summary>,
+    /// `ok`, `diverged` (the summary covers the steps up to it) or `failed`.
+    pub status: &'static str,
+    /// Why the run diverged or failed (empty when ok).
+    pub reason: String,
     /// Depth of each follower in the formation tree (1 = follows the leader), by follower order.
     pub depth: Vec<u32>,
 }
@@ -101,17 +109,24 @@ fn depths(parents: &[Option<u32>]) -> Vec<u32> {
 /// The CSV of a sweep: one row per (grid point, seed, follower).
 pub fn sweep_csv(points: &[Point]) -> String {
     let mut s = String::from(
-        "latency_ms,loss,seed,follower,depth,rms_err_l,peak_err_l,rms_err_phi,max_err_phi,final_err_l,final_err_phi,settling_time_s,within_band,loss_seen,mean_delay_ms,max_delay_ms,longest_outage_s\n",
+        "latency_ms,loss,seed,follower,depth,rms_err_l,peak_err_l,rms_err_phi,max_err_phi,final_err_l,final_err_phi,settling_time_s,within_band,loss_seen,mean_delay_ms,max_delay_ms,longest_outage_s,status,reason\n",
     );
     for p in points {
+        let reason = csv_text(&p.reason);
         let Some(sum) = &p.summary else {
+            // A failed run keeps its row: no metrics, its status and why.
+            let _ = writeln!(
+                s,
+                "{},{},{},,,,,,,,,,,,,,,{},{reason}",
+                p.latency_ms, p.loss, p.seed, p.status
+            );
             continue;
         };
         for (f, depth) in sum.followers.iter().zip(&p.depth) {
             let link = sum.links.iter().find(|l| l.follower == f.id);
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{reason}",
                 p.latency_ms,
                 p.loss,
                 p.seed,
@@ -129,6 +144,7 @@ pub fn sweep_csv(points: &[Point]) -> String {
                 link.map_or(String::new(), |l| (l.mean_delay_s * 1e3).to_string()),
                 link.map_or(String::new(), |l| (l.max_delay_s * 1e3).to_string()),
                 link.map_or(String::new(), |l| l.longest_outage_s.to_string()),
+                p.status,
             );
         }
     }
@@ -231,14 +247,23 @@ pub fn main(a: &SweepArgs) -> ExitCode {
                         };
                         run_multi_process(&loaded[i], &opts, &popts, &|| false)
                     };
-                    let summary = match r {
-                        Ok(r) => Some(r.summary),
+                    let (summary, status, reason) = match r {
+                        Ok(r) => match &r.diverged {
+                            None => (Some(r.summary), "ok", String::new()),
+                            Some(d) => {
+                                let why = d.to_string();
+                                bar.println(format!(
+                                    "run lat {l} ms, loss {p}, seed {seed}: {why}"
+                                ));
+                                (Some(r.summary), "diverged", why)
+                            }
+                        },
                         Err(e) => {
                             bar.println(format!(
                                 "run lat {l} ms, loss {p}, seed {seed} failed: {e}"
                             ));
                             failed.store(true, std::sync::atomic::Ordering::Relaxed);
-                            None
+                            (None, "failed", e.to_string())
                         }
                     };
                     let depth = depths(&loaded[i].spec.parents());
@@ -247,6 +272,8 @@ pub fn main(a: &SweepArgs) -> ExitCode {
                         loss: p,
                         seed,
                         summary,
+                        status,
+                        reason,
                         depth,
                     });
                     bar.inc(1);
@@ -283,10 +310,36 @@ pub fn main(a: &SweepArgs) -> ExitCode {
         eprintln!("wrote {}", csv_path.display());
         eprint!("{}", sweep_table(&points));
     }
+    if a.json {
+        println!("{}", sweep_json(&points));
+    }
     if failed.load(std::sync::atomic::Ordering::Relaxed) {
         ExitCode::FAILURE
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+/// The grid as a JSON array, one object per run.
+fn sweep_json(points: &[Point]) -> String {
+    let rows: Vec<serde_json::Value> = points
+        .iter()
+        .map(|p| {
+            serde_json::json!({
+                "latency_ms": p.latency_ms, "loss": p.loss, "seed": p.seed,
+                "status": p.status, "reason": p.reason, "summary": p.summary,
+            })
+        })
+        .collect();
+    serde_json::to_string_pretty(&rows).expect("rows always serialise")
+}
+
+/// A CSV cell holding free text: quoted, with inner quotes doubled.
+fn csv_text(t: &str) -> String {
+    if t.is_empty() {
+        String::new()
+    } else {
+        format!("\"{}\"", t.replace('"', "\"\""))
     }
 }
 
@@ -329,6 +382,35 @@ pub fn sweep_table(points: &[Point]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_failed_point_keeps_its_row_with_status_and_quoted_reason() {
+        let p = Point {
+            latency_ms: 20.0,
+            loss: 0.1,
+            seed: 3,
+            summary: None,
+            status: "failed",
+            reason: "agent of robot 2 was killed by signal 9 (SIGKILL), \"x\"".into(),
+            depth: vec![1, 2],
+        };
+        let csv = sweep_csv(&[p]);
+        let mut lines = csv.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        assert_eq!(head[head.len() - 2..], ["status", "reason"]);
+        let row = lines.next().unwrap();
+        assert!(row.starts_with("20,0.1,3,"), "{row}");
+        assert!(
+            row.ends_with(
+                ",failed,\"agent of robot 2 was killed by signal 9 (SIGKILL), \"\"x\"\"\""
+            ),
+            "{row}"
+        );
+        // Everything before the quoted reason has one cell per column.
+        let before = row.split(",\"").next().unwrap();
+        assert_eq!(before.split(',').count(), head.len() - 1);
+        assert!(lines.next().is_none());
+    }
 
     #[test]
     fn latencies_take_a_unit_on_the_list_or_on_each_value() {

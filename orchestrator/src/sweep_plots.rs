@@ -1248,6 +1248,8 @@ mod tests {
                         loss: p,
                         seed,
                         summary: Some(summary(l, p, seed, n)),
+                        status: "ok",
+                        reason: String::new(),
                         depth: (1..=n).collect(),
                     });
                 }
