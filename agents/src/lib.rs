@@ -13,6 +13,7 @@ pub mod agent;
 pub mod follower;
 pub mod leader;
 pub mod link;
+#[cfg(feature = "process")]
 pub mod process;
 pub mod reference;
 pub mod torque;

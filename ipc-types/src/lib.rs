@@ -11,6 +11,7 @@
 //! in-process run passes exactly these values between the same functions, which is what makes the
 //! multi-process run bit-identical to it.
 
+#[cfg(feature = "iox")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -50,7 +51,9 @@ pub enum Level {
 
 /// Messages the plant publishes for the agents.
 pub mod plant_to_agents {
-    use super::{Deserialize, Serialize, Step, ZeroCopySend};
+    #[cfg(feature = "iox")]
+    use super::ZeroCopySend;
+    use super::{Deserialize, Serialize, Step};
 
     /// The measured state of one robot at a step, as the plant publishes it.
     ///
@@ -58,8 +61,12 @@ pub mod plant_to_agents {
     /// dynamic level `a_v = tau_l / m`, `a_w = tau_a / I` with the true m and I and the torques held
     /// over the step that ended here; at the kinematic level they are the velocity filter rates
     /// `r_v`, `r_w` the robot's own controller reported with its last command.
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-    #[type_name("formation::RobotState")]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(
+        feature = "iox",
+        derive(ZeroCopySend),
+        type_name("formation::RobotState")
+    )]
     #[repr(C)]
     pub struct RobotState {
         /// Position x [px].
@@ -79,8 +86,12 @@ pub mod plant_to_agents {
     }
 
     /// User header of the `[RobotState]` slice published once per step.
-    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-    #[type_name("formation::StatesHeader")]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+    #[cfg_attr(
+        feature = "iox",
+        derive(ZeroCopySend),
+        type_name("formation::StatesHeader")
+    )]
     #[repr(C)]
     pub struct StatesHeader {
         /// The step these states belong to.
@@ -94,14 +105,16 @@ pub mod plant_to_agents {
 
 /// Messages each agent publishes for the plant.
 pub mod agents_to_plant {
-    use super::{Deserialize, Serialize, Step, ZeroCopySend};
+    #[cfg(feature = "iox")]
+    use super::ZeroCopySend;
+    use super::{Deserialize, Serialize, Step};
 
     /// One robot's command for one step, held by the plant from step `step` to `step + 1`.
     ///
     /// Besides what the plant applies (`tau_*` at the dynamic level, `v_d`, `w_d` and the filter
     /// rates at the kinematic level), it carries the controller's internals that the log records.
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-    #[type_name("formation::Command")]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    #[cfg_attr(feature = "iox", derive(ZeroCopySend), type_name("formation::Command"))]
     #[repr(C)]
     pub struct Command {
         /// The step this command was computed for (from the states of this step).
@@ -147,11 +160,17 @@ pub mod agents_to_plant {
 
 /// Messages the plant publishes for the orchestrator.
 pub mod plant_to_orchestrator {
-    use super::{Step, ZeroCopySend};
+    use super::Step;
+    #[cfg(feature = "iox")]
+    use super::ZeroCopySend;
 
     /// User header of the `[LogEntry]` slice the plant publishes once per step for the log.
-    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-    #[type_name("formation::LogHeader")]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+    #[cfg_attr(
+        feature = "iox",
+        derive(ZeroCopySend),
+        type_name("formation::LogHeader")
+    )]
     #[repr(C)]
     pub struct LogHeader {
         /// The step of the states in this record; the commands are those of this same step.
@@ -161,8 +180,8 @@ pub mod plant_to_orchestrator {
     }
 
     /// Report the plant publishes when it waits on commands for longer than its stall period.
-    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-    #[type_name("formation::Stall")]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+    #[cfg_attr(feature = "iox", derive(ZeroCopySend), type_name("formation::Stall"))]
     #[repr(C)]
     pub struct Stall {
         /// The step whose commands are awaited.
@@ -175,8 +194,12 @@ pub mod plant_to_orchestrator {
 }
 
 /// One robot's record of one step in the log: its state and the command computed from it.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("formation::LogEntry")]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(
+    feature = "iox",
+    derive(ZeroCopySend),
+    type_name("formation::LogEntry")
+)]
 #[repr(C)]
 pub struct LogEntry {
     /// The state at the step.
@@ -185,7 +208,9 @@ pub struct LogEntry {
     pub cmd: agents_to_plant::Command,
 }
 
+#[cfg(feature = "iox")]
 pub mod doorbell;
+#[cfg(feature = "iox")]
 pub mod iox;
 
 /// Names of the iceoryx2 services of one run. All live under the run's own prefix, so two runs
