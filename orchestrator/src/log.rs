@@ -250,6 +250,20 @@ pub enum LogError {
     /// The header is unreadable.
     #[error("log header: {0}")]
     Header(String),
+    /// Writing the log failed (disk full, I/O error); what was written stays readable.
+    #[error(
+        "writing {}: {source}; the log is readable up to {}",
+        path.display(),
+        last_step.map_or("no step".to_string(), |k| format!("step {k}"))
+    )]
+    Write {
+        /// The log file.
+        path: std::path::PathBuf,
+        /// The last complete step in the file.
+        last_step: Option<u64>,
+        /// What went wrong.
+        source: io::Error,
+    },
     /// The log writer thread stopped without a result.
     #[error("log writer: {0}")]
     Writer(String),

@@ -589,7 +589,9 @@ pub fn run_multi_process(
     let mut last_progress = Instant::now();
     let mut last_stall: Option<Stall> = None;
     let mut failure: Option<RunError> = None;
-    let mut diverged = false;
+    // The run stops here without waiting for the processes to end by themselves (divergence,
+    // or the log writer failed).
+    let mut stop_now = false;
     let startup_grace = Duration::from_secs(30) + Duration::from_millis(20 * groups.len() as u64);
     let mut polls = 0u64;
     'outer: loop {
@@ -614,9 +616,13 @@ pub fn run_multi_process(
             drop(sample);
             match recorded {
                 Recorded::Kept => {}
-                Recorded::WriterStopped => break 'outer,
+                Recorded::WriterStopped => {
+                    // The writer failed (its error comes from sink.finish): stop at once.
+                    stop_now = true;
+                    break 'outer;
+                }
                 Recorded::Diverged => {
-                    diverged = true;
+                    stop_now = true;
                     break 'outer;
                 }
             }
@@ -689,7 +695,7 @@ pub fn run_multi_process(
     progress.finish();
     crate::signals::set_children(Vec::new());
     let wall = start.elapsed();
-    if failure.is_none() && !diverged {
+    if failure.is_none() && !stop_now {
         // Let the plant go (it waits for its stdin to close), then every agent ends by itself.
         running.plant_stdin = None;
         let deadline = Instant::now() + Duration::from_secs(5);

@@ -9,7 +9,7 @@
 //! behind.
 
 use crate::diverge::Divergence;
-use crate::log::{LogError, LogHeader, LogWriter, StepRecord};
+use crate::log::{LogError, LogHeader, LogReader, LogWriter, StepRecord};
 use crate::metrics::{Metrics, Summary};
 use crossbeam_channel::{Receiver, Sender, bounded};
 use ipc_types::LogEntry;
@@ -30,6 +30,7 @@ pub struct LogSink {
     last: u64,
     dt: f64,
     diverged: Option<Divergence>,
+    path: std::path::PathBuf,
 }
 
 impl LogSink {
@@ -62,6 +63,7 @@ impl LogSink {
             last: header.steps,
             dt: header.dt,
             diverged: None,
+            path: path.to_path_buf(),
         })
     }
 
@@ -108,6 +110,21 @@ impl LogSink {
     pub fn finish(mut self) -> Result<(Summary, Option<Divergence>), LogError> {
         self.tx = None;
         match self.handle.take().map(JoinHandle::join) {
+            Some(Ok(Err(LogError::Io(source)))) => {
+                // Say which file failed and how far it is readable (disk full, I/O error).
+                let last_step = LogReader::open(&self.path).ok().and_then(|mut r| {
+                    let mut last = None;
+                    while let Ok(Some(rec)) = r.next_record() {
+                        last = Some(rec.step);
+                    }
+                    last
+                });
+                return Err(LogError::Write {
+                    path: self.path.clone(),
+                    last_step,
+                    source,
+                });
+            }
             Some(Ok(r)) => r?,
             Some(Err(_)) => return Err(LogError::Writer("the log writer thread panicked".into())),
             None => return Err(LogError::Writer("log sink already finished".into())),

@@ -1,0 +1,74 @@
+//! A run whose log fills its file system stops at once with the file, the error and how far the
+//! log is readable (issue 11, item 7). Needs root to mount a 1 MiB tmpfs (CI runs as root).
+
+use formation_tests::{run, temp_dir};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+/// A 1 MiB tmpfs mounted on a fresh folder, unmounted when dropped (also when the test fails).
+struct SmallFs(PathBuf);
+
+impl SmallFs {
+    fn mount(at: &Path) -> Self {
+        std::fs::create_dir_all(at).unwrap();
+        let st = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", "size=1M", "tmpfs"])
+            .arg(at)
+            .status()
+            .expect("mount");
+        assert!(st.success(), "mounting a tmpfs needs root");
+        Self(at.to_path_buf())
+    }
+}
+
+impl Drop for SmallFs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn a_full_disk_stops_the_run_naming_the_log_and_its_last_readable_step() {
+    let tmp = temp_dir("full");
+    let fs = SmallFs::mount(&tmp.path().join("small"));
+    let out = fs.0.join("r");
+    let o = run(
+        &[
+            "run",
+            "chain-10",
+            "--duration",
+            "20",
+            "--quiet",
+            "--no-plots",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_mins(3),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("log.bin") && err.contains("No space left"),
+        "{err}"
+    );
+    let k: u64 = err
+        .split("readable up to step ")
+        .nth(1)
+        .and_then(|t| t.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no last step in: {err}"));
+    // The log is readable to that step: copy it out of the full file system and export it.
+    let copy = tmp.path().join("copy");
+    std::fs::create_dir_all(&copy).unwrap();
+    std::fs::copy(out.join("log.bin"), copy.join("log.bin")).unwrap();
+    let o = run(
+        &["export", copy.to_str().unwrap(), "--format", "csv"],
+        Duration::from_mins(2),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = std::fs::read_to_string(copy.join("log.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(rows as u64, 1 + (k + 1) * 10);
+}
