@@ -70,6 +70,10 @@ pub struct Limits {
     pub agent_processes: usize,
     /// Log samples the orchestrator may lag behind before the plant waits.
     pub log_buffer: usize,
+    /// Extra subscriber, listener and node slots on `formation/states` for outside readers
+    /// (taps). The states publisher never waits for a subscriber (safe overflow), so a tap can
+    /// neither slow nor stall the lockstep.
+    pub taps: usize,
 }
 
 /// The state pub-sub service.
@@ -108,14 +112,14 @@ impl Services {
     /// Creates every service with limits for the run (the orchestrator does this, before it
     /// starts any other process).
     pub fn create(node: &Node<ipc::Service>, l: &Limits) -> Result<Self, IpcError> {
-        let nodes = l.agent_processes + 3;
+        let nodes = l.agent_processes + 3 + l.taps;
         Ok(Self {
             states: node
                 .service_builder(&name(services::STATES)?)
                 .publish_subscribe::<[RobotState]>()
                 .user_header::<StatesHeader>()
                 .max_publishers(1)
-                .max_subscribers(l.agent_processes.max(1))
+                .max_subscribers(l.agent_processes.max(1) + l.taps)
                 .max_nodes(nodes)
                 .subscriber_max_buffer_size(2)
                 .history_size(0)
@@ -126,7 +130,7 @@ impl Services {
                 .service_builder(&name(services::STATES)?)
                 .event()
                 .max_notifiers(1)
-                .max_listeners(l.agent_processes.max(1))
+                .max_listeners(l.agent_processes.max(1) + l.taps)
                 .max_nodes(nodes)
                 .create()
                 .map_err(err("create the states event"))?,

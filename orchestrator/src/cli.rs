@@ -137,6 +137,8 @@ pub struct RunArgs {
     /// wakes every agent) or `events` (iceoryx2 events, one per agent process each way).
     #[arg(long, value_enum, default_value_t = crate::multi::Wake::Futex)]
     pub wake: crate::multi::Wake,
+    #[command(flatten)]
+    pub live: crate::live::LiveArgs,
 }
 
 /// Arguments of `formation export`.
@@ -259,6 +261,7 @@ fn run(a: &RunArgs) -> ExitCode {
             placement: a.placement,
             spin_us: a.spin_us,
             wake: a.wake,
+            live: a.live.clone(),
             ..ProcessOptions::default()
         };
         run_multi_process(&loaded, &opts, &popts, &stop)

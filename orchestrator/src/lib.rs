@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod cli;
 pub mod export;
+pub mod live;
 pub mod log;
 pub mod metrics;
 pub mod multi;

@@ -35,6 +35,8 @@ pub struct ProcessOptions {
     pub spin_us: u64,
     /// How the processes wake each other at every step.
     pub wake: Wake,
+    /// Taps, prefix and external controllers (`crate::live`).
+    pub live: crate::live::LiveArgs,
 }
 
 /// How the plant and the agent processes wake each other at every step (the data always travels
@@ -195,6 +197,7 @@ impl Default for ProcessOptions {
             placement: Placement::default(),
             spin_us: DEFAULT_SPIN_US,
             wake: Wake::default(),
+            live: crate::live::LiveArgs::default(),
         }
     }
 }
@@ -468,7 +471,11 @@ pub fn run_multi_process(
     let spec = &loaded.spec;
     let n = spec.robots();
     let k = popts.agents_per_process.per_process(n);
-    let groups: Vec<Vec<agents::AgentConfig>> = spec.agents.chunks(k).map(<[_]>::to_vec).collect();
+    let internal = crate::live::internal_agents(spec, &popts.live)?;
+    let groups: Vec<Vec<agents::AgentConfig>> = internal.chunks(k).map(<[_]>::to_vec).collect();
+    // Commands publishers the plant waits for: one per agent process and one per external robot.
+    let publishers = groups.len() + popts.live.external.len();
+    let wake = popts.live.wake(popts.wake);
     let dir = bin_dir(popts)?;
     // Only the `formation` binary can stand in for the others (a library test's executable
     // cannot), so the fallback is used only when no folder was given.
@@ -487,7 +494,13 @@ pub fn run_multi_process(
             groups.len()
         )));
     }
-    let prefix = unique_prefix();
+    let prefix = match &popts.live.iox_prefix {
+        Some(p) => {
+            crate::live::claim_prefix(p)?;
+            p.clone()
+        }
+        None => unique_prefix(),
+    };
     let mut running = Running {
         procs: Vec::new(),
         plant_stdin: None,
@@ -501,8 +514,9 @@ pub fn run_multi_process(
     let sv = Services::create(
         &node,
         &Limits {
-            agent_processes: groups.len(),
+            agent_processes: publishers,
             log_buffer,
+            taps: popts.live.taps,
         },
     )
     .map_err(ipc)?;
@@ -520,7 +534,7 @@ pub fn run_multi_process(
 
     // Created before any child starts, so every child inherits it; closed (and gone) when the
     // last process of the run exits.
-    let bell = match popts.wake {
+    let bell = match wake {
         Wake::Futex => Some(
             ipc_types::doorbell::Doorbell::create(&prefix)
                 .map_err(|e| RunError::Process(e.to_string()))?,
@@ -530,14 +544,25 @@ pub fn run_multi_process(
     let doorbell_fd = bell.as_ref().map(ipc_types::doorbell::Doorbell::fd);
 
     let mut sink = open_run(loaded, opts)?;
+    let info = crate::live::IpcInfo {
+        prefix: &prefix,
+        wake,
+        step_deadline: popts.step_deadline,
+        agent_processes: groups.len(),
+        live: &popts.live,
+    };
+    crate::live::write_ipc_json(&opts.out, spec, &info)?;
     let stall_ms = (popts.step_deadline.as_millis() as u64 / 2).max(1);
     let plant_job = PlantJob {
         prefix: prefix.clone(),
         plant: spec.plant.clone(),
         steps: spec.steps,
-        agent_processes: groups.len(),
+        agent_processes: publishers,
         stall_ms,
-        connect_timeout_ms: 30_000 + 20 * groups.len() as u64,
+        // Longer than the orchestrator waits for external controllers, so that its message, which
+        // names the robots, is the one reported.
+        connect_timeout_ms: (30_000 + 20 * groups.len() as u64)
+            .max(popts.live.external_timeout().as_millis() as u64 + 10_000),
         spin_us: popts.spin_us,
         doorbell_fd,
         timing_path: popts
@@ -586,7 +611,11 @@ pub fn run_multi_process(
     let mut last_progress = Instant::now();
     let mut last_stall: Option<Stall> = None;
     let mut failure: Option<RunError> = None;
-    let startup_grace = Duration::from_secs(30) + Duration::from_millis(20 * groups.len() as u64);
+    let mut startup_grace =
+        Duration::from_secs(30) + Duration::from_millis(20 * groups.len() as u64);
+    if !popts.live.external.is_empty() {
+        startup_grace = popts.live.external_timeout() + popts.step_deadline;
+    }
     let mut polls = 0u64;
     'outer: loop {
         let mut got_any = false;
@@ -640,6 +669,17 @@ pub fn run_multi_process(
         } else {
             popts.step_deadline
         };
+        if next == 0
+            && last_progress.elapsed() > popts.live.external_timeout()
+            && let Some(m) = crate::live::not_connected(
+                &popts.live,
+                sv.commands.dynamic_config().number_of_publishers(),
+                publishers,
+            )
+        {
+            failure = Some(RunError::Process(m));
+            break;
+        }
         if last_progress.elapsed() > limit {
             let who = match last_stall {
                 Some(s) if s.step == next => {

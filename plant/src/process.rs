@@ -197,7 +197,10 @@ pub fn run(job: &PlantJob) -> Result<()> {
         let sample = sample.write_from_fn(|i| states[i]);
         sample.send().map_err(iox::err("send states"))?;
         match &bell {
-            Some(b) => b.ring_states(),
+            Some(b) => {
+                b.ring_states();
+                notify_taps(&sv.states_ev, &states_ntf, p);
+            }
             None => {
                 states_ntf.notify().map_err(iox::err("notify states"))?;
             }
@@ -258,6 +261,22 @@ pub fn run(job: &PlantJob) -> Result<()> {
     let mut rest = Vec::new();
     let _ = std::io::Read::read_to_end(&mut std::io::stdin(), &mut rest);
     Ok(())
+}
+
+/// With the doorbell, wakes outside readers (taps, which cannot map the doorbell) through the
+/// states event, but only while one is attached: every agent process holds one listener of the
+/// event, so more than `agent_processes` listeners means a tap. Without a tap this costs one read
+/// of a counter in shared memory per step; with one, a notification that never blocks (a tap
+/// that does not drain its listener is sent nothing more until it does), and a failure only
+/// concerns the tap, so it is ignored.
+fn notify_taps(
+    ev: &iox::EventService,
+    ntf: &iceoryx2::port::notifier::Notifier<ipc::Service>,
+    agent_processes: usize,
+) {
+    if ev.dynamic_config().number_of_listeners() > agent_processes {
+        let _ = ntf.notify();
+    }
 }
 
 /// How the plant learns that commands are published.

@@ -1,0 +1,250 @@
+//! Outside processes joining live multi-process runs (docs/protocol.md): a Python tap that
+//! watches one, a Python controller that drives one follower, and one that never comes. Every
+//! test has its own iceoryx2 prefix (`--iox-prefix`) and a watchdog on every process.
+
+use formation_tests::{
+    assert_ok, formation, log_bytes, python, python_file, scenario, temp_dir, wait_with_watchdog,
+};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::Duration;
+
+const WATCHDOG: Duration = Duration::from_mins(4);
+
+/// A prefix of this test process and `tag`, never the automatic `fm_<pid>_<seq>_`.
+fn prefix(tag: &str) -> String {
+    format!("live_{}_{tag}_", std::process::id())
+}
+
+/// Starts `formation run SCEN --quiet --no-plots --out OUT --iox-prefix P EXTRA...`.
+fn start_run(scen: &str, out: &Path, prefix: &str, extra: &[&str]) -> Child {
+    formation()
+        .args(["run", scen, "--quiet", "--no-plots", "--out"])
+        .arg(out)
+        .args(["--iox-prefix", prefix])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start formation")
+}
+
+/// Starts a script of `python/` with the pinned venv.
+fn start_python(script: &str, args: &[&str]) -> Child {
+    Command::new(python())
+        .arg(python_file(script))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start python")
+}
+
+fn assert_py_ok(out: &Output, what: &str) {
+    assert!(
+        out.status.success(),
+        "{what} failed ({:?}):\n{}{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Every iceoryx2 file left under `prefix` in /dev/shm and /tmp/iceoryx2 (all levels).
+fn files_with_prefix(prefix: &str) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut todo = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
+    while let Some(d) = todo.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                todo.push(e.path());
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                out.push(e.path());
+            }
+        }
+    }
+    out
+}
+
+/// `(step, [x, y, theta] bits of every robot)` of every record of a format-2 log written with
+/// `log_every = 1`.
+fn log_poses(bytes: &[u8]) -> Vec<(u64, Vec<[u64; 3]>)> {
+    let u64_at = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().unwrap());
+    let data = usize::try_from(u64_at(8)).unwrap();
+    let header: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&bytes[16..data]).trim()).unwrap();
+    let n = header["robots"].as_array().unwrap().len();
+    let rec = 8 + n * 152;
+    (data..bytes.len() - rec + 1)
+        .step_by(rec)
+        .map(|o| {
+            let robots = (0..n)
+                .map(|i| {
+                    let e = o + 8 + i * 152;
+                    [u64_at(e), u64_at(e + 8), u64_at(e + 16)]
+                })
+                .collect();
+            (u64_at(o), robots)
+        })
+        .collect()
+}
+
+#[test]
+fn a_python_tap_sees_increasing_steps_equal_to_the_log_and_changes_no_byte_of_it() {
+    let tmp = temp_dir("live-tap");
+    let tapped = tmp.path().join("tapped");
+    let jsonl = tmp.path().join("tap.jsonl");
+    let s = scenario("paper-line");
+    let p = prefix("tap");
+    // The tap first: it waits for ipc.json and the services, then stays attached while the run
+    // goes on.
+    let tap = start_python(
+        "formation_tap.py",
+        &[
+            tapped.to_str().unwrap(),
+            "--jsonl",
+            jsonl.to_str().unwrap(),
+            "--every",
+            "1000",
+            "--idle",
+            "20",
+        ],
+    );
+    let run = start_run(&s, &tapped, &p, &["--duration", "8"]);
+    let out = wait_with_watchdog(run, WATCHDOG);
+    assert_ok(&out);
+    let tap_out = wait_with_watchdog(tap, WATCHDOG);
+    assert_py_ok(&tap_out, "formation_tap.py");
+
+    let log = log_poses(&log_bytes(&tapped));
+    assert_eq!(log.len(), 16_001);
+    let lines = std::fs::read_to_string(&jsonl).unwrap();
+    let mut prev: Option<u64> = None;
+    let mut seen = 0;
+    for line in lines.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let step = v["step"].as_u64().unwrap();
+        assert!(prev.is_none_or(|q| step > q), "step {step} after {prev:?}");
+        prev = Some(step);
+        let (log_step, poses) = &log[usize::try_from(step).unwrap()];
+        assert_eq!(*log_step, step);
+        let bits: Vec<[u64; 3]> = v["bits"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                let r = r.as_array().unwrap();
+                [0, 1, 2].map(|j| r[j].as_u64().unwrap())
+            })
+            .collect();
+        assert_eq!(&bits, poses, "poses of step {step} differ from the log's");
+        seen += 1;
+    }
+    assert!(seen >= 2, "the tap received {seen} steps:\n{lines}");
+
+    let plain = tmp.path().join("plain");
+    let out = wait_with_watchdog(
+        start_run(&s, &plain, &prefix("tap-plain"), &["--duration", "8"]),
+        WATCHDOG,
+    );
+    assert_ok(&out);
+    assert!(
+        log_bytes(&tapped) == log_bytes(&plain),
+        "a tap changed the log"
+    );
+    assert!(files_with_prefix(&p).is_empty());
+}
+
+/// Runs paper-line for 20 s with robot 1 driven by `python/external_follower.py`.
+fn external_run(dir: &Path, p: &str) -> Output {
+    let s = scenario("paper-line");
+    let run = start_run(&s, dir, p, &["--duration", "20", "--external", "1"]);
+    let ctl = start_python("external_follower.py", &[dir.to_str().unwrap(), "--robot", "1"]);
+    let out = wait_with_watchdog(run, WATCHDOG);
+    let ctl_out = wait_with_watchdog(ctl, WATCHDOG);
+    assert_ok(&out);
+    assert_py_ok(&ctl_out, "external_follower.py");
+    out
+}
+
+#[test]
+fn a_python_controller_drives_a_follower_into_its_slot_and_two_runs_log_the_same_bytes() {
+    let tmp = temp_dir("live-external");
+    let a = tmp.path().join("a");
+    let b = tmp.path().join("b");
+    external_run(&a, &prefix("ext-a"));
+    let ipc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("ipc.json")).unwrap()).unwrap();
+    assert_eq!(ipc["wake"], "events");
+    assert_eq!(ipc["robots"][1]["external"], true);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
+    let f1 = summary["followers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["id"] == 1)
+        .unwrap();
+    assert_eq!(
+        f1["within_band"], true,
+        "robot 1 did not reach its slot: {f1}"
+    );
+    assert!(f1["final_err_l"].as_f64().unwrap().abs() < 5.0, "{f1}");
+    assert!(f1["final_err_phi"].as_f64().unwrap().abs() < 0.05, "{f1}");
+    external_run(&b, &prefix("ext-b"));
+    assert!(
+        log_bytes(&a) == log_bytes(&b),
+        "two runs with the same external controller logged different bytes"
+    );
+}
+
+#[test]
+fn a_controller_that_never_connects_fails_the_run_naming_its_robot_and_leaves_no_shared_memory() {
+    let tmp = temp_dir("live-absent");
+    let dir = tmp.path().join("r");
+    let p = prefix("absent");
+    let run = start_run(
+        &scenario("paper-line"),
+        &dir,
+        &p,
+        &["--duration", "2", "--external", "2", "--external-timeout", "2"],
+    );
+    let out = wait_with_watchdog(run, Duration::from_mins(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr:\n{err}");
+    assert!(
+        err.contains("no outside controller took robot(s) 2 within 2s"),
+        "stderr:\n{err}"
+    );
+    assert!(files_with_prefix(&p).is_empty(), "{:?}", files_with_prefix(&p));
+}
+
+#[test]
+fn a_controller_that_stops_sending_fails_the_run_naming_its_robot_and_step() {
+    let tmp = temp_dir("live-stops");
+    let dir = tmp.path().join("r");
+    let p = prefix("stops");
+    let run = start_run(
+        &scenario("paper-line"),
+        &dir,
+        &p,
+        &["--duration", "5", "--external", "1", "--step-deadline-ms", "500"],
+    );
+    let ctl = start_python(
+        "external_follower.py",
+        &[dir.to_str().unwrap(), "--robot", "1", "--stop-at", "1500"],
+    );
+    let out = wait_with_watchdog(run, WATCHDOG);
+    let ctl_out = wait_with_watchdog(ctl, WATCHDOG);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr:\n{err}");
+    assert!(
+        err.contains("robot(s) 1 sent no command for step 1500"),
+        "stderr:\n{err}"
+    );
+    assert!(files_with_prefix(&p).is_empty(), "{:?}", files_with_prefix(&p));
+    drop(ctl_out);
+}
