@@ -124,6 +124,7 @@ def open_commands(node, ipc: dict, types: Types, timeout: float = 30.0):
 def read(sample, types: Types):
     """(header fields, states as a numpy array) of a states sample, copied out of it."""
     h = sample.user_header().contents
-    p = sample.payload()
-    raw = ctypes.string_at(p.as_ptr(), p.len() * ctypes.sizeof(types.RobotState))
+    # The header's count: the Python binding's slice length of a received sample is in bytes.
+    n = int(h.robots)
+    raw = ctypes.string_at(sample.payload_ptr, n * ctypes.sizeof(types.RobotState))
     return (int(h.step), int(h.robots), int(h.last)), np.frombuffer(raw, types.state_dtype)

@@ -137,6 +137,7 @@ pub struct RunArgs {
     /// wakes every agent) or `events` (iceoryx2 events, one per agent process each way).
     #[arg(long, value_enum, default_value_t = crate::multi::Wake::Futex)]
     pub wake: crate::multi::Wake,
+    /// Taps, `--iox-prefix` and external controllers (`crate::live`).
     #[command(flatten)]
     pub live: crate::live::LiveArgs,
 }

@@ -206,6 +206,12 @@ pub fn not_connected(live: &LiveArgs, publishers: usize, expected: usize) -> Opt
     ))
 }
 
+/// Commands publishers connected: one per agent process and one per external controller.
+pub fn commands_publishers(sv: &iox::Services) -> usize {
+    use iceoryx2::prelude::PortFactory;
+    sv.commands.dynamic_config().number_of_publishers()
+}
+
 fn field(name: &str, dtype: &str, offset: usize) -> Value {
     json!({ "name": name, "dtype": dtype, "offset": offset })
 }

@@ -673,7 +673,7 @@ pub fn run_multi_process(
             && last_progress.elapsed() > popts.live.external_timeout()
             && let Some(m) = crate::live::not_connected(
                 &popts.live,
-                sv.commands.dynamic_config().number_of_publishers(),
+                crate::live::commands_publishers(&sv),
                 publishers,
             )
         {

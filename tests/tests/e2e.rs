@@ -322,7 +322,14 @@ fn the_default_run_writes_the_whole_run_folder() {
         assert!(p["plant_cpu"].is_null(), "{p}");
     }
     let o = run(
-        &["export", out.to_str().unwrap(), "--format", "csv", "--every", "100"],
+        &[
+            "export",
+            out.to_str().unwrap(),
+            "--format",
+            "csv",
+            "--every",
+            "100",
+        ],
         Duration::from_mins(1),
     );
     assert_ok(&o);

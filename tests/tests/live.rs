@@ -162,7 +162,10 @@ fn a_python_tap_sees_increasing_steps_equal_to_the_log_and_changes_no_byte_of_it
 fn external_run(dir: &Path, p: &str) -> Output {
     let s = scenario("paper-line");
     let run = start_run(&s, dir, p, &["--duration", "20", "--external", "1"]);
-    let ctl = start_python("external_follower.py", &[dir.to_str().unwrap(), "--robot", "1"]);
+    let ctl = start_python(
+        "external_follower.py",
+        &[dir.to_str().unwrap(), "--robot", "1"],
+    );
     let out = wait_with_watchdog(run, WATCHDOG);
     let ctl_out = wait_with_watchdog(ctl, WATCHDOG);
     assert_ok(&out);
@@ -210,7 +213,14 @@ fn a_controller_that_never_connects_fails_the_run_naming_its_robot_and_leaves_no
         &scenario("paper-line"),
         &dir,
         &p,
-        &["--duration", "2", "--external", "2", "--external-timeout", "2"],
+        &[
+            "--duration",
+            "2",
+            "--external",
+            "2",
+            "--external-timeout",
+            "2",
+        ],
     );
     let out = wait_with_watchdog(run, Duration::from_mins(1));
     let err = String::from_utf8_lossy(&out.stderr);
@@ -219,7 +229,11 @@ fn a_controller_that_never_connects_fails_the_run_naming_its_robot_and_leaves_no
         err.contains("no outside controller took robot(s) 2 within 2s"),
         "stderr:\n{err}"
     );
-    assert!(files_with_prefix(&p).is_empty(), "{:?}", files_with_prefix(&p));
+    assert!(
+        files_with_prefix(&p).is_empty(),
+        "{:?}",
+        files_with_prefix(&p)
+    );
 }
 
 #[test]
@@ -231,7 +245,14 @@ fn a_controller_that_stops_sending_fails_the_run_naming_its_robot_and_step() {
         &scenario("paper-line"),
         &dir,
         &p,
-        &["--duration", "5", "--external", "1", "--step-deadline-ms", "500"],
+        &[
+            "--duration",
+            "5",
+            "--external",
+            "1",
+            "--step-deadline-ms",
+            "500",
+        ],
     );
     let ctl = start_python(
         "external_follower.py",
@@ -245,6 +266,10 @@ fn a_controller_that_stops_sending_fails_the_run_naming_its_robot_and_step() {
         err.contains("robot(s) 1 sent no command for step 1500"),
         "stderr:\n{err}"
     );
-    assert!(files_with_prefix(&p).is_empty(), "{:?}", files_with_prefix(&p));
+    assert!(
+        files_with_prefix(&p).is_empty(),
+        "{:?}",
+        files_with_prefix(&p)
+    );
     drop(ctl_out);
 }
