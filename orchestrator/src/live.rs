@@ -228,7 +228,7 @@ fn u4(name: &str, offset: usize) -> Value {
     field(name, "<u4", offset)
 }
 
-fn layout<T>(type_name: &str, fields: Vec<Value>) -> Value {
+fn layout<T>(type_name: &str, fields: &[Value]) -> Value {
     json!({
         "type_name": type_name,
         "size": size_of::<T>(),
@@ -242,7 +242,7 @@ fn layout<T>(type_name: &str, fields: Vec<Value>) -> Value {
 pub fn layouts() -> Value {
     let state = layout::<RobotState>(
         "formation::RobotState",
-        vec![
+        &[
             f8("x", offset_of!(RobotState, x)),
             f8("y", offset_of!(RobotState, y)),
             f8("theta", offset_of!(RobotState, theta)),
@@ -254,7 +254,7 @@ pub fn layouts() -> Value {
     );
     let states_header = layout::<StatesHeader>(
         "formation::StatesHeader",
-        vec![
+        &[
             u8_("step", offset_of!(StatesHeader, step)),
             u8_("robots", offset_of!(StatesHeader, robots)),
             u8_("last", offset_of!(StatesHeader, last)),
@@ -262,7 +262,7 @@ pub fn layouts() -> Value {
     );
     let command = layout::<Command>(
         "formation::Command",
-        vec![
+        &[
             u8_("step", offset_of!(Command, step)),
             u4("robot", offset_of!(Command, robot)),
             u4("mode", offset_of!(Command, mode)),
@@ -280,14 +280,14 @@ pub fn layouts() -> Value {
     );
     let log_header = layout::<LogHeader>(
         "formation::LogHeader",
-        vec![
+        &[
             u8_("step", offset_of!(LogHeader, step)),
             u8_("robots", offset_of!(LogHeader, robots)),
         ],
     );
     let log_entry = layout::<LogEntry>(
         "formation::LogEntry",
-        vec![
+        &[
             json!({ "name": "state", "type_name": "formation::RobotState",
                     "offset": offset_of!(LogEntry, state) }),
             json!({ "name": "cmd", "type_name": "formation::Command",
@@ -296,7 +296,7 @@ pub fn layouts() -> Value {
     );
     let stall = layout::<Stall>(
         "formation::Stall",
-        vec![
+        &[
             u8_("step", offset_of!(Stall, step)),
             u8_("missing", offset_of!(Stall, missing)),
             json!({ "name": "robots", "dtype": "<u4", "count": 16,

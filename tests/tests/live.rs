@@ -78,7 +78,7 @@ fn log_poses(bytes: &[u8]) -> Vec<(u64, Vec<[u64; 3]>)> {
         serde_json::from_str(String::from_utf8_lossy(&bytes[16..data]).trim()).unwrap();
     let n = header["robots"].as_array().unwrap().len();
     let rec = 8 + n * 152;
-    (data..bytes.len() - rec + 1)
+    (data..=bytes.len() - rec)
         .step_by(rec)
         .map(|o| {
             let robots = (0..n)
