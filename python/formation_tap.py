@@ -22,11 +22,15 @@ import iceoryx2 as iox2
 from formation_ipc import Types, join, load_ipc, open_states, read
 
 
-def samples(sub, lst, types, idle: float):
+def samples(sub, lst, types, idle: float, rate: float):
     """Yields (step, last, states) of new steps until the last one, or until `idle` s pass
-    without one (the run ended or was stopped)."""
+    without one (the run ended or was stopped). Wakes at most `rate` times a second: a tap that
+    woke at every step would take CPU time from the run's own processes, and the plant sends a
+    sleeping tap's listener nothing until it is drained again."""
     seen, quiet_since = -1, time.monotonic()
     while True:
+        if rate > 0:
+            time.sleep(1.0 / rate)
         try:
             lst.timed_wait(iox2.Duration.from_millis(50))
         except Exception:  # noqa: BLE001 - e.g. interrupted by a signal: check the queue anyway
@@ -133,6 +137,8 @@ def main():
     ap.add_argument("--count", type=int, default=0, help="stop after this many steps (0: never)")
     ap.add_argument("--idle", type=float, default=10.0,
                     help="stop when no new step came for this long [s]")
+    ap.add_argument("--rate", type=float, default=50.0,
+                    help="wake at most this many times a second (0: at every step)")
     ap.add_argument("--name", default="tap", help="iceoryx2 node name")
     a = ap.parse_args()
 
@@ -142,7 +148,7 @@ def main():
     sub, lst = open_states(node, ipc, types)
     print(f"tap: attached to {ipc['scenario']} (prefix {ipc['prefix']}, wake {ipc['wake']})",
           file=sys.stderr, flush=True)
-    gen = samples(sub, lst, types, a.idle)
+    gen = samples(sub, lst, types, a.idle, a.rate)
     if a.count:
         gen = (s for s, _ in zip(gen, range(a.count)))
     if a.plot:
