@@ -237,15 +237,15 @@ impl Services {
 /// even after `kill -9` of the orchestrator. `parent` is the pid the orchestrator passed; if it is
 /// already gone, the process exits at once.
 pub fn die_with_parent(parent: Option<i32>) {
-    #[allow(unsafe_code)]
-    // SAFETY: prctl(PR_SET_PDEATHSIG) and getppid have no memory-safety preconditions.
-    unsafe {
-        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL, 0, 0, 0);
-        if let Some(p) = parent
-            && libc::getppid() != p
-        {
-            libc::_exit(3);
-        }
+    use rustix::process::{Signal, getppid, set_parent_process_death_signal};
+    let _ = set_parent_process_death_signal(Some(Signal::KILL));
+    if let Some(p) = parent
+        && getppid()
+            .map(rustix::process::Pid::as_raw_nonzero)
+            .map(i32::from)
+            != Some(p)
+    {
+        std::process::exit(3);
     }
 }
 
@@ -260,14 +260,13 @@ pub const CPU_ENV: &str = "FORMATION_CPU";
 /// Pins the calling thread (and the threads it starts later) to CPU `cpu`. Returns false when
 /// the system refuses.
 pub fn pin_to_cpu(cpu: usize) -> bool {
-    #[allow(unsafe_code)]
-    // SAFETY: the cpu_set_t is zero-initialised and only written through the libc macros;
-    // sched_setaffinity reads it by pointer with its true size.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &raw const set) == 0
+    use rustix::thread::{CpuSet, sched_setaffinity};
+    if cpu >= CpuSet::MAX_CPU {
+        return false;
     }
+    let mut set = CpuSet::new();
+    set.set(cpu);
+    sched_setaffinity(None, &set).is_ok()
 }
 
 /// What the plant and every agent process do first: die with the orchestrator whose pid is in

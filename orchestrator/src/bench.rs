@@ -132,11 +132,9 @@ fn run_baseline_within(
         }
     };
     if !finished {
-        #[allow(unsafe_code)]
-        // SAFETY: killpg has no memory-safety preconditions; the group is the baseline's own
-        // (process_group(0) above), so its agents go too.
-        unsafe {
-            libc::killpg(child.id() as libc::pid_t, libc::SIGKILL);
+        // The group is the baseline's own (process_group(0) above), so its agents go too.
+        if let Some(pid) = rustix::process::Pid::from_raw(child.id() as i32) {
+            let _ = rustix::process::kill_process_group(pid, rustix::process::Signal::KILL);
         }
         let _ = child.wait();
         eprintln!(

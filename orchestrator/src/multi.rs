@@ -126,18 +126,11 @@ pub enum Placement {
 
 /// The CPUs this process may run on, in increasing order.
 pub fn allowed_cpus() -> Vec<usize> {
-    #[allow(unsafe_code)]
-    // SAFETY: the cpu_set_t is zero-initialised, filled by sched_getaffinity with its true size,
-    // and read only through the libc macro.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &raw mut set) != 0 {
-            return Vec::new();
-        }
-        (0..libc::CPU_SETSIZE as usize)
-            .filter(|&c| libc::CPU_ISSET(c, &set))
-            .collect()
-    }
+    use rustix::thread::{CpuSet, sched_getaffinity};
+    sched_getaffinity(None).map_or_else(
+        |_| Vec::new(),
+        |set| (0..CpuSet::MAX_CPU).filter(|&c| set.is_set(c)).collect(),
+    )
 }
 
 /// The CPU of each process of a run under a placement.
@@ -300,24 +293,24 @@ pub fn remove_stale_runs() -> usize {
 
 /// Raises the soft open-file limit to the hard limit; returns the new soft limit.
 pub fn raise_nofile_limit() -> u64 {
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    #[allow(unsafe_code)]
-    // SAFETY: getrlimit/setrlimit only read and write the struct passed by pointer.
-    unsafe {
-        if libc::getrlimit(libc::RLIMIT_NOFILE, &raw mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
-            let want = libc::rlimit {
-                rlim_cur: lim.rlim_max,
-                rlim_max: lim.rlim_max,
+    use rustix::process::{Resource, Rlimit, getrlimit, setrlimit};
+    let lim = getrlimit(Resource::Nofile);
+    let cur = lim.current.unwrap_or(u64::MAX);
+    match lim.maximum {
+        Some(max) if cur < max => {
+            let want = Rlimit {
+                current: Some(max),
+                maximum: Some(max),
             };
-            if libc::setrlimit(libc::RLIMIT_NOFILE, &raw const want) == 0 {
-                lim.rlim_cur = lim.rlim_max;
+            if setrlimit(Resource::Nofile, want).is_ok() {
+                max
+            } else {
+                cur
             }
         }
+        // No hard limit: as many as the soft one (or unlimited).
+        _ => cur,
     }
-    lim.rlim_cur
 }
 
 fn describe_exit(status: std::process::ExitStatus) -> String {
@@ -330,14 +323,15 @@ fn describe_exit(status: std::process::ExitStatus) -> String {
 }
 
 fn signal_name(s: i32) -> &'static str {
+    use signal_hook::consts::signal;
     match s {
-        libc::SIGKILL => "SIGKILL",
-        libc::SIGTERM => "SIGTERM",
-        libc::SIGSEGV => "SIGSEGV",
-        libc::SIGABRT => "SIGABRT",
-        libc::SIGINT => "SIGINT",
-        libc::SIGBUS => "SIGBUS",
-        libc::SIGFPE => "SIGFPE",
+        signal::SIGKILL => "SIGKILL",
+        signal::SIGTERM => "SIGTERM",
+        signal::SIGSEGV => "SIGSEGV",
+        signal::SIGABRT => "SIGABRT",
+        signal::SIGINT => "SIGINT",
+        signal::SIGBUS => "SIGBUS",
+        signal::SIGFPE => "SIGFPE",
         _ => "signal",
     }
 }
