@@ -1,0 +1,380 @@
+//! Figures of a run, drawn from its log on disk, each as PNG and SVG:
+//!
+//! * `trajectories`: every robot's x-y path at equal axis scale, the leader's reference path
+//!   dashed grey, a hollow circle at each start, oriented triangles for the poses at a few
+//!   instants (as many as fit without piling up: triangles are sized to the data's extent and
+//!   instants closer than a few triangle lengths along the leader's path are dropped) and thin
+//!   grey links from each follower to its parent at those instants (the formation's shape);
+//! * `errors`: against time, `l - l_d` [px] and `wrap(phi - phi_d)` [rad] of every follower
+//!   (left; the bearing error broken where it wraps at +-pi, its axis fixed to [-pi, pi] once
+//!   it gets there) and `|l - l_d|`, `|phi - phi_d|` on log axes (right) with the settling band
+//!   and each follower's settling time marked (a dot where it enters the band for good, from
+//!   `summary.json` beside the log or, failing that, found from the log as the metrics find
+//!   it); beyond [`ERROR_LINES`] followers only the first ones are drawn, plus a grey band for
+//!   the largest |error| over all of them;
+//! * `estimates` (dynamic level only): the mass and inertia estimates `m_hat` [kg], `I_hat`
+//!   [kg px^2] of every robot against time, the true values dashed.
+//!
+//! Followers differ by dash as well as by colour, so that coinciding curves stay apart; every
+//! legend sits above the axes. Sizes follow a [`FigureSize`] (default [`FigureSize::Screen`]).
+
+mod errors;
+mod traces;
+mod trajectories;
+
+#[cfg(test)]
+mod tests;
+
+use super::axes::{Axis, Scale};
+use super::render::{Picture, render_png_svg};
+use super::draw::DrawResult;
+use super::style::{Dash, FigureSize, PALETTE, Pen, Style, colour_map, register_bundled_font};
+use crate::log::{LogError, LogHeader, LogReader, StepRecord};
+use crate::metrics::Summary;
+use crate::spec::RunSpec;
+use agents::Role;
+use ipc_types::Level;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+pub use traces::{ERROR_LINES, MAX_POINTS};
+use traces::Traces;
+
+/// Robots named in a legend; beyond, a colour map by index replaces the names.
+pub const LEGEND_ROBOTS: usize = 12;
+/// Points of the sampled reference path.
+const REFERENCE_POINTS: usize = 2000;
+
+/// Errors of [`write_plots`].
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The log could not be read.
+    #[error("reading {path}: {source}")]
+    Log {
+        /// The log file.
+        path: PathBuf,
+        /// What went wrong.
+        source: LogError,
+    },
+    /// The output directory could not be created.
+    #[error("creating {path}: {source}")]
+    Io {
+        /// The directory.
+        path: PathBuf,
+        /// What went wrong.
+        source: std::io::Error,
+    },
+    /// The log does not belong to this scenario: its robot count differs.
+    #[error("the log has {log} robots per step but the scenario has {spec}")]
+    RobotCount {
+        /// Robots in the log (header or a record).
+        log: usize,
+        /// Robots in the scenario.
+        spec: usize,
+    },
+    /// The log holds a header but no step.
+    #[error("the log holds no step")]
+    Empty,
+    /// The bundled font could not be registered.
+    #[error("the bundled font could not be loaded")]
+    Font,
+    /// A figure could not be drawn or written.
+    #[error("drawing {path}: {message}")]
+    Draw {
+        /// The figure file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// [`write_plots_sized`] at the default [`FigureSize::Screen`].
+pub fn write_plots(dir: &Path, log: &Path, spec: &RunSpec) -> Result<Vec<PathBuf>, PlotError> {
+    write_plots_sized(dir, log, spec, FigureSize::default())
+}
+
+/// Draws the figures of the run of `spec` logged in `log` into `dir` (created if missing) for a
+/// printed `size`, and returns the files written: `trajectories`, `errors` and, at the dynamic
+/// level, `estimates`, each as `.png` and `.svg`.
+pub fn write_plots_sized(
+    dir: &Path,
+    log: &Path,
+    spec: &RunSpec,
+    size: FigureSize,
+) -> Result<Vec<PathBuf>, PlotError> {
+    if !register_bundled_font() {
+        return Err(PlotError::Font);
+    }
+    std::fs::create_dir_all(dir).map_err(|source| PlotError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let (header, traces) = read_traces(log, spec)?;
+    let summary = log.parent().and_then(|d| {
+        let text = std::fs::read_to_string(d.join("summary.json")).ok()?;
+        serde_json::from_str::<Summary>(&text).ok()
+    });
+    let fig = Figure::new(spec, &header, traces, summary.as_ref(), size);
+    let mut files = Vec::new();
+    let st = size.style();
+    let mut draw = |stem: &str, kind: Kind| {
+        let px = fig.size_px(kind);
+        render_png_svg(dir, stem, px, st.size, &Shown(&fig, kind), &mut files)
+            .map_err(|(path, message)| PlotError::Draw { path, message })
+    };
+    draw("trajectories", Kind::Trajectories)?;
+    draw("errors", Kind::Errors)?;
+    if spec.plant.level == Level::Dynamic {
+        draw("estimates", Kind::Estimates)?;
+    }
+    Ok(files)
+}
+
+/// Streams `log` into thinned traces.
+fn read_traces(log: &Path, spec: &RunSpec) -> Result<(LogHeader, Traces), PlotError> {
+    let log_err = |source| PlotError::Log {
+        path: log.to_path_buf(),
+        source,
+    };
+    let mut reader = LogReader::open(log).map_err(log_err)?;
+    if reader.header.parents.len() != spec.robots() || reader.header.slots.len() != spec.robots() {
+        return Err(PlotError::RobotCount {
+            log: reader.header.parents.len(),
+            spec: spec.robots(),
+        });
+    }
+    let dynamic = spec.plant.level == Level::Dynamic;
+    let mut traces = Traces::new(&reader.header, dynamic, (spec.settle_l_frac, spec.settle_phi));
+    let dt = reader.header.dt;
+    // The last record, while it is not a kept sample, so that the series always end with it.
+    let mut pending: Option<StepRecord> = None;
+    while let Some(rec) = reader.next_record().map_err(log_err)? {
+        if rec.entries.len() != spec.robots() {
+            return Err(PlotError::RobotCount {
+                log: rec.entries.len(),
+                spec: spec.robots(),
+            });
+        }
+        pending = if traces.add(&rec, dt) { None } else { Some(rec) };
+    }
+    if let Some(rec) = pending {
+        traces.push_sample(&rec, dt);
+    }
+    if traces.t.is_empty() {
+        return Err(PlotError::Empty);
+    }
+    Ok((reader.header, traces))
+}
+
+/// Which figure to draw.
+#[derive(Debug, Clone, Copy)]
+enum Kind {
+    Trajectories,
+    Errors,
+    Estimates,
+}
+
+/// Everything the figures show.
+struct Figure {
+    scenario: String,
+    st: Style,
+    traces: Traces,
+    colours: Vec<RGBColor>,
+    /// The leader's reference path over the run, `(x, y)` [px].
+    reference: Vec<(f64, f64)>,
+    /// The true `(m [kg], I [kg px^2])` of every robot.
+    truth: Vec<(f64, f64)>,
+    /// Settling band: fraction of l_d on |l - l_d|, and |phi - phi_d| [rad].
+    settle_l_frac: f64,
+    band_phi: f64,
+    /// Settling time of each follower [s] (`None`: not settled at the end).
+    settling: Vec<Option<f64>>,
+    /// Smallest desired separation l_d [px], to size the pose triangles.
+    min_l_d: Option<f64>,
+}
+
+impl Figure {
+    fn new(
+        spec: &RunSpec,
+        header: &LogHeader,
+        traces: Traces,
+        summary: Option<&Summary>,
+        size: FigureSize,
+    ) -> Self {
+        let n = traces.robots;
+        let colours = (0..n)
+            .map(|i| {
+                if n <= LEGEND_ROBOTS {
+                    PALETTE[i]
+                } else if i == 0 {
+                    PALETTE[0]
+                } else {
+                    colour_map((i - 1) as f64 / (n - 2).max(1) as f64)
+                }
+            })
+            .collect();
+        let t_end = traces.t.last().copied().unwrap_or(0.0);
+        let reference = spec
+            .agents
+            .iter()
+            .find_map(|a| match &a.role {
+                Role::Leader { path, .. } => path.sampler().ok(),
+                Role::Follower { .. } => None,
+            })
+            .map(|s| {
+                (0..=REFERENCE_POINTS)
+                    .map(|k| {
+                        let r = s.at(t_end * k as f64 / REFERENCE_POINTS as f64);
+                        (r.x, r.y)
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let truth = (0..n)
+            .map(|i| {
+                spec.plant
+                    .bodies
+                    .get(i)
+                    .map_or((f64::NAN, f64::NAN), |b| (b.mass, b.inertia))
+            })
+            .collect();
+        // The summary's settling times when it is this run's (same followers), else the log's.
+        let from_summary = summary.filter(|s| {
+            s.followers.len() == traces.followers.len()
+                && s.followers
+                    .iter()
+                    .zip(&traces.followers)
+                    .all(|(a, b)| a.id as usize == b.id)
+        });
+        let settling = (0..traces.followers.len())
+            .map(|j| match from_summary {
+                Some(s) => s.followers[j].settling_time_s,
+                None => traces.settling_time(j, header.dt),
+            })
+            .collect();
+        let min_l_d = traces
+            .followers
+            .iter()
+            .map(|f| f.l_d)
+            .filter(|l| *l > 0.0)
+            .reduce(f64::min);
+        Self {
+            scenario: header.scenario.clone(),
+            st: size.style(),
+            traces,
+            colours,
+            reference,
+            truth,
+            settle_l_frac: spec.settle_l_frac,
+            band_phi: spec.settle_phi,
+            settling,
+            min_l_d,
+        }
+    }
+
+    fn label(i: usize) -> String {
+        if i == 0 {
+            "leader".to_owned()
+        } else {
+            format!("F{i}")
+        }
+    }
+
+    /// The pen of robot `i`: the leader solid and heavier, followers cycling through the dashes.
+    fn robot_pen(&self, i: usize) -> Pen {
+        let w = self.st.line();
+        if i == 0 {
+            Pen::new(self.colours[0], w + w / 2 + 1, Dash::Solid)
+        } else if self.traces.robots <= LEGEND_ROBOTS {
+            Pen::new(self.colours[i], w, Dash::CYCLE[(i - 1) % Dash::CYCLE.len()])
+        } else {
+            Pen::new(self.colours[i], w, Dash::Solid)
+        }
+    }
+
+    /// The pen of the `j`-th drawn error line: the robot's own, or a distinct one when the robot
+    /// colours are a continuous map.
+    fn error_pen(&self, j: usize) -> Pen {
+        if self.traces.robots <= LEGEND_ROBOTS {
+            self.robot_pen(self.traces.followers[j].id)
+        } else {
+            Pen::new(
+                PALETTE[1 + j % (PALETTE.len() - 1)],
+                self.st.line(),
+                Dash::CYCLE[j % Dash::CYCLE.len()],
+            )
+        }
+    }
+
+    /// First and last time of the series [s], never an empty interval.
+    fn time_span(&self) -> (f64, f64) {
+        let t = &self.traces.t;
+        let (t0, t1) = (t[0], t[t.len() - 1]);
+        (t0, if t1 > t0 { t1 } else { t0 + 1.0 })
+    }
+
+    /// The time axis.
+    fn time_axis(&self) -> Axis {
+        let (t0, t1) = self.time_span();
+        Axis::auto(Scale::linear(t0, t1), 6)
+    }
+
+    /// Image size of `kind` [px].
+    fn size_px(&self, kind: Kind) -> (u32, u32) {
+        let w = self.st.size.width_px();
+        let h = match (kind, self.st.size) {
+            (Kind::Trajectories, _) => self.trajectory_height(w),
+            (Kind::Errors, FigureSize::Screen) => 0.68 * f64::from(w),
+            (Kind::Errors, FigureSize::Column) => 1.0 * f64::from(w),
+            (Kind::Estimates, FigureSize::Screen) => 0.6 * f64::from(w),
+            (Kind::Estimates, FigureSize::Column) => 0.9 * f64::from(w),
+        };
+        (w, h.round() as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        kind: Kind,
+        root: &DrawingArea<DB, Shift>,
+        joined: bool,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE)?;
+        match kind {
+            Kind::Trajectories => self.draw_trajectories(root, joined),
+            Kind::Errors => self.draw_errors(root, joined),
+            Kind::Estimates => self.draw_estimates(root, joined),
+        }
+    }
+
+    /// `root` less a title (when the size carries one).
+    fn titled<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        what: &str,
+    ) -> Result<DrawingArea<DB, Shift>, Box<dyn std::error::Error + Send + Sync>>
+    where
+        DB::ErrorType: 'static,
+    {
+        if self.st.titled() {
+            let title = format!("{}: {what}", self.scenario);
+            Ok(root.titled(&title, (super::style::FONT, self.st.title()))?)
+        } else {
+            Ok(root.clone())
+        }
+    }
+}
+
+/// One kind of run plot of a figure.
+struct Shown<'a>(&'a Figure, Kind);
+
+impl Picture for Shown<'_> {
+    fn paint<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, joined: bool) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        self.0.draw(self.1, root, joined)
+    }
+}

@@ -1,0 +1,231 @@
+//! The heat map of a sweep: latency by loss, one panel per quantity, each with a colour bar.
+
+use super::{Cell, STRIPS, Scale, Sweep, number};
+use crate::plots::plot::axes::Axis;
+use crate::plots::plot::draw::DrawResult;
+use crate::plots::plot::style::{DARK, FONT, LIGHT, colour_map};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+/// `v` to 4 significant digits (at most 4 decimals): `13.28`, `0.8123`, `1234`.
+fn cell_text(v: f64) -> String {
+    let d = (3.0 - v.abs().max(1e-12).log10().floor()).clamp(0.0, 4.0);
+    format!("{:.*}", d as usize, v + 0.0)
+}
+
+/// Black or white, whichever reads better on `c`.
+fn text_on(c: RGBColor) -> RGBColor {
+    let lum = 0.299 * f64::from(c.0) + 0.587 * f64::from(c.1) + 0.114 * f64::from(c.2);
+    if lum < 140.0 { WHITE } else { BLACK }
+}
+
+/// One panel of the heat map.
+struct HeatPanel {
+    caption: String,
+    /// Per cell (`loss * lat + lat`): the colour position in [0, 1] and two lines of text.
+    cells: Vec<Option<(f64, String, String)>>,
+    /// Colour of a position in [0, 1].
+    colour: fn(f64) -> RGBColor,
+    /// Colour bar ticks at positions in [0, 1].
+    bar_ticks: Vec<(f64, String)>,
+}
+
+impl Sweep {
+    pub(super) fn draw_heatmap<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let per = if self.followers > 0 {
+            format!(" × {} followers", self.followers)
+        } else {
+            String::new()
+        };
+        let title = format!(
+            "latency × loss, over {}{per}{}",
+            self.seeds_text(),
+            self.left_out()
+        );
+        let area = self.titled(root, &title)?;
+        let note = |c: &Cell| {
+            if c.failed > 0 {
+                format!("{}/{} runs failed", c.failed, c.runs)
+            } else if c.diverged > 0 {
+                format!("{} diverged, left out", c.diverged)
+            } else {
+                String::new()
+            }
+        };
+        // From 0, so that a few percent between cells does not look like the whole range.
+        let rms = Scale::fit(self.cells.iter().filter_map(Cell::mean_l), false, 1.0);
+        let (ticks, _) = rms.ticks(6);
+        let rms_panel = HeatPanel {
+            caption: if rms.log {
+                "mean RMS |l − l_d| [px], log colour scale".to_owned()
+            } else {
+                "mean RMS |l − l_d| [px]".to_owned()
+            },
+            cells: self
+                .cells
+                .iter()
+                .map(|c| c.mean_l().map(|v| (rms.u(v), cell_text(v), note(c))))
+                .collect(),
+            colour: colour_map,
+            bar_ticks: ticks.into_iter().map(|(v, s)| (rms.u(v), s)).collect(),
+        };
+        let band_panel = HeatPanel {
+            caption: "stayed within the formation band [% of (seed, follower)]".to_owned(),
+            cells: self
+                .cells
+                .iter()
+                .map(|c| {
+                    c.band_fraction().map(|f| {
+                        // A diverged follower counts here (it left the band), so no note on it.
+                        let note = if c.failed > 0 {
+                            format!("{}/{} runs failed", c.failed, c.runs)
+                        } else {
+                            format!("{} of {}", c.in_band, c.pairs)
+                        };
+                        (f, format!("{:.0} %", 100.0 * f), note)
+                    })
+                })
+                .collect(),
+            colour: |u| colour_map(1.0 - u),
+            bar_ticks: (0..=4)
+                .map(|k| (f64::from(k) / 4.0, format!("{}", 25 * k)))
+                .collect(),
+        };
+        let panels = area.split_evenly(self.panels());
+        self.heat_panel(&panels[0], &rms_panel)?;
+        self.heat_panel(&panels[1], &band_panel)?;
+        Ok(())
+    }
+
+    fn heat_panel<DB: DrawingBackend>(
+        &self,
+        panel: &DrawingArea<DB, Shift>,
+        hp: &HeatPanel,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let (nx, ny) = (self.lat.len(), self.loss.len());
+        let st = &self.st;
+        let area = panel.titled(&hp.caption, (FONT, st.label()))?;
+        let (w, _) = area.dim_in_pixel();
+        let (main, bar) = area.split_horizontally(w.saturating_sub(st.ipx(40.0)));
+        let keys = |n: usize| (0..n).map(|i| (i as f64, String::new())).collect::<Vec<_>>();
+        let mut chart = ChartBuilder::on(&main)
+            .margin(st.margin())
+            .x_label_area_size(st.x_label_area())
+            .y_label_area_size(st.y_label_area())
+            .build_cartesian_2d(
+                Axis::with_ticks(-0.5, nx as f64 - 0.5, keys(nx)),
+                Axis::with_ticks(-0.5, ny as f64 - 0.5, keys(ny)),
+            )?;
+        let lat_label = |v: &f64| number(self.lat[v.round().clamp(0.0, (nx - 1) as f64) as usize]);
+        let loss_label =
+            |v: &f64| number(self.loss[v.round().clamp(0.0, (ny - 1) as f64) as usize]);
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("latency [ms]")
+            .y_desc("Bernoulli loss probability")
+            .x_label_formatter(&lat_label)
+            .y_label_formatter(&loss_label)
+            .label_style((FONT, st.text()))
+            .axis_desc_style((FONT, st.label()))
+            .draw()?;
+        let (pw, ph) = chart.plotting_area().dim_in_pixel();
+        let (cw, ch) = (f64::from(pw) / nx as f64, f64::from(ph) / ny as f64);
+        let size = (0.24 * ch).min(0.2 * cw).min(st.font(10.0));
+        // A note fits its cell's width (a DejaVu character is about 0.55 em wide).
+        let small_for = |note: &str| {
+            (0.7 * size)
+                .max(st.font(6.0))
+                .min(0.85 * cw / (0.55 * note.chars().count().max(1) as f64))
+        };
+        for j in 0..ny {
+            for i in 0..nx {
+                let (x, y) = (i as f64, j as f64);
+                let rect = [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)];
+                let cell = &hp.cells[j * nx + i];
+                let fill = cell.as_ref().map_or(LIGHT, |c| (hp.colour)(c.0));
+                chart.draw_series([
+                    Rectangle::new(rect, fill.filled()),
+                    Rectangle::new(rect, WHITE.stroke_width(2)),
+                ])?;
+                if size < st.font(5.0) {
+                    continue;
+                }
+                let ink = text_on(fill);
+                let centred = Pos::new(HPos::Center, VPos::Center);
+                let (main_text, note) = if let Some((_, v, n)) = cell {
+                    (v.clone(), n.clone())
+                } else {
+                    let c = self.cell(i, j);
+                    let why = if c.runs == 0 {
+                        "no run".to_owned()
+                    } else if c.failed == c.runs {
+                        format!("{}/{} runs failed", c.failed, c.runs)
+                    } else {
+                        "no finite value".to_owned()
+                    };
+                    ("—".to_owned(), why)
+                };
+                let big = (FONT, size).into_font().color(&ink).pos(centred);
+                let small = small_for(&note);
+                let little = (FONT, small).into_font().color(&ink).pos(centred);
+                let off = if note.is_empty() {
+                    0
+                } else {
+                    (0.35 * size) as i32
+                };
+                chart.draw_series(std::iter::once(
+                    EmptyElement::at((x, y)) + Text::new(main_text, (0, -off), big),
+                ))?;
+                if !note.is_empty() && small >= st.font(5.0) {
+                    let below = (0.45 * size + 0.5 * small) as i32;
+                    chart.draw_series(std::iter::once(
+                        EmptyElement::at((x, y)) + Text::new(note, (0, below), little),
+                    ))?;
+                }
+            }
+        }
+
+        if hp.cells.iter().all(Option::is_none) {
+            return Ok(()); // nothing to read off a colour bar
+        }
+        // The colour bar, level with the cells; its ticks drawn by hand, because the mesh's
+        // tick marks beside a label read as minus signs.
+        let mut cb = ChartBuilder::on(&bar)
+            .margin(st.margin())
+            .margin_left(st.ipx(4.0))
+            .margin_right(st.ipx(24.0))
+            .x_label_area_size(st.x_label_area())
+            .build_cartesian_2d(0.0..1.0, 0.0..1.0)?;
+        cb.draw_series((0..STRIPS).map(|k| {
+            let (u0, u1) = (k as f64 / STRIPS as f64, (k + 1) as f64 / STRIPS as f64);
+            Rectangle::new(
+                [(0.0, u0), (1.0, u1)],
+                (hp.colour)(0.5 * (u0 + u1)).filled(),
+            )
+        }))?;
+        cb.draw_series(std::iter::once(Rectangle::new(
+            [(0.0, 0.0), (1.0, 1.0)],
+            DARK.stroke_width(1),
+        )))?;
+        let left = Pos::new(HPos::Left, VPos::Center);
+        cb.draw_series(hp.bar_ticks.iter().map(|(u, label)| {
+            EmptyElement::at((1.0, *u))
+                + PathElement::new(vec![(0, 0), (st.tick(), 0)], DARK.stroke_width(1))
+                + Text::new(
+                    label.clone(),
+                    (st.tick() + st.ipx(2.0) as i32, 0),
+                    (FONT, st.text()).into_font().color(&BLACK).pos(left),
+                )
+        }))?;
+        Ok(())
+    }
+
+}

@@ -1,0 +1,286 @@
+//! Line figures of a sweep: error against latency, and error along the chain.
+
+use super::{Run, Scale, Stat, Sweep, number};
+use crate::plots::plot::axes::Axis;
+use crate::plots::plot::draw::{DrawResult, Legend, Swatch, panel, trace};
+use crate::plots::plot::style::{DARK, Dash, FONT, MID, Pen};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+/// One line of a line panel: a median and a min-max band over seeds at each x.
+pub(super) struct Series {
+    pub(super) label: String,
+    pub(super) colour: RGBColor,
+    pub(super) points: Vec<(f64, Option<Stat>)>,
+}
+
+/// A panel of lines against a numeric x with ticks at the given values.
+struct LinePanel {
+    caption: String,
+    x_desc: String,
+    y_desc: String,
+    x_ticks: Vec<(f64, String)>,
+    series: Vec<Series>,
+    /// Draw the min-max band and name it so in the legend.
+    band: Option<String>,
+}
+
+impl Sweep {
+    pub(super) fn draw_lines<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        joined: bool,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let per = if self.followers > 1 {
+            format!(" of the mean over {} followers", self.followers)
+        } else {
+            String::new()
+        };
+        let title = format!(
+            "error against latency, {}{per}{}",
+            self.over_seeds(),
+            self.left_out()
+        );
+        let area = self.titled(root, &title)?;
+        let x_ticks: Vec<(f64, String)> = self.lat.iter().map(|l| (*l, number(*l))).collect();
+        let band = (self.seeds > 1).then(|| format!("min–max over {}", self.seeds_text()));
+        let panels = area.split_evenly(self.panels());
+        let make = |caption: &str, y_desc: &str, value: fn(&Run) -> Option<f64>| LinePanel {
+            caption: caption.to_owned(),
+            x_desc: "latency [ms]".to_owned(),
+            y_desc: y_desc.to_owned(),
+            x_ticks: x_ticks.clone(),
+            series: self.lines_by_loss(value),
+            band: band.clone(),
+        };
+        self.line_panel(
+            &panels[0],
+            &make("separation error", "RMS |l − l_d| [px]", |r| r.rms_l),
+            joined,
+        )?;
+        self.line_panel(
+            &panels[1],
+            &make("bearing error", "RMS |φ − φ_d| [rad]", |r| r.rms_phi),
+            joined,
+        )?;
+        Ok(())
+    }
+
+    pub(super) fn draw_chain<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        joined: bool,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let title = format!(
+            "RMS separation error along the chain, {}{}",
+            self.over_seeds(),
+            self.left_out()
+        );
+        let area = self.titled(root, &title)?;
+        let x_ticks: Vec<(f64, String)> = (1..=self.max_depth)
+            .map(|d| (f64::from(d), d.to_string()))
+            .collect();
+        let (nx, ny) = (self.lat.len(), self.loss.len());
+        let by_latency = LinePanel {
+            caption: format!("loss {}, one line per latency", number(self.loss[0])),
+            x_desc: "depth in the formation tree (1 = follows the leader)".to_owned(),
+            y_desc: "RMS |l − l_d| [px]".to_owned(),
+            x_ticks: x_ticks.clone(),
+            series: (0..nx)
+                .map(|i| Series {
+                    label: format!("{} ms", number(self.lat[i])),
+                    colour: Self::line_colour(i, nx),
+                    points: self.chain_points(i, 0),
+                })
+                .collect(),
+            band: None,
+        };
+        let by_loss = LinePanel {
+            caption: format!("latency {} ms, one line per loss", number(self.lat[nx - 1])),
+            x_desc: by_latency.x_desc.clone(),
+            y_desc: by_latency.y_desc.clone(),
+            x_ticks,
+            series: (0..ny)
+                .map(|j| Series {
+                    label: format!("loss {}", number(self.loss[j])),
+                    colour: Self::line_colour(j, ny),
+                    points: self.chain_points(nx - 1, j),
+                })
+                .collect(),
+            band: None,
+        };
+        let panels = area.split_evenly(self.panels());
+        self.line_panel(&panels[0], &by_latency, joined)?;
+        self.line_panel(&panels[1], &by_loss, joined)?;
+        Ok(())
+    }
+
+    /// Draws `lp` on `area`: its legend above, then the lines, with a log y axis when the
+    /// values span more than two decades.
+    fn line_panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        lp: &LinePanel,
+        joined: bool,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let st = &self.st;
+        let area = area.titled(&lp.caption, (FONT, st.label()))?;
+        let legend = line_legend(lp, st);
+        let lh = legend.height(&area, area.dim_in_pixel().0, st);
+        let (top, body) = area.split_vertically(lh);
+        legend.draw(&top, st)?;
+        let stats = lp
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().filter_map(|p| p.1));
+        let values = stats.flat_map(|s| [s.median, s.min, s.max]);
+        let scale = Scale::fit(values, true, 0.5);
+        let xs: Vec<f64> = lp.x_ticks.iter().map(|t| t.0).collect();
+        let (x0, x1) = match (xs.first(), xs.last()) {
+            (Some(a), Some(b)) if b > a => (a - 0.05 * (b - a), b + 0.05 * (b - a)),
+            (Some(a), _) => (a - a.abs().max(1.0), a + a.abs().max(1.0)),
+            _ => (0.0, 1.0),
+        };
+        let y_desc = if scale.log {
+            format!("{} (log)", lp.y_desc)
+        } else {
+            lp.y_desc.clone()
+        };
+        let x = Axis::with_ticks(x0, x1, lp.x_ticks.clone());
+        let chart = panel(&body, x, Axis::auto(scale, 6), Some(&lp.x_desc), &y_desc, st)?;
+        let clamp = |v: f64| scale.clamp(v);
+        // Bands first, so that no line is hidden under another series' band.
+        if lp.band.is_some() {
+            for s in &lp.series {
+                for run in runs(&s.points).into_iter().filter(|r| r.len() > 1) {
+                    let upper = run.iter().map(|(x, st)| (*x, clamp(st.max)));
+                    let lower = run.iter().rev().map(|(x, st)| (*x, clamp(st.min)));
+                    let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
+                    chart
+                        .plotting_area()
+                        .draw(&Polygon::new(poly, s.colour.mix(0.18).filled()))?;
+                }
+            }
+        }
+        for (k, s) in lp.series.iter().enumerate() {
+            let pen = series_pen(k, s, st);
+            for run in runs(&s.points) {
+                let pts: Vec<(f64, f64)> = run.iter().map(|(x, st)| (*x, clamp(st.median))).collect();
+                trace(&chart, &[pts], pen, joined)?;
+                // A lone point has no band: its spread is a whisker.
+                if lp.band.is_some() && run.len() == 1 {
+                    let (x, st) = run[0];
+                    let whisker = Pen::new(fade(s.colour), pen.width, Dash::Solid);
+                    trace(&chart, &[vec![(x, clamp(st.min)), (x, clamp(st.max))]], whisker, joined)?;
+                }
+            }
+        }
+        // Markers after every line, so that none hides under a later line.
+        for (k, s) in lp.series.iter().enumerate() {
+            let (shape, filled) = marker(k, st.px(2.6));
+            let pen = series_pen(k, s, st);
+            for (x, stat) in s.points.iter().filter_map(|(x, st)| st.map(|st| (*x, st))) {
+                let c = chart.backend_coord(&(x, clamp(stat.median)));
+                let base = chart.plotting_area().get_base_pixel();
+                let pa = chart.plotting_area().strip_coord_spec();
+                let pts: Vec<(i32, i32)> = shape.iter().map(|p| (c.0 - base.0 + p.0, c.1 - base.1 + p.1)).collect();
+                let fill = if filled { s.colour.filled() } else { WHITE.filled() };
+                pa.draw(&Polygon::new(pts.clone(), fill))?;
+                let mut outline = pts.clone();
+                outline.extend(pts.first());
+                pa.draw(&PathElement::new(outline, s.colour.stroke_width(pen.width)))?;
+            }
+        }
+        if !lp.series.iter().any(|s| s.points.iter().any(|p| p.1.is_some())) {
+            let centred = Pos::new(HPos::Center, VPos::Center);
+            let mid = if scale.log {
+                (scale.lo * scale.hi).sqrt()
+            } else {
+                0.5 * (scale.lo + scale.hi)
+            };
+            chart.plotting_area().draw(&Text::new(
+                "no successful run",
+                (0.5 * (x0 + x1), mid),
+                (FONT, st.label()).into_font().color(&DARK).pos(centred),
+            ))?;
+        }
+        Ok(())
+    }
+}
+
+/// `c` 40 % of the way to white.
+fn fade(c: RGBColor) -> RGBColor {
+    let f = |v: u8| (f64::from(v) + 0.4 * (255.0 - f64::from(v))).round() as u8;
+    RGBColor(f(c.0), f(c.1), f(c.2))
+}
+
+/// The pen of the `k`-th series: its colour, and a dash of its own.
+fn series_pen(k: usize, s: &Series, st: &crate::plots::plot::style::Style) -> Pen {
+    Pen::new(s.colour, st.line(), Dash::CYCLE[k % Dash::CYCLE.len()])
+}
+
+/// The legend above a line panel: one entry per series, and the band.
+fn line_legend(lp: &LinePanel, st: &crate::plots::plot::style::Style) -> Legend {
+    let mut entries: Vec<(String, Swatch)> = lp
+        .series
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            let (shape, filled) = marker(k, st.px(2.6));
+            (s.label.clone(), Swatch::Marker(series_pen(k, s, st), shape, filled))
+        })
+        .collect();
+    if let Some(b) = &lp.band {
+        entries.push((b.clone(), Swatch::Band(MID)));
+    }
+    Legend { entries }
+}
+
+/// The marker of the `k`-th series, as a pixel outline of radius about `r` around 0 and whether
+/// it is filled: shapes and fills differ, so that series whose lines coincide still show each one.
+fn marker(k: usize, r: f64) -> (Vec<(i32, i32)>, bool) {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, TAU};
+    let polygon = |n: usize, r: f64, turn: f64| -> Vec<(i32, i32)> {
+        (0..n)
+            .map(|i| {
+                let a = turn + TAU * i as f64 / n as f64;
+                ((r * a.cos()).round() as i32, (-r * a.sin()).round() as i32)
+            })
+            .collect()
+    };
+    match k % 6 {
+        0 => (polygon(16, 0.8 * r, 0.0), true),
+        1 => (polygon(4, 1.3 * r, FRAC_PI_4), false),
+        2 => (polygon(3, 1.1 * r, FRAC_PI_2), true),
+        3 => (polygon(4, 1.3 * r, 0.0), false),
+        4 => (polygon(16, 1.1 * r, 0.0), false),
+        _ => (polygon(4, r, FRAC_PI_4), true),
+    }
+}
+
+/// The stretches of consecutive points that have a value.
+fn runs(points: &[(f64, Option<Stat>)]) -> Vec<Vec<(f64, Stat)>> {
+    let mut out: Vec<Vec<(f64, Stat)>> = Vec::new();
+    let mut open = false;
+    for (x, st) in points {
+        match st {
+            Some(st) if open => out.last_mut().expect("open").push((*x, *st)),
+            Some(st) => {
+                out.push(vec![(*x, *st)]);
+                open = true;
+            }
+            None => open = false,
+        }
+    }
+    out
+}
