@@ -55,10 +55,15 @@ def break_wraps(t: np.ndarray, a: np.ndarray):
     return np.insert(t, cut, np.nan), np.insert(a, cut, np.nan)
 
 
-def legend_above(fig, ax, ncol: int):
-    handles, labels = ax.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=ncol, bbox_to_anchor=(0.5, 1.0),
-               handlelength=2.6, columnspacing=1.0)
+def legend_above(fig, axes, ncol: int, order=None):
+    """One legend above the figure, outside every axes, each label once."""
+    seen = {}
+    for ax in np.atleast_1d(axes).ravel():
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(lab, h)
+    labels = sorted(seen, key=order) if order else list(seen)
+    fig.legend([seen[lab] for lab in labels], labels, loc="lower center", bbox_to_anchor=(0.5, 1.0),
+               ncol=min(ncol, len(labels)), handlelength=2.6, columnspacing=1.0)
 
 
 def save(fig, out: Path, stem: str) -> None:
@@ -117,10 +122,7 @@ def trajectories(run: Path, out: Path) -> None:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [px]")
     ax.set_ylabel("y [px]")
-    h, lab = ax.get_legend_handles_labels()
-    order = sorted(range(len(lab)), key=lambda j: (lab[j] != "leader", lab[j].startswith(("start", "pose")), lab[j]))
-    fig.legend([h[j] for j in order], [lab[j] for j in order], loc="lower center",
-               bbox_to_anchor=(0.5, 1.0), ncol=4, handlelength=2.6, columnspacing=1.0)
+    legend_above(fig, ax, 4, order=lambda lab: (lab != "leader", lab.startswith(("start", "pose")), lab))
     save(fig, out, "trajectories")
 
 
@@ -171,12 +173,8 @@ def errors(run: Path, out: Path) -> None:
     for ax in axes[1]:
         ax.set_xlabel("t [s]")
     axes[1, 1].plot([], [], "o", ms=3.5, color="0.35", ls=":", lw=0.6, label="settling time")
-    h0, l0 = axes[0, 0].get_legend_handles_labels()
-    h1, l1 = axes[0, 1].get_legend_handles_labels()
-    h2, l2 = axes[1, 1].get_legend_handles_labels()
-    fig.legend(h0 + h1 + h2, l0 + l1 + l2, loc="lower center", bbox_to_anchor=(0.5, 1.0),
-               ncol=min(5, len(l0 + l1 + l2)), handlelength=2.6, columnspacing=1.0)
     fig.tight_layout(pad=0.3, h_pad=0.4, w_pad=0.6)
+    legend_above(fig, axes, 5)
     save(fig, out, "errors")
 
 
@@ -192,10 +190,8 @@ def estimates(run: Path, out: Path) -> None:
             ax.plot(t, v[:, i], label="leader" if i == 0 else f"F{i}", **style(i, n))
         ax.set_ylabel(sym)
     axes[1].set_xlabel("t [s]")
-    h, lab = axes[0].get_legend_handles_labels()
-    fig.legend(h[::-1], lab[::-1], loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=min(6, n),
-               handlelength=2.6)
     fig.tight_layout(pad=0.3)
+    legend_above(fig, axes, 6, order=lambda lab: (lab != "leader", int(lab[1:]) if lab[1:].isdigit() else 0))
     save(fig, out, "estimates")
 
 
@@ -220,8 +216,8 @@ def sweep(folder: Path, out: Path) -> None:
         ax.set_yscale("log")
     ax.set_xlabel("latency [ms]")
     ax.set_ylabel("RMS |l − l_d| [px]")
-    legend_above(fig, ax, ncol=min(5, len(stats.index.levels[0])))
-    fig.tight_layout(pad=0.3, rect=(0, 0, 1, 0.9))
+    fig.tight_layout(pad=0.3)
+    legend_above(fig, ax, 5)
     save(fig, out, "sweep-lines")
 
 

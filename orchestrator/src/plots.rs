@@ -6,4 +6,6 @@
 pub mod plot;
 
 pub use plot::FigureSize;
-pub use plot::run::{ERROR_LINES, LEGEND_ROBOTS, MAX_POINTS, PlotError, write_plots, write_plots_sized};
+pub use plot::run::{
+    ERROR_LINES, LEGEND_ROBOTS, MAX_POINTS, PlotError, write_plots, write_plots_sized,
+};

@@ -130,7 +130,11 @@ impl Scale {
 
     /// `v` moved inside the range (a log axis cannot show a value at or below 0).
     pub(crate) fn clamp(&self, v: f64) -> f64 {
-        if v.is_nan() { v } else { v.clamp(self.lo, self.hi) }
+        if v.is_nan() {
+            v
+        } else {
+            v.clamp(self.lo, self.hi)
+        }
     }
 
     /// About `n` labelled ticks and the light mesh points inside the range.
@@ -152,10 +156,7 @@ impl Scale {
                 bold = decade(&[1.0]);
                 // Every other decade when even those are too many.
                 if bold.len() > n + 3 {
-                    bold = bold
-                        .into_iter()
-                        .filter(|v| v.log10().round() as i64 % 2 == 0)
-                        .collect();
+                    bold.retain(|v| v.log10().round() as i64 % 2 == 0);
                 }
             } else if bold.len() < 2 {
                 bold = decade(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
@@ -183,11 +184,11 @@ impl Scale {
     }
 }
 
-/// A tick on a log axis: `0.05`, `2`, `100`, `10⁻⁴`, `10⁵`.
+/// A tick on a log axis: `0.05`, `2`, `100`, `10⁻³`, `10⁵`.
 pub(crate) fn log_label(v: f64) -> String {
     let k = v.log10().round();
     let decade = (v / 10f64.powf(k) - 1.0).abs() < 1e-9;
-    if decade && !(-3.0..5.0).contains(&k) {
+    if decade && !(-2.0..4.0).contains(&k) {
         const SUP: [char; 10] = ['⁰', '¹', '²', '³', '⁴', '⁵', '⁶', '⁷', '⁸', '⁹'];
         let digits: String = (k.abs() as u64)
             .to_string()

@@ -2,7 +2,7 @@
 //! jumps or a value is missing, dashes, and a legend laid out beside the axes, never on them.
 
 use super::axes::Axis;
-use super::style::{AXIS, Dash, LEGEND_EDGE, LIGHT, MID, Pen, Style, colour_map};
+use super::style::{AXIS, LEGEND_EDGE, LIGHT, MID, Pen, Stroke, Style, colour_map};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -85,6 +85,47 @@ pub(crate) fn split_missing(points: impl IntoIterator<Item = (f64, f64)>) -> Vec
     runs
 }
 
+/// Splits `points` (positive values for a log axis) where they fall below `floor`, ending and
+/// starting each run on the floor at the crossing (linear in the logarithm), so that a line
+/// leaves the panel through its bottom instead of lying along it.
+pub(crate) fn split_below(
+    points: impl IntoIterator<Item = (f64, f64)>,
+    floor: f64,
+) -> Vec<Vec<(f64, f64)>> {
+    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut cur: Vec<(f64, f64)> = Vec::new();
+    let mut last: Option<(f64, f64)> = None;
+    let at_floor = |a: (f64, f64), b: (f64, f64)| {
+        let (la, lb, lf) = (a.1.max(1e-300).ln(), b.1.max(1e-300).ln(), floor.ln());
+        let s = ((lf - la) / (lb - la)).clamp(0.0, 1.0);
+        (a.0 + s * (b.0 - a.0), floor)
+    };
+    for p in points
+        .into_iter()
+        .filter(|p| p.0.is_finite() && !p.1.is_nan())
+    {
+        let above = p.1 >= floor;
+        match last {
+            Some(l) if (l.1 >= floor) != above => {
+                let c = at_floor(l, p);
+                if above {
+                    cur = vec![c, p];
+                } else {
+                    cur.push(c);
+                    out.push(std::mem::take(&mut cur));
+                }
+            }
+            _ if above => cur.push(p),
+            _ => {}
+        }
+        last = Some(p);
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
 /// Splits a series of angles wrapped into (-pi, pi] where it jumps across +-pi, ending one run
 /// on the border and starting the next on the opposite one at the crossing time (linear in the
 /// unwrapped angle), so that no stroke crosses the panel.
@@ -140,12 +181,15 @@ where
         let round = |p: &(f64, f64)| (p.0.round() as i32, p.1.round() as i32);
         if joined {
             let style = pen.svg_colour().stroke_width(pen.width);
-            pa.draw(&PathElement::new(px.iter().map(round).collect::<Vec<_>>(), style))?;
+            pa.draw(&PathElement::new(
+                px.iter().map(round).collect::<Vec<_>>(),
+                style,
+            ))?;
             continue;
         }
         let style = pen.colour.stroke_width(pen.width);
         let scale = f64::from(pen.width).max(1.5);
-        let pieces = if pen.dash == Dash::Solid {
+        let pieces = if pen.dash == Stroke::Solid {
             vec![px]
         } else {
             let pattern: Vec<f64> = pen.dash.pattern().iter().map(|v| v * scale).collect();
@@ -276,15 +320,19 @@ impl Legend {
     }
 
     fn row(st: &Style) -> f64 {
-        st.px(12.0)
+        st.px(11.0)
     }
 
     fn swatch(st: &Style) -> f64 {
-        st.px(20.0)
+        st.px(17.0)
     }
 
     /// Draws the legend centred on `area`, its box in [`LEGEND_EDGE`].
-    pub(crate) fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>, st: &Style) -> DrawResult
+    pub(crate) fn draw<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        st: &Style,
+    ) -> DrawResult
     where
         DB::ErrorType: 'static,
     {
@@ -317,8 +365,14 @@ impl Legend {
                 let at = (x.round() as i32, y.round() as i32);
                 draw_swatch(area, swatch, at, st)?;
                 let tx = x + Self::swatch(st) + st.px(3.0);
-                area.draw(&Text::new(label.clone(), (tx.round() as i32, at.1), font.clone()))?;
-                let text = area.estimate_text_size(label, &text_font).map_or(0, |s| s.0);
+                area.draw(&Text::new(
+                    label.clone(),
+                    (tx.round() as i32, at.1),
+                    font.clone(),
+                ))?;
+                let text = area
+                    .estimate_text_size(label, &text_font)
+                    .map_or(0, |s| s.0);
                 x = tx + f64::from(text) + st.px(10.0);
             }
         }
@@ -340,8 +394,11 @@ where
     let half = st.ipx(3.0) as i32;
     match swatch {
         Swatch::Line(pen) | Swatch::Marker(pen, _, _) => {
-            let line = [(f64::from(x), f64::from(y)), (f64::from(x + len), f64::from(y))];
-            let pieces = if pen.dash == Dash::Solid {
+            let line = [
+                (f64::from(x), f64::from(y)),
+                (f64::from(x + len), f64::from(y)),
+            ];
+            let pieces = if pen.dash == Stroke::Solid {
                 vec![line.to_vec()]
             } else {
                 let scale = f64::from(pen.width).max(1.5);
@@ -349,28 +406,49 @@ where
                 dash_pieces(&line, &p)
             };
             for piece in pieces {
-                let pts: Vec<(i32, i32)> = piece.iter().map(|p| (p.0.round() as i32, p.1.round() as i32)).collect();
+                let pts: Vec<(i32, i32)> = piece
+                    .iter()
+                    .map(|p| (p.0.round() as i32, p.1.round() as i32))
+                    .collect();
                 area.draw(&PathElement::new(pts, pen.colour.stroke_width(pen.width)))?;
             }
             if let Swatch::Marker(pen, shape, filled) = swatch {
                 let c = (x + len / 2, y);
                 let pts: Vec<(i32, i32)> = shape.iter().map(|p| (c.0 + p.0, c.1 + p.1)).collect();
-                let fill = if *filled { pen.colour.filled() } else { WHITE.filled() };
+                let fill = if *filled {
+                    pen.colour.filled()
+                } else {
+                    WHITE.filled()
+                };
                 area.draw(&Polygon::new(pts.clone(), fill))?;
                 let mut outline = pts.clone();
                 outline.extend(pts.first());
-                area.draw(&PathElement::new(outline, pen.colour.stroke_width(pen.width)))?;
+                area.draw(&PathElement::new(
+                    outline,
+                    pen.colour.stroke_width(pen.width),
+                ))?;
             }
         }
         Swatch::Band(c) => {
-            area.draw(&Rectangle::new([(x, y - half), (x + len, y + half)], c.filled()))?;
+            area.draw(&Rectangle::new(
+                [(x, y - half), (x + len, y + half)],
+                c.filled(),
+            ))?;
         }
         Swatch::Triangle(c) => {
-            let tri = vec![(x + len - 2, y), (x + len / 3, y - half), (x + len / 3, y + half)];
+            let tri = vec![
+                (x + len - 2, y),
+                (x + len / 3, y - half),
+                (x + len / 3, y + half),
+            ];
             area.draw(&Polygon::new(tri, c.filled()))?;
         }
         Swatch::Circle(c) => {
-            area.draw(&Circle::new((x + len / 2, y), half, c.stroke_width(st.line())))?;
+            area.draw(&Circle::new(
+                (x + len / 2, y),
+                half,
+                c.stroke_width(st.line()),
+            ))?;
         }
         Swatch::ColourMap => {
             let n = 8;
@@ -403,6 +481,15 @@ mod tests {
     }
 
     #[test]
+    fn a_log_line_leaves_through_the_floor_and_comes_back() {
+        let runs = split_below([(0.0, 10.0), (1.0, 0.1), (2.0, 1e-9), (3.0, 10.0)], 1.0);
+        assert_eq!(runs.len(), 2);
+        assert_eq!(runs[0], vec![(0.0, 10.0), (0.5, 1.0)]);
+        assert_eq!(runs[1][0].1, 1.0);
+        assert_eq!(*runs[1].last().unwrap(), (3.0, 10.0));
+    }
+
+    #[test]
     fn missing_values_break_a_line() {
         let runs = split_missing([(0.0, 1.0), (1.0, f64::NAN), (2.0, 1.0), (3.0, 2.0)]);
         assert_eq!(runs, vec![vec![(0.0, 1.0)], vec![(2.0, 1.0), (3.0, 2.0)]]);
@@ -411,7 +498,10 @@ mod tests {
     #[test]
     fn dashes_keep_their_pattern_across_vertices() {
         let pieces = dash_pieces(&[(0.0, 0.0), (7.0, 0.0), (20.0, 0.0)], &[4.0, 2.0]);
-        let lens: Vec<f64> = pieces.iter().map(|p| p.last().unwrap().0 - p[0].0).collect();
+        let lens: Vec<f64> = pieces
+            .iter()
+            .map(|p| p.last().unwrap().0 - p[0].0)
+            .collect();
         assert_eq!(lens, vec![4.0, 4.0, 4.0, 2.0]);
     }
 }

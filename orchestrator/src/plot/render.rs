@@ -2,7 +2,7 @@
 //! family name, and real dashes (`stroke-dasharray`) where plotters can only draw solid lines.
 
 use super::draw::DrawResult;
-use super::style::{Dash, FigureSize};
+use super::style::{FigureSize, Stroke};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -66,12 +66,12 @@ fn finish_svg(svg: &str, (w, h): (u32, u32), size: FigureSize) -> String {
     out
 }
 
-/// `line` with a dash tag (see [`Dash::svg_tag`]) replaced by its `stroke-dasharray`.
+/// `line` with a dash tag (see [`Stroke::svg_tag`]) replaced by its `stroke-dasharray`.
 fn dashed(line: &str) -> String {
     if !line.starts_with("<polyline") {
         return line.to_owned();
     }
-    for dash in Dash::CYCLE {
+    for dash in Stroke::CYCLE {
         let Some(tag) = dash.svg_tag() else { continue };
         let attr = format!("opacity=\"{tag}\"");
         if line.contains(&attr) {

@@ -86,17 +86,25 @@ impl Style {
 
     /// Tick labels and legend entries.
     pub(crate) fn text(&self) -> f64 {
-        self.font(8.5)
+        self.font(8.0)
     }
 
     /// Axis descriptions.
     pub(crate) fn label(&self) -> f64 {
-        self.font(9.0)
+        self.font(8.5)
     }
 
     /// Figure titles and panel captions.
     pub(crate) fn title(&self) -> f64 {
-        self.font(10.0)
+        self.font(9.5)
+    }
+
+    /// About how many ticks a time axis of a panel in a two-column grid takes.
+    pub(crate) fn time_ticks(&self) -> usize {
+        match self.size {
+            FigureSize::Screen => 6,
+            FigureSize::Column => 3,
+        }
     }
 
     /// Whether the figure carries a title (a paper's caption replaces it).
@@ -106,7 +114,7 @@ impl Style {
 
     /// The width of a data line [px].
     pub(crate) fn line(&self) -> u32 {
-        self.ipx(1.0)
+        self.ipx(0.85)
     }
 
     /// Space around a panel [px].
@@ -121,7 +129,7 @@ impl Style {
 
     /// Room for the y tick labels and the y description [px].
     pub(crate) fn y_label_area(&self) -> u32 {
-        self.ipx(38.0)
+        self.ipx(36.0)
     }
 
     /// Length of a tick mark [px].
@@ -132,7 +140,7 @@ impl Style {
 
 /// How a line is stroked: its pattern, in multiples of its width (on, off, on, off, ...).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Dash {
+pub(crate) enum Stroke {
     Solid,
     Dashed,
     Dotted,
@@ -141,26 +149,26 @@ pub(crate) enum Dash {
     DashDotDot,
 }
 
-impl Dash {
+impl Stroke {
     /// The styles followers cycle through, so that coinciding curves stay distinguishable.
-    pub(crate) const CYCLE: [Dash; 6] = [
-        Dash::Solid,
-        Dash::Dashed,
-        Dash::DashDot,
-        Dash::Dotted,
-        Dash::LongDash,
-        Dash::DashDotDot,
+    pub(crate) const CYCLE: [Stroke; 6] = [
+        Stroke::Solid,
+        Stroke::Dashed,
+        Stroke::DashDot,
+        Stroke::Dotted,
+        Stroke::LongDash,
+        Stroke::DashDotDot,
     ];
 
     /// On-off lengths in line widths; empty when solid.
     pub(crate) fn pattern(self) -> &'static [f64] {
         match self {
-            Dash::Solid => &[],
-            Dash::Dashed => &[4.0, 2.0],
-            Dash::Dotted => &[1.0, 1.6],
-            Dash::DashDot => &[4.5, 1.6, 1.0, 1.6],
-            Dash::LongDash => &[9.0, 2.5],
-            Dash::DashDotDot => &[4.5, 1.6, 1.0, 1.6, 1.0, 1.6],
+            Stroke::Solid => &[],
+            Stroke::Dashed => &[4.0, 2.0],
+            Stroke::Dotted => &[1.0, 1.6],
+            Stroke::DashDot => &[4.5, 1.6, 1.0, 1.6],
+            Stroke::LongDash => &[9.0, 2.5],
+            Stroke::DashDotDot => &[4.5, 1.6, 1.0, 1.6, 1.0, 1.6],
         }
     }
 
@@ -178,11 +186,11 @@ impl Dash {
 pub(crate) struct Pen {
     pub(crate) colour: RGBColor,
     pub(crate) width: u32,
-    pub(crate) dash: Dash,
+    pub(crate) dash: Stroke,
 }
 
 impl Pen {
-    pub(crate) fn new(colour: RGBColor, width: u32, dash: Dash) -> Self {
+    pub(crate) fn new(colour: RGBColor, width: u32, dash: Stroke) -> Self {
         Self {
             colour,
             width,
@@ -191,7 +199,7 @@ impl Pen {
     }
 
     /// The colour to stroke a whole polyline with in the SVG: tagged when dashed.
-    pub(crate) fn svg_colour(&self) -> RGBAColor {
+    pub(crate) fn svg_colour(self) -> RGBAColor {
         let RGBColor(r, g, b) = self.colour;
         RGBAColor(r, g, b, self.dash.svg_tag().unwrap_or(1.0))
     }

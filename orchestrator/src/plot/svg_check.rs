@@ -24,7 +24,10 @@ impl Rect {
     }
 
     pub(crate) fn contains(&self, (x, y): (f64, f64)) -> bool {
-        x >= self.x - 0.5 && x <= self.x + self.w + 0.5 && y >= self.y - 0.5 && y <= self.y + self.h + 0.5
+        x >= self.x - 0.5
+            && x <= self.x + self.w + 0.5
+            && y >= self.y - 0.5
+            && y <= self.y + self.h + 0.5
     }
 }
 
@@ -43,7 +46,9 @@ pub(crate) struct Svg {
 }
 
 fn num(e: &str, name: &str) -> f64 {
-    attribute(e, name).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN)
+    attribute(e, name)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(f64::NAN)
 }
 
 impl Svg {

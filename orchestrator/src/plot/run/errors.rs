@@ -2,8 +2,10 @@
 
 use super::{Figure, LEGEND_ROBOTS};
 use crate::plots::plot::axes::{Axis, Scale, value_range};
-use crate::plots::plot::draw::{Chart, DrawResult, Legend, Swatch, panel, split_missing, split_wrapped, trace};
-use crate::plots::plot::style::{DARK, Dash, MID, Pen};
+use crate::plots::plot::draw::{
+    Chart, DrawResult, Legend, Swatch, panel, split_below, split_missing, split_wrapped, trace,
+};
+use crate::plots::plot::style::{DARK, MID, Pen, Stroke};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::f64::consts::FRAC_PI_2;
@@ -54,7 +56,10 @@ impl Figure {
         let (tr, st) = (&self.traces, &self.st);
         let nf = tr.followers.len();
         let what = if self.envelope() {
-            format!("formation errors (lines F1 to F{}, grey band all {nf} followers)", tr.err_lines)
+            format!(
+                "formation errors (lines F1 to F{}, grey band all {nf} followers)",
+                tr.err_lines
+            )
         } else {
             "formation errors".to_owned()
         };
@@ -74,19 +79,24 @@ impl Figure {
     fn error_legend(&self) -> Legend {
         let (tr, st) = (&self.traces, &self.st);
         let mut entries: Vec<(String, Swatch)> = (0..tr.err_lines)
-            .map(|j| (Self::label(tr.followers[j].id), Swatch::Line(self.error_pen(j))))
+            .map(|j| {
+                (
+                    Self::label(tr.followers[j].id),
+                    Swatch::Line(self.error_pen(j)),
+                )
+            })
             .collect();
         if self.envelope() {
             let text = format!("max |error|, all {} followers", tr.followers.len());
             entries.push((text, Swatch::Band(MID)));
         }
         if !tr.followers.is_empty() {
-            let band = Pen::new(DARK, st.ipx(0.6), Dash::Dashed);
+            let band = Pen::new(DARK, st.ipx(0.6), Stroke::Dashed);
             entries.push(("settling band".to_owned(), Swatch::Line(band)));
-            let mark = Pen::new(DARK, st.ipx(0.6), Dash::Dotted);
+            let mark = Pen::new(DARK, st.ipx(0.6), Stroke::Dotted);
             entries.push((
                 "settling time".to_owned(),
-                Swatch::Marker(mark, dot(st.px(2.2)), true),
+                Swatch::Marker(mark, dot(st.px(1.7)), true),
             ));
         }
         Legend { entries }
@@ -105,7 +115,11 @@ impl Figure {
         let tr = &self.traces;
         let envelope = self.envelope();
         let lines = (0..tr.err_lines).flat_map(|j| tr.error_series(j, c).map(|p| p.1));
-        let env = tr.env.iter().filter(|_| envelope).flat_map(|e| [e[c], -e[c]]);
+        let env = tr
+            .env
+            .iter()
+            .filter(|_| envelope)
+            .flat_map(|e| [e[c], -e[c]]);
         // The band does not widen the range: errors well inside it must stay readable.
         let (lo, hi) = value_range(lines.chain(env), true);
         let y = if c == 1 && lo.abs().max(hi.abs()) > FRAC_PI_2 {
@@ -122,18 +136,25 @@ impl Figure {
         let chart = panel(area, self.time_axis(), y, x_desc, y_desc, &self.st)?;
         if envelope {
             let upper = tr.t.iter().zip(&tr.env).map(|(&t, e)| (t, e[c].min(yhi)));
-            let lower = tr.t.iter().zip(&tr.env).rev().map(|(&t, e)| (t, (-e[c]).max(ylo)));
+            let lower =
+                tr.t.iter()
+                    .zip(&tr.env)
+                    .rev()
+                    .map(|(&t, e)| (t, (-e[c]).max(ylo)));
             let poly: Vec<(f64, f64)> = upper.chain(lower).filter(|p| p.1.is_finite()).collect();
-            chart.plotting_area().draw(&Polygon::new(poly, MID.filled()))?;
+            chart
+                .plotting_area()
+                .draw(&Polygon::new(poly, MID.filled()))?;
         }
         if let Some(b) = self.common_band(c) {
             let (t0, t1) = self.time_span();
-            let pen = Pen::new(DARK, self.st.ipx(0.6), Dash::Dashed);
+            let pen = Pen::new(DARK, self.st.ipx(0.6), Stroke::Dashed);
             for v in [b, -b].into_iter().filter(|v| (ylo..=yhi).contains(v)) {
                 trace(&chart, &[vec![(t0, v), (t1, v)]], pen, joined)?;
             }
         }
-        for j in (0..tr.err_lines).rev() {
+        // F1 (solid) first, so that a dashed line on it still shows.
+        for j in 0..tr.err_lines {
             let runs = if c == 1 {
                 split_wrapped(tr.error_series(j, c))
             } else {
@@ -161,7 +182,11 @@ impl Figure {
         let env = tr.env.iter().filter(|_| envelope).map(|e| e[c]);
         let bands = (0..tr.err_lines).map(|j| self.band(c, j));
         let values: Vec<f64> = lines.chain(env).filter(|v| v.is_finite()).collect();
-        let hi = values.iter().copied().chain(bands.clone()).fold(0.0, f64::max);
+        let hi = values
+            .iter()
+            .copied()
+            .chain(bands.clone())
+            .fold(0.0, f64::max);
         let floor = hi * 10f64.powf(-LOG_DECADES);
         let lo = values
             .iter()
@@ -179,7 +204,14 @@ impl Figure {
         } else {
             (Some("t [s]"), "|φ − φ_d| [rad]")
         };
-        let chart = panel(area, self.time_axis(), Axis::auto(scale, 5), x_desc, y_desc, &self.st)?;
+        let chart = panel(
+            area,
+            self.time_axis(),
+            Axis::auto(scale, 5),
+            x_desc,
+            y_desc,
+            &self.st,
+        )?;
         let clamp = |v: f64| scale.clamp(v);
         if envelope {
             let (t0, t1) = self.time_span();
@@ -188,16 +220,25 @@ impl Figure {
                 .chain([(t1, scale.lo), (t0, scale.lo)])
                 .filter(|p| p.1.is_finite())
                 .collect();
-            chart.plotting_area().draw(&Polygon::new(poly, MID.filled()))?;
+            chart
+                .plotting_area()
+                .draw(&Polygon::new(poly, MID.filled()))?;
         }
         if let Some(b) = self.common_band(c) {
             let (t0, t1) = self.time_span();
-            let pen = Pen::new(DARK, self.st.ipx(0.6), Dash::Dashed);
+            let pen = Pen::new(DARK, self.st.ipx(0.6), Stroke::Dashed);
             trace(&chart, &[vec![(t0, clamp(b)), (t1, clamp(b))]], pen, joined)?;
         }
-        for j in (0..tr.err_lines).rev() {
-            let points = tr.error_series(j, c).map(|(t, e)| (t, clamp(e.abs())));
-            trace(&chart, &split_missing(points), self.error_pen(j), joined)?;
+        for j in 0..tr.err_lines {
+            let points = tr
+                .error_series(j, c)
+                .map(|(t, e)| (t, e.abs().min(scale.hi)));
+            let runs = if scale.log {
+                split_below(points, scale.lo)
+            } else {
+                split_missing(points)
+            };
+            trace(&chart, &runs, self.error_pen(j), joined)?;
         }
         self.settling_marks(&chart, c, scale, joined)
     }
@@ -218,11 +259,15 @@ impl Figure {
             let Some(ts) = self.settling[j] else { continue };
             let pen = self.error_pen(j);
             let b = scale.clamp(self.band(c, j));
-            let drop = Pen::new(pen.colour, st.ipx(0.6), Dash::Dotted);
+            let drop = Pen::new(pen.colour, st.ipx(0.6), Stroke::Dotted);
             trace(chart, &[vec![(ts, scale.lo), (ts, b)]], drop, joined)?;
-            let r = st.ipx(2.2);
-            chart.plotting_area().draw(&Circle::new((ts, b), r, pen.colour.filled()))?;
-            chart.plotting_area().draw(&Circle::new((ts, b), r, WHITE.stroke_width(1)))?;
+            let r = st.ipx(1.7);
+            chart
+                .plotting_area()
+                .draw(&Circle::new((ts, b), r, pen.colour.filled()))?;
+            chart
+                .plotting_area()
+                .draw(&Circle::new((ts, b), r, WHITE.stroke_width(1)))?;
         }
         Ok(())
     }
@@ -254,7 +299,7 @@ impl Figure {
                 entries.push((text, Swatch::ColourMap));
             }
         }
-        let truth_pen = Pen::new(DARK, st.ipx(0.6), Dash::Dashed);
+        let truth_pen = Pen::new(DARK, st.ipx(0.6), Stroke::Dashed);
         let truth_label = if one_truth(0) && one_truth(1) {
             "true value"
         } else {
@@ -268,7 +313,8 @@ impl Figure {
         let panels = body.split_evenly((2, 1));
         let units = ["m̂ [kg]", "Î [kg px²]"];
         for (c, (panel_area, desc)) in panels.iter().zip(units).enumerate() {
-            let est = |i: usize| (0..tr.samples()).map(move |k| (tr.t[k], tr.est[k * tr.robots + i][c]));
+            let est =
+                |i: usize| (0..tr.samples()).map(move |k| (tr.t[k], tr.est[k * tr.robots + i][c]));
             let values = (0..tr.robots).flat_map(|i| est(i).map(|p| p.1));
             let (lo, hi) = value_range(values.chain((0..tr.robots).map(|i| truth(c, i))), false);
             let x_desc = (c == 1).then_some("t [s]");
@@ -277,10 +323,15 @@ impl Figure {
             let (t0, t1) = self.time_span();
             for i in 0..if one_truth(c) { 1 } else { tr.robots } {
                 let col = if one_truth(c) { DARK } else { self.colours[i] };
-                let pen = Pen::new(col, st.ipx(0.6), Dash::Dashed);
-                trace(&chart, &[vec![(t0, truth(c, i)), (t1, truth(c, i))]], pen, joined)?;
+                let pen = Pen::new(col, st.ipx(0.6), Stroke::Dashed);
+                trace(
+                    &chart,
+                    &[vec![(t0, truth(c, i)), (t1, truth(c, i))]],
+                    pen,
+                    joined,
+                )?;
             }
-            for i in (0..tr.robots).rev() {
+            for i in 0..tr.robots {
                 trace(&chart, &split_missing(est(i)), self.robot_pen(i), joined)?;
             }
         }

@@ -26,9 +26,9 @@ mod trajectories;
 mod tests;
 
 use super::axes::{Axis, Scale};
-use super::render::{Picture, render_png_svg};
 use super::draw::DrawResult;
-use super::style::{Dash, FigureSize, PALETTE, Pen, Style, colour_map, register_bundled_font};
+use super::render::{Picture, render_png_svg};
+use super::style::{FigureSize, PALETTE, Pen, Stroke, Style, colour_map, register_bundled_font};
 use crate::log::{LogError, LogHeader, LogReader, StepRecord};
 use crate::metrics::Summary;
 use crate::spec::RunSpec;
@@ -37,8 +37,8 @@ use ipc_types::Level;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
-pub use traces::{ERROR_LINES, MAX_POINTS};
 use traces::Traces;
+pub use traces::{ERROR_LINES, MAX_POINTS};
 
 /// Robots named in a legend; beyond, a colour map by index replaces the names.
 pub const LEGEND_ROBOTS: usize = 12;
@@ -144,7 +144,11 @@ fn read_traces(log: &Path, spec: &RunSpec) -> Result<(LogHeader, Traces), PlotEr
         });
     }
     let dynamic = spec.plant.level == Level::Dynamic;
-    let mut traces = Traces::new(&reader.header, dynamic, (spec.settle_l_frac, spec.settle_phi));
+    let mut traces = Traces::new(
+        &reader.header,
+        dynamic,
+        (spec.settle_l_frac, spec.settle_phi),
+    );
     let dt = reader.header.dt;
     // The last record, while it is not a kept sample, so that the series always end with it.
     let mut pending: Option<StepRecord> = None;
@@ -155,7 +159,11 @@ fn read_traces(log: &Path, spec: &RunSpec) -> Result<(LogHeader, Traces), PlotEr
                 spec: spec.robots(),
             });
         }
-        pending = if traces.add(&rec, dt) { None } else { Some(rec) };
+        pending = if traces.add(&rec, dt) {
+            None
+        } else {
+            Some(rec)
+        };
     }
     if let Some(rec) = pending {
         traces.push_sample(&rec, dt);
@@ -284,11 +292,15 @@ impl Figure {
     fn robot_pen(&self, i: usize) -> Pen {
         let w = self.st.line();
         if i == 0 {
-            Pen::new(self.colours[0], w + w / 2 + 1, Dash::Solid)
+            Pen::new(self.colours[0], w + w / 2 + 1, Stroke::Solid)
         } else if self.traces.robots <= LEGEND_ROBOTS {
-            Pen::new(self.colours[i], w, Dash::CYCLE[(i - 1) % Dash::CYCLE.len()])
+            Pen::new(
+                self.colours[i],
+                w,
+                Stroke::CYCLE[(i - 1) % Stroke::CYCLE.len()],
+            )
         } else {
-            Pen::new(self.colours[i], w, Dash::Solid)
+            Pen::new(self.colours[i], w, Stroke::Solid)
         }
     }
 
@@ -301,7 +313,7 @@ impl Figure {
             Pen::new(
                 PALETTE[1 + j % (PALETTE.len() - 1)],
                 self.st.line(),
-                Dash::CYCLE[j % Dash::CYCLE.len()],
+                Stroke::CYCLE[j % Stroke::CYCLE.len()],
             )
         }
     }
@@ -316,7 +328,7 @@ impl Figure {
     /// The time axis.
     fn time_axis(&self) -> Axis {
         let (t0, t1) = self.time_span();
-        Axis::auto(Scale::linear(t0, t1), 6)
+        Axis::auto(Scale::linear(t0, t1), self.st.time_ticks())
     }
 
     /// Image size of `kind` [px].

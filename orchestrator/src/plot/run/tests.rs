@@ -252,7 +252,11 @@ fn write_errors_log(
             e[i].state.y = p.y + l * a.sin();
             e[i].state.theta = FRAC_PI_2;
         }
-        w.write(&StepRecord { step: k, entries: e }).unwrap();
+        w.write(&StepRecord {
+            step: k,
+            entries: e,
+        })
+        .unwrap();
     }
     w.flush().unwrap();
 }
@@ -263,11 +267,20 @@ fn the_wrapped_bearing_error_is_broken_at_each_jump_and_no_stroke_spans_pi() {
     // 60 s of a bearing error turning at 0.3 rad/s: it crosses +pi at 10.5 s, 31.4 s and 52.4 s.
     let spec = chain_spec(600, 3);
     let log = dir.join("log.bin");
-    write_errors_log(&log, &spec, |i, t| wrap(0.3 * t + 0.1 * i as f64), |_, t| 20.0 * (-t).exp());
+    write_errors_log(
+        &log,
+        &spec,
+        |i, t| wrap(0.3 * t + 0.1 * i as f64),
+        |_, t| 20.0 * (-t).exp(),
+    );
     write_plots(&dir, &log, &spec).unwrap();
     let svg = Svg::read(&dir.join("errors.svg"));
     let frames = svg.frames();
-    assert_eq!(frames.len(), 4, "four panels: linear and log, separation and bearing");
+    assert_eq!(
+        frames.len(),
+        4,
+        "four panels: linear and log, separation and bearing"
+    );
     let bearing = frames[2];
     for (i, colour) in [(1, PALETTE[1]), (2, PALETTE[2])] {
         let lines = svg.lines_in(&bearing, colour);
@@ -276,13 +289,24 @@ fn the_wrapped_bearing_error_is_broken_at_each_jump_and_no_stroke_spans_pi() {
         // The bearing axis runs over [-pi, pi]: pi is half the frame's height.
         for l in &trace {
             for w in l.points.windows(2) {
-                assert!((w[1].1 - w[0].1).abs() < 0.5 * bearing.h, "F{i}: a stroke spans pi");
+                assert!(
+                    (w[1].1 - w[0].1).abs() < 0.5 * bearing.h,
+                    "F{i}: a stroke spans pi"
+                );
             }
         }
     }
     // Followers differ by dash: F1 solid, F2 dashed.
-    assert!(svg.lines_in(&bearing, PALETTE[1]).iter().all(|l| l.dash.is_none()));
-    assert!(svg.lines_in(&bearing, PALETTE[2]).iter().any(|l| l.dash.is_some()));
+    assert!(
+        svg.lines_in(&bearing, PALETTE[1])
+            .iter()
+            .all(|l| l.dash.is_none())
+    );
+    assert!(
+        svg.lines_in(&bearing, PALETTE[2])
+            .iter()
+            .any(|l| l.dash.is_some())
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -296,9 +320,15 @@ fn every_legend_lies_outside_every_plotting_area() {
         for stem in ["trajectories", "errors", "estimates"] {
             let svg = Svg::read(&dir.join(format!("{stem}.svg")));
             let (frames, legends) = (svg.frames(), svg.legends());
-            assert!(!frames.is_empty() && legends.len() == 1, "{stem}: {frames:?} {legends:?}");
+            assert!(
+                !frames.is_empty() && legends.len() == 1,
+                "{stem}: {frames:?} {legends:?}"
+            );
             for f in &frames {
-                assert!(!f.overlaps(&legends[0]), "{stem} {size:?}: legend {legends:?} on {f:?}");
+                assert!(
+                    !f.overlaps(&legends[0]),
+                    "{stem} {size:?}: legend {legends:?} on {f:?}"
+                );
             }
         }
     }
@@ -312,7 +342,13 @@ fn settling_times_are_marked_on_both_log_panels_where_the_follower_enters_its_ba
     // good at 2 ln 8 = 4.16 s; F2 never settles.
     let spec = chain_spec(200, 3);
     let log = dir.join("log.bin");
-    let sep = |i: usize, t: f64| if i == 1 { 40.0 * (-t / 2.0).exp() } else { 30.0 };
+    let sep = |i: usize, t: f64| {
+        if i == 1 {
+            40.0 * (-t / 2.0).exp()
+        } else {
+            30.0
+        }
+    };
     write_errors_log(&log, &spec, |_, _| 0.0, sep);
     write_plots(&dir, &log, &spec).unwrap();
     let svg = Svg::read(&dir.join("errors.svg"));
@@ -335,7 +371,12 @@ fn above_ten_followers_ten_lines_and_a_grey_envelope_stand_for_all() {
     let dir = temp_dir("envelope");
     let spec = chain_spec(200, 15);
     let log = dir.join("log.bin");
-    write_errors_log(&log, &spec, |i, t| 0.02 * i as f64 * (-t).exp(), |i, t| i as f64 * (-t / 3.0).exp());
+    write_errors_log(
+        &log,
+        &spec,
+        |i, t| 0.02 * i as f64 * (-t).exp(),
+        |i, t| i as f64 * (-t / 3.0).exp(),
+    );
     write_plots(&dir, &log, &spec).unwrap();
     let svg = Svg::read(&dir.join("errors.svg"));
     let frames = svg.frames();
@@ -347,7 +388,10 @@ fn above_ten_followers_ten_lines_and_a_grey_envelope_stand_for_all() {
         .collect();
     assert_eq!(traces.len(), 10, "{traces:?}");
     let envelopes = svg.count("<polygon", &format!("fill=\"{}\"", hex(MID)));
-    assert!(envelopes >= 4, "an envelope in each of the four panels: {envelopes}");
+    assert!(
+        envelopes >= 4,
+        "an envelope in each of the four panels: {envelopes}"
+    );
     assert!(svg.text.contains("max |error|, all 14 followers"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -363,42 +407,86 @@ fn the_svg_names_the_bundled_font_and_prints_its_text_at_8_to_10_pt() {
         assert!(svg.text.contains("font-family=\"DejaVu Sans\""));
         assert!(!svg.text.contains("sans-serif"));
         let width = format!("width=\"{:.3}in\"", size.width_in());
-        assert!(svg.text.lines().next().unwrap().contains(&width), "{size:?}");
-        let pt: Vec<f64> = svg.font_sizes().iter().map(|s| s * 72.0 / size.dpi()).collect();
-        assert!(!pt.is_empty() && pt.iter().all(|p| (7.9..=10.1).contains(p)), "{size:?}: {pt:?}");
+        assert!(
+            svg.text.lines().next().unwrap().contains(&width),
+            "{size:?}"
+        );
+        let pt: Vec<f64> = svg
+            .font_sizes()
+            .iter()
+            .map(|s| s * 72.0 / size.dpi())
+            .collect();
+        assert!(
+            !pt.is_empty() && pt.iter().all(|p| (7.9..=10.1).contains(p)),
+            "{size:?}: {pt:?}"
+        );
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The pose triangles inside the plotting area (the legend's swatch is one too), by colour.
+fn triangles(svg: &Svg) -> std::collections::BTreeMap<String, Vec<Vec<(f64, f64)>>> {
+    let frame = svg.frames()[0];
+    let mut out = std::collections::BTreeMap::<String, Vec<Vec<(f64, f64)>>>::new();
+    for l in svg.text.lines().filter(|l| l.starts_with("<polygon")) {
+        let attr = |n| crate::plots::plot::render::attribute(l, n).unwrap_or_default();
+        let pts: Vec<(f64, f64)> = attr("points")
+            .split_whitespace()
+            .filter_map(|q| q.split_once(','))
+            .map(|(x, y)| (x.parse().unwrap(), y.parse().unwrap()))
+            .collect();
+        if pts.len() == 3 && pts.iter().all(|q| frame.contains(*q)) {
+            out.entry(attr("fill").to_owned()).or_default().push(pts);
+        }
+    }
+    out
+}
+
 #[test]
-fn pose_triangles_do_not_pile_up_in_a_short_run() {
+fn pose_triangles_of_one_robot_never_overlap_in_a_short_run_or_a_long_one() {
     let dir = temp_dir("poses");
-    // 5 s at 5 px/s: the leader moves 25 px, less than four triangles of a 100 px formation.
-    let short = two_robot_spec(50, Level::Kinematic);
-    write_log(&dir.join("log.bin"), &short, 1);
-    write_plots(&dir, &dir.join("log.bin"), &short).unwrap();
-    // Triangles inside the plotting area (the legend's swatch is one too).
-    let triangles = |svg: &Svg| {
-        let frame = svg.frames()[0];
-        svg.text
-            .lines()
-            .filter(|l| l.starts_with("<polygon"))
-            .filter_map(|l| crate::plots::plot::render::attribute(l, "points"))
-            .map(|p| {
-                p.split_whitespace()
-                    .filter_map(|q| q.split_once(','))
-                    .map(|(x, y)| (x.parse().unwrap(), y.parse().unwrap()))
-                    .collect::<Vec<(f64, f64)>>()
-            })
-            .filter(|p| p.len() == 3 && p.iter().all(|q| frame.contains(*q)))
-            .count()
+    let bbox = |t: &[(f64, f64)]| {
+        let (xs, ys): (Vec<f64>, Vec<f64>) = t.iter().copied().unzip();
+        let (x0, y0) = (
+            xs.iter().copied().fold(f64::MAX, f64::min),
+            ys.iter().copied().fold(f64::MAX, f64::min),
+        );
+        let (x1, y1) = (
+            xs.iter().copied().fold(f64::MIN, f64::max),
+            ys.iter().copied().fold(f64::MIN, f64::max),
+        );
+        crate::plots::plot::svg_check::Rect {
+            x: x0,
+            y: y0,
+            w: x1 - x0,
+            h: y1 - y0,
+        }
     };
-    assert_eq!(triangles(&Svg::read(&dir.join("trajectories.svg"))), 2, "one pose per robot");
-    let long = two_robot_spec(1200, Level::Kinematic);
-    write_log(&dir.join("log.bin"), &long, 1);
-    write_plots(&dir, &dir.join("log.bin"), &long).unwrap();
-    let n = triangles(&Svg::read(&dir.join("trajectories.svg")));
-    assert!((6..=14).contains(&n), "{n} triangles over 120 s");
+    // 5 s (the leader moves some 25 px) and 120 s.
+    for (steps, at_least) in [(50, 1), (1200, 4)] {
+        let spec = two_robot_spec(steps, Level::Kinematic);
+        write_log(&dir.join("log.bin"), &spec, 1);
+        write_plots(&dir, &dir.join("log.bin"), &spec).unwrap();
+        let by_robot = triangles(&Svg::read(&dir.join("trajectories.svg")));
+        assert_eq!(by_robot.len(), 2, "{by_robot:?}");
+        for (colour, tris) in &by_robot {
+            assert!(
+                tris.len() >= at_least,
+                "{steps} steps, {colour}: {} poses",
+                tris.len()
+            );
+            for (a, b) in tris
+                .iter()
+                .enumerate()
+                .flat_map(|(i, a)| tris[i + 1..].iter().map(move |b| (a, b)))
+            {
+                assert!(
+                    !bbox(a).overlaps(&bbox(b)),
+                    "{steps} steps, {colour}: {a:?} on {b:?}"
+                );
+            }
+        }
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

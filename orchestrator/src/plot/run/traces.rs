@@ -167,7 +167,8 @@ impl Traces {
         let mut env = [0.0_f64; 2];
         let (frac, band_phi) = self.settle;
         for (j, f) in self.followers.iter_mut().enumerate() {
-            let (l, phi) = separation_bearing(&rec.entries[f.id].state, &rec.entries[f.parent].state);
+            let (l, phi) =
+                separation_bearing(&rec.entries[f.id].state, &rec.entries[f.parent].state);
             let e = [l - f.l_d, wrap(phi - f.phi_d)];
             env = [max_nan(env[0], e[0].abs()), max_nan(env[1], e[1].abs())];
             if keep && j < self.err_lines {

@@ -3,7 +3,7 @@
 use super::{Figure, LEGEND_ROBOTS};
 use crate::plots::plot::axes::{Axis, Scale, decimals_for, nice_step};
 use crate::plots::plot::draw::{DrawResult, Legend, Swatch, panel, split_missing, trace};
-use crate::plots::plot::style::{DARK, Dash, GREY, MID, Pen};
+use crate::plots::plot::style::{DARK, GREY, MID, Pen, Stroke};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -103,22 +103,32 @@ impl Figure {
         let (tr, st) = (&self.traces, &self.st);
         let area = self.titled(root, "trajectories")?;
         let (x0, x1, y0, y1) = self.extent();
+        let (aw, _) = area.dim_in_pixel();
         let size = {
-            // Triangles: 2.5 % of the data's extent, small beside the formation's spacing.
+            // Triangles: 1.8 % of the data's extent, small beside the formation's spacing, never
+            // below 4 pt (the scale estimated from the width: the legend is not laid out yet).
             let extent = (x1 - x0).max(y1 - y0).max(1.0);
-            (0.025 * extent).min(self.min_l_d.map_or(f64::INFINITY, |l| 0.3 * l))
+            let per_px = 1.1 * extent / f64::from(aw.saturating_sub(st.y_label_area()).max(1));
+            (0.018 * extent)
+                .min(self.min_l_d.map_or(f64::INFINITY, |l| 0.3 * l))
+                .max(st.px(4.0) * per_px)
         };
         let (instants, step) = self.pose_instants(4.0 * size);
         let legend = self.trajectory_legend(&instants, step);
-        let (aw, _) = area.dim_in_pixel();
         let lh = legend.height(&area, aw, st);
         let (top, body) = area.split_vertically(lh);
         legend.draw(&top, st)?;
 
         // Equal axis scale: widen the data range of one axis to the plotting area's aspect.
         let (bw, bh) = body.dim_in_pixel();
-        let pw = f64::from(bw.saturating_sub(3 * st.margin() + st.y_label_area() + st.ipx(6.0)).max(1));
-        let ph = f64::from(bh.saturating_sub(2 * st.margin() + st.x_label_area()).max(1));
+        let pw = f64::from(
+            bw.saturating_sub(3 * st.margin() + st.y_label_area() + st.ipx(6.0))
+                .max(1),
+        );
+        let ph = f64::from(
+            bh.saturating_sub(2 * st.margin() + st.x_label_area())
+                .max(1),
+        );
         let pad = 0.05 * (x1 - x0).max(y1 - y0).max(1.0);
         let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
         let per_px = ((x1 - x0 + 2.0 * pad) / pw).max((y1 - y0 + 2.0 * pad) / ph);
@@ -128,8 +138,13 @@ impl Figure {
         let mut chart = panel(&body, x, y, Some("x [px]"), "y [px]", st)?;
 
         if !self.reference.is_empty() {
-            let pen = Pen::new(GREY, st.line(), Dash::Dashed);
-            trace(&chart, &split_missing(self.reference.iter().copied()), pen, joined)?;
+            let pen = Pen::new(GREY, st.line(), Stroke::Dashed);
+            trace(
+                &chart,
+                &split_missing(self.reference.iter().copied()),
+                pen,
+                joined,
+            )?;
         }
         // Formation links at the pose instants.
         for &k in &instants {
@@ -138,12 +153,20 @@ impl Figure {
                 PathElement::new(vec![(a[0], a[1]), (b[0], b[1])], MID.stroke_width(1))
             }))?;
         }
-        // Followers first, so that the leader is on top.
-        for i in (0..tr.robots).rev() {
-            let points = (0..tr.samples()).map(|k| tr.pose(k, i)).map(|p| (p[0], p[1]));
+        // The leader (solid) first, so that dashed followers on its path still show.
+        for i in 0..tr.robots {
+            let points = (0..tr.samples())
+                .map(|k| tr.pose(k, i))
+                .map(|p| (p[0], p[1]));
             trace(&chart, &split_missing(points), self.robot_pen(i), joined)?;
         }
-        chart.draw_series((0..tr.robots).map(|i| {
+        // Start circles, unless the poses at the first instant show the starts.
+        let starts = if instants.first() == Some(&0) {
+            0
+        } else {
+            tr.robots
+        };
+        chart.draw_series((0..starts).map(|i| {
             let p = tr.pose(0, i);
             Circle::new(
                 (p[0], p[1]),
@@ -152,8 +175,7 @@ impl Figure {
             )
         }))?;
         // Poses: triangles pointing along the heading, sized in data units so that the equal
-        // scale keeps their shape, never below 4 pt.
-        let size = size.max(st.px(4.0) * per_px);
+        // scale keeps their shape.
         let triangle = |p: [f64; 3]| {
             let (s, c) = p[2].sin_cos();
             let at =
@@ -183,10 +205,12 @@ impl Figure {
             }
         }
         if !self.reference.is_empty() {
-            let pen = Pen::new(GREY, self.st.line(), Dash::Dashed);
+            let pen = Pen::new(GREY, self.st.line(), Stroke::Dashed);
             entries.push(("reference".to_owned(), Swatch::Line(pen)));
         }
-        entries.push(("start".to_owned(), Swatch::Circle(DARK)));
+        if instants.first() != Some(&0) {
+            entries.push(("start".to_owned(), Swatch::Circle(DARK)));
+        }
         let d = decimals_for(step);
         let times: Vec<String> = instants
             .iter()

@@ -32,7 +32,10 @@ struct HeatPanel {
 }
 
 impl Sweep {
-    pub(super) fn draw_heatmap<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    pub(super) fn draw_heatmap<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> DrawResult
     where
         DB::ErrorType: 'static,
     {
@@ -114,7 +117,11 @@ impl Sweep {
         let area = panel.titled(&hp.caption, (FONT, st.label()))?;
         let (w, _) = area.dim_in_pixel();
         let (main, bar) = area.split_horizontally(w.saturating_sub(st.ipx(40.0)));
-        let keys = |n: usize| (0..n).map(|i| (i as f64, String::new())).collect::<Vec<_>>();
+        let keys = |n: usize| {
+            (0..n)
+                .map(|i| (i as f64, String::new()))
+                .collect::<Vec<_>>()
+        };
         let mut chart = ChartBuilder::on(&main)
             .margin(st.margin())
             .x_label_area_size(st.x_label_area())
@@ -227,5 +234,4 @@ impl Sweep {
         }))?;
         Ok(())
     }
-
 }

@@ -3,7 +3,7 @@
 use super::{Run, Scale, Stat, Sweep, number};
 use crate::plots::plot::axes::Axis;
 use crate::plots::plot::draw::{DrawResult, Legend, Swatch, panel, trace};
-use crate::plots::plot::style::{DARK, Dash, FONT, MID, Pen};
+use crate::plots::plot::style::{DARK, FONT, MID, Pen, Stroke};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -157,7 +157,14 @@ impl Sweep {
             lp.y_desc.clone()
         };
         let x = Axis::with_ticks(x0, x1, lp.x_ticks.clone());
-        let chart = panel(&body, x, Axis::auto(scale, 6), Some(&lp.x_desc), &y_desc, st)?;
+        let chart = panel(
+            &body,
+            x,
+            Axis::auto(scale, 6),
+            Some(&lp.x_desc),
+            &y_desc,
+            st,
+        )?;
         let clamp = |v: f64| scale.clamp(v);
         // Bands first, so that no line is hidden under another series' band.
         if lp.band.is_some() {
@@ -175,13 +182,19 @@ impl Sweep {
         for (k, s) in lp.series.iter().enumerate() {
             let pen = series_pen(k, s, st);
             for run in runs(&s.points) {
-                let pts: Vec<(f64, f64)> = run.iter().map(|(x, st)| (*x, clamp(st.median))).collect();
+                let pts: Vec<(f64, f64)> =
+                    run.iter().map(|(x, st)| (*x, clamp(st.median))).collect();
                 trace(&chart, &[pts], pen, joined)?;
                 // A lone point has no band: its spread is a whisker.
                 if lp.band.is_some() && run.len() == 1 {
                     let (x, st) = run[0];
-                    let whisker = Pen::new(fade(s.colour), pen.width, Dash::Solid);
-                    trace(&chart, &[vec![(x, clamp(st.min)), (x, clamp(st.max))]], whisker, joined)?;
+                    let whisker = Pen::new(fade(s.colour), pen.width, Stroke::Solid);
+                    trace(
+                        &chart,
+                        &[vec![(x, clamp(st.min)), (x, clamp(st.max))]],
+                        whisker,
+                        joined,
+                    )?;
                 }
             }
         }
@@ -193,15 +206,26 @@ impl Sweep {
                 let c = chart.backend_coord(&(x, clamp(stat.median)));
                 let base = chart.plotting_area().get_base_pixel();
                 let pa = chart.plotting_area().strip_coord_spec();
-                let pts: Vec<(i32, i32)> = shape.iter().map(|p| (c.0 - base.0 + p.0, c.1 - base.1 + p.1)).collect();
-                let fill = if filled { s.colour.filled() } else { WHITE.filled() };
+                let pts: Vec<(i32, i32)> = shape
+                    .iter()
+                    .map(|p| (c.0 - base.0 + p.0, c.1 - base.1 + p.1))
+                    .collect();
+                let fill = if filled {
+                    s.colour.filled()
+                } else {
+                    WHITE.filled()
+                };
                 pa.draw(&Polygon::new(pts.clone(), fill))?;
                 let mut outline = pts.clone();
                 outline.extend(pts.first());
                 pa.draw(&PathElement::new(outline, s.colour.stroke_width(pen.width)))?;
             }
         }
-        if !lp.series.iter().any(|s| s.points.iter().any(|p| p.1.is_some())) {
+        if !lp
+            .series
+            .iter()
+            .any(|s| s.points.iter().any(|p| p.1.is_some()))
+        {
             let centred = Pos::new(HPos::Center, VPos::Center);
             let mid = if scale.log {
                 (scale.lo * scale.hi).sqrt()
@@ -226,7 +250,7 @@ fn fade(c: RGBColor) -> RGBColor {
 
 /// The pen of the `k`-th series: its colour, and a dash of its own.
 fn series_pen(k: usize, s: &Series, st: &crate::plots::plot::style::Style) -> Pen {
-    Pen::new(s.colour, st.line(), Dash::CYCLE[k % Dash::CYCLE.len()])
+    Pen::new(s.colour, st.line(), Stroke::CYCLE[k % Stroke::CYCLE.len()])
 }
 
 /// The legend above a line panel: one entry per series, and the band.
@@ -237,7 +261,10 @@ fn line_legend(lp: &LinePanel, st: &crate::plots::plot::style::Style) -> Legend 
         .enumerate()
         .map(|(k, s)| {
             let (shape, filled) = marker(k, st.px(2.6));
-            (s.label.clone(), Swatch::Marker(series_pen(k, s, st), shape, filled))
+            (
+                s.label.clone(),
+                Swatch::Marker(series_pen(k, s, st), shape, filled),
+            )
         })
         .collect();
     if let Some(b) = &lp.band {

@@ -18,7 +18,6 @@
 //! A failed run (no summary) is left out and counted in the title and in its cell; so is a
 //! follower whose error is not finite (a run that blew up).
 
-
 mod heatmap;
 mod lines;
 
@@ -448,7 +447,6 @@ fn render(
     render_png_svg(dir, stem, px, sweep.st.size, &Shown(sweep, kind), files)
         .map_err(|(path, message)| SweepPlotError::Draw { path, message })
 }
-
 
 #[cfg(test)]
 mod tests;

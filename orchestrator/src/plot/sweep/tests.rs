@@ -123,7 +123,7 @@ fn failed_and_diverged_runs_are_left_out_and_counted() {
         }
     }
     points[0].summary.as_mut().unwrap().followers[2].rms_err_l = f64::NAN;
-    let sweep = Sweep::new(&points);
+    let sweep = Sweep::new(&points, FigureSize::Screen.style());
     assert_eq!((sweep.failed, sweep.diverged, sweep.runs), (2, 1, 8));
     assert!(sweep.cell(1, 1).mean_l().is_none());
     // Cell (0 ms, loss 0): seeds 0 and 1, followers 1..3 (one of seed 0 NaN).
@@ -172,10 +172,40 @@ fn values_spanning_more_than_two_decades_get_a_log_scale() {
     assert!(Scale::fit([0.5, 80.0].into_iter(), true, 0.5).log);
     assert!(!Scale::fit([1.0, 80.0].into_iter(), true, 0.5).log);
     let s = Scale::fit([0.01, 30.0].into_iter(), true, 0.5);
-    let (ticks, _) = s.ticks();
+    let (ticks, _) = s.ticks(6);
     let labels: Vec<&str> = ticks.iter().map(|t| t.1.as_str()).collect();
     assert!(
         labels.contains(&"0.01") && labels.contains(&"10"),
         "{labels:?}"
     );
+}
+
+#[test]
+fn sweep_lines_keep_their_legends_off_the_axes_and_differ_by_dash() {
+    use crate::plots::plot::svg_check::Svg;
+    let dir = temp_dir("svg");
+    let points = grid(&[0.0, 20.0, 100.0], &[0.0, 0.1, 0.3], 2, 4);
+    for size in [FigureSize::Screen, FigureSize::Column] {
+        write_sweep_plots_sized(&dir, &points, size).unwrap();
+        for stem in ["sweep-lines", "sweep-chain"] {
+            let svg = Svg::read(&dir.join(format!("{stem}.svg")));
+            let (frames, legends) = (svg.frames(), svg.legends());
+            assert_eq!((frames.len(), legends.len()), (2, 2), "{stem} {size:?}");
+            for (f, l) in frames
+                .iter()
+                .flat_map(|f| legends.iter().map(move |l| (f, l)))
+            {
+                assert!(!f.overlaps(l), "{stem} {size:?}: legend {l:?} on {f:?}");
+            }
+            // Three series per panel: one solid, two dashed.
+            let inside: Vec<_> = svg
+                .lines()
+                .into_iter()
+                .filter(|l| l.width > 1 && frames[0].contains(l.points[0]))
+                .collect();
+            let dashed = inside.iter().filter(|l| l.dash.is_some()).count();
+            assert!(dashed >= 2 && inside.len() > dashed, "{stem}: {inside:?}");
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }
