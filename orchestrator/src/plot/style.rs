@@ -79,9 +79,10 @@ impl Style {
     }
 
     /// A plotters font size for `pt`-point text: plotters' SVG backend writes `size / 1.24` as
-    /// the CSS font size, and its bitmap backend's glyphs match that.
+    /// the CSS font size, and its bitmap backend's glyphs match that. Whole pixels, rounded up,
+    /// because the axis labels take whole pixels (rounded down).
     pub(crate) fn font(&self, pt: f64) -> f64 {
-        1.24 * self.px(pt)
+        (1.24 * self.px(pt)).ceil()
     }
 
     /// Tick labels and legend entries.
