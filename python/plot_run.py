@@ -155,7 +155,7 @@ def errors(run: Path, out: Path) -> None:
             ts = settle.get(i)
             if ts is not None:
                 log_ax.plot([ts], [band], "o", ms=3.5, color=st["color"], mec="white", mew=0.5, zorder=4)
-                log_ax.axvline(ts, color=st["color"], ls=":", lw=0.6)
+                log_ax.vlines(ts, 1e-300, band, color=st["color"], ls=":", lw=0.6)
         bands = {frac * robots[i]["l_d"] if c == 0 else band_phi for i in fol}
         if len(bands) == 1:
             b = bands.pop()

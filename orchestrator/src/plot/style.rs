@@ -130,7 +130,7 @@ impl Style {
 
     /// Room for the y tick labels and the y description [px].
     pub(crate) fn y_label_area(&self) -> u32 {
-        self.ipx(36.0)
+        self.ipx(44.0)
     }
 
     /// Length of a tick mark [px].

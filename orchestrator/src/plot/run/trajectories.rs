@@ -2,7 +2,7 @@
 
 use super::{Figure, LEGEND_ROBOTS};
 use crate::plots::plot::axes::{Axis, Scale, decimals_for, nice_step};
-use crate::plots::plot::draw::{DrawResult, Legend, Swatch, panel, split_missing, trace};
+use crate::plots::plot::draw::{Chart, DrawResult, Legend, Swatch, panel, split_missing, trace};
 use crate::plots::plot::style::{DARK, GREY, MID, Pen, Stroke};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -174,21 +174,36 @@ impl Figure {
                 self.colours[i].stroke_width(st.line()),
             )
         }))?;
-        // Poses: triangles pointing along the heading, sized in data units so that the equal
-        // scale keeps their shape.
+        self.poses(&chart, &instants, size)
+    }
+
+    /// Triangles pointing along the heading at the pose `instants`, `size` long in data units so
+    /// that the equal scale keeps their shape.
+    fn poses<DB: DrawingBackend>(
+        &self,
+        chart: &Chart<'_, DB>,
+        instants: &[usize],
+        size: f64,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let tr = &self.traces;
         let triangle = |p: [f64; 3]| {
             let (s, c) = p[2].sin_cos();
             let at =
                 |f: f64, l: f64| (p[0] + size * (f * c - l * s), p[1] + size * (f * s + l * c));
             vec![at(1.0, 0.0), at(-0.6, 0.55), at(-0.6, -0.55)]
         };
-        for &k in &instants {
-            chart.draw_series((0..tr.robots).filter_map(|i| {
+        for &k in instants {
+            for i in 0..tr.robots {
                 let p = tr.pose(k, i);
-                p.iter()
-                    .all(|v| v.is_finite())
-                    .then(|| Polygon::new(triangle(p), self.colours[i].filled()))
-            }))?;
+                if p.iter().all(|v| v.is_finite()) {
+                    chart
+                        .plotting_area()
+                        .draw(&Polygon::new(triangle(p), self.colours[i].filled()))?;
+                }
+            }
         }
         Ok(())
     }

@@ -77,7 +77,7 @@ impl Sweep {
             bar_ticks: ticks.into_iter().map(|(v, s)| (rms.u(v), s)).collect(),
         };
         let band_panel = HeatPanel {
-            caption: "stayed within the formation band [% of (seed, follower)]".to_owned(),
+            caption: "within the formation band [% of seed × follower]".to_owned(),
             cells: self
                 .cells
                 .iter()
@@ -203,9 +203,22 @@ impl Sweep {
         if hp.cells.iter().all(Option::is_none) {
             return Ok(()); // nothing to read off a colour bar
         }
-        // The colour bar, level with the cells; its ticks drawn by hand, because the mesh's
+        self.colour_bar(&bar, hp)
+    }
+
+    /// The colour bar of `hp` on `bar`, level with the cells.
+    fn colour_bar<DB: DrawingBackend>(
+        &self,
+        bar: &DrawingArea<DB, Shift>,
+        hp: &HeatPanel,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let st = &self.st;
+        // Its ticks drawn by hand, because the mesh's
         // tick marks beside a label read as minus signs.
-        let mut cb = ChartBuilder::on(&bar)
+        let mut cb = ChartBuilder::on(bar)
             .margin(st.margin())
             .margin_left(st.ipx(4.0))
             .margin_right(st.ipx(24.0))

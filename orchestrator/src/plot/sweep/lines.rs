@@ -2,7 +2,7 @@
 
 use super::{Run, Scale, Stat, Sweep, number};
 use crate::plots::plot::axes::Axis;
-use crate::plots::plot::draw::{DrawResult, Legend, Swatch, panel, trace};
+use crate::plots::plot::draw::{Chart, DrawResult, Legend, Swatch, panel, trace};
 use crate::plots::plot::style::{DARK, FONT, MID, Pen, Stroke};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -166,18 +166,8 @@ impl Sweep {
             st,
         )?;
         let clamp = |v: f64| scale.clamp(v);
-        // Bands first, so that no line is hidden under another series' band.
         if lp.band.is_some() {
-            for s in &lp.series {
-                for run in runs(&s.points).into_iter().filter(|r| r.len() > 1) {
-                    let upper = run.iter().map(|(x, st)| (*x, clamp(st.max)));
-                    let lower = run.iter().rev().map(|(x, st)| (*x, clamp(st.min)));
-                    let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
-                    chart
-                        .plotting_area()
-                        .draw(&Polygon::new(poly, s.colour.mix(0.18).filled()))?;
-                }
-            }
+            bands(&chart, lp, scale)?;
         }
         for (k, s) in lp.series.iter().enumerate() {
             let pen = series_pen(k, s, st);
@@ -199,28 +189,7 @@ impl Sweep {
             }
         }
         // Markers after every line, so that none hides under a later line.
-        for (k, s) in lp.series.iter().enumerate() {
-            let (shape, filled) = marker(k, st.px(2.6));
-            let pen = series_pen(k, s, st);
-            for (x, stat) in s.points.iter().filter_map(|(x, st)| st.map(|st| (*x, st))) {
-                let c = chart.backend_coord(&(x, clamp(stat.median)));
-                let base = chart.plotting_area().get_base_pixel();
-                let pa = chart.plotting_area().strip_coord_spec();
-                let pts: Vec<(i32, i32)> = shape
-                    .iter()
-                    .map(|p| (c.0 - base.0 + p.0, c.1 - base.1 + p.1))
-                    .collect();
-                let fill = if filled {
-                    s.colour.filled()
-                } else {
-                    WHITE.filled()
-                };
-                pa.draw(&Polygon::new(pts.clone(), fill))?;
-                let mut outline = pts.clone();
-                outline.extend(pts.first());
-                pa.draw(&PathElement::new(outline, s.colour.stroke_width(pen.width)))?;
-            }
-        }
+        markers(&chart, lp, scale, st)?;
         if !lp
             .series
             .iter()
@@ -240,6 +209,60 @@ impl Sweep {
         }
         Ok(())
     }
+}
+
+/// The min-max band of every series, first, so that no line hides under another's band.
+fn bands<DB: DrawingBackend>(chart: &Chart<'_, DB>, lp: &LinePanel, scale: Scale) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    let clamp = |v: f64| scale.clamp(v);
+    for s in &lp.series {
+        for run in runs(&s.points).into_iter().filter(|r| r.len() > 1) {
+            let upper = run.iter().map(|(x, st)| (*x, clamp(st.max)));
+            let lower = run.iter().rev().map(|(x, st)| (*x, clamp(st.min)));
+            let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
+            chart
+                .plotting_area()
+                .draw(&Polygon::new(poly, s.colour.mix(0.18).filled()))?;
+        }
+    }
+    Ok(())
+}
+
+/// Each series' marker at each of its medians.
+fn markers<DB: DrawingBackend>(
+    chart: &Chart<'_, DB>,
+    lp: &LinePanel,
+    scale: Scale,
+    st: &crate::plots::plot::style::Style,
+) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    let base = chart.plotting_area().get_base_pixel();
+    let pa = chart.plotting_area().strip_coord_spec();
+    for (k, s) in lp.series.iter().enumerate() {
+        let (shape, filled) = marker(k, st.px(2.6));
+        let pen = series_pen(k, s, st);
+        for (x, stat) in s.points.iter().filter_map(|(x, st)| st.map(|st| (*x, st))) {
+            let c = chart.backend_coord(&(x, scale.clamp(stat.median)));
+            let pts: Vec<(i32, i32)> = shape
+                .iter()
+                .map(|p| (c.0 - base.0 + p.0, c.1 - base.1 + p.1))
+                .collect();
+            let fill = if filled {
+                s.colour.filled()
+            } else {
+                WHITE.filled()
+            };
+            pa.draw(&Polygon::new(pts.clone(), fill))?;
+            let mut outline = pts.clone();
+            outline.extend(pts.first());
+            pa.draw(&PathElement::new(outline, s.colour.stroke_width(pen.width)))?;
+        }
+    }
+    Ok(())
 }
 
 /// `c` 40 % of the way to white.
