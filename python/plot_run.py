@@ -90,7 +90,8 @@ def trajectories(run: Path, out: Path) -> None:
     fig, ax = plt.subplots(figsize=(WIDTH, 3.0))
     x, y = w["x"], w["y"]
     extent = max(np.ptp(x), np.ptp(y), 1.0)
-    size = 0.025 * extent  # triangles: 2.5 % of the data's extent
+    l_d = [r["l_d"] for r in robots if r["parent"] is not None and r["l_d"] > 0]
+    size = min([0.018 * extent] + [0.3 * min(l_d)] * bool(l_d))  # as the Rust figure sizes them
     # Pose instants: round times, dropped where the leader moved less than 4 triangles.
     s = np.concatenate([[0], np.cumsum(np.hypot(np.diff(x[:, 0]), np.diff(y[:, 0])))])
     marks = [0]
@@ -122,7 +123,13 @@ def trajectories(run: Path, out: Path) -> None:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [px]")
     ax.set_ylabel("y [px]")
-    legend_above(fig, ax, 4, order=lambda lab: (lab != "leader", lab.startswith(("start", "pose")), lab))
+    # Above the axes themselves (equal aspect leaves the figure's top elsewhere), in one row
+    # each for robots and marks.
+    h, lab = ax.get_legend_handles_labels()
+    key = {lab: (lab != "leader", lab.startswith(("start", "pose")), len(lab), lab) for lab in lab}
+    order = sorted(range(len(lab)), key=lambda j: key[lab[j]])
+    ax.legend([h[j] for j in order], [lab[j] for j in order], loc="lower center",
+              bbox_to_anchor=(0.5, 1.02), ncol=min(4, len(lab)), handlelength=2.6, columnspacing=1.0)
     save(fig, out, "trajectories")
 
 

@@ -2,7 +2,7 @@
 
 use super::{Cell, STRIPS, Scale, Sweep, number};
 use crate::plots::plot::axes::Axis;
-use crate::plots::plot::draw::DrawResult;
+use crate::plots::plot::draw::{Chart, DrawResult};
 use crate::plots::plot::style::{DARK, FONT, LIGHT, colour_map};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -146,12 +146,6 @@ impl Sweep {
         let (pw, ph) = chart.plotting_area().dim_in_pixel();
         let (cw, ch) = (f64::from(pw) / nx as f64, f64::from(ph) / ny as f64);
         let size = (0.24 * ch).min(0.2 * cw).min(st.font(10.0));
-        // A note fits its cell's width (a DejaVu character is about 0.55 em wide).
-        let small_for = |note: &str| {
-            (0.7 * size)
-                .max(st.font(6.0))
-                .min(0.85 * cw / (0.55 * note.chars().count().max(1) as f64))
-        };
         for j in 0..ny {
             for i in 0..nx {
                 let (x, y) = (i as f64, j as f64);
@@ -165,38 +159,7 @@ impl Sweep {
                 if size < st.font(5.0) {
                     continue;
                 }
-                let ink = text_on(fill);
-                let centred = Pos::new(HPos::Center, VPos::Center);
-                let (main_text, note) = if let Some((_, v, n)) = cell {
-                    (v.clone(), n.clone())
-                } else {
-                    let c = self.cell(i, j);
-                    let why = if c.runs == 0 {
-                        "no run".to_owned()
-                    } else if c.failed == c.runs {
-                        format!("{}/{} runs failed", c.failed, c.runs)
-                    } else {
-                        "no finite value".to_owned()
-                    };
-                    ("—".to_owned(), why)
-                };
-                let big = (FONT, size).into_font().color(&ink).pos(centred);
-                let small = small_for(&note);
-                let little = (FONT, small).into_font().color(&ink).pos(centred);
-                let off = if note.is_empty() {
-                    0
-                } else {
-                    (0.35 * size) as i32
-                };
-                chart.draw_series(std::iter::once(
-                    EmptyElement::at((x, y)) + Text::new(main_text, (0, -off), big),
-                ))?;
-                if !note.is_empty() && small >= st.font(5.0) {
-                    let below = (0.45 * size + 0.5 * small) as i32;
-                    chart.draw_series(std::iter::once(
-                        EmptyElement::at((x, y)) + Text::new(note, (0, below), little),
-                    ))?;
-                }
+                self.cell_label(&chart, (i, j), cell.as_ref(), fill, (size, cw))?;
             }
         }
 
@@ -204,6 +167,59 @@ impl Sweep {
             return Ok(()); // nothing to read off a colour bar
         }
         self.colour_bar(&bar, hp)
+    }
+
+    /// The value and note of the cell `(i, j)` (`size` [px] for the value, `cw` the cell's
+    /// width [px]), in black or white, whichever reads better on `fill`.
+    fn cell_label<DB: DrawingBackend>(
+        &self,
+        chart: &Chart<'_, DB>,
+        (i, j): (usize, usize),
+        cell: Option<&(f64, String, String)>,
+        fill: RGBColor,
+        (size, cw): (f64, f64),
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let st = &self.st;
+        let (x, y) = (i as f64, j as f64);
+        let ink = text_on(fill);
+        let centred = Pos::new(HPos::Center, VPos::Center);
+        let (main_text, note) = if let Some((_, v, n)) = cell {
+            (v.clone(), n.clone())
+        } else {
+            let c = self.cell(i, j);
+            let why = if c.runs == 0 {
+                "no run".to_owned()
+            } else if c.failed == c.runs {
+                format!("{}/{} runs failed", c.failed, c.runs)
+            } else {
+                "no finite value".to_owned()
+            };
+            ("—".to_owned(), why)
+        };
+        // A note fits its cell's width (a DejaVu character is about 0.55 em wide).
+        let small = (0.7 * size)
+            .max(st.font(6.0))
+            .min(0.85 * cw / (0.55 * note.chars().count().max(1) as f64));
+        let big = (FONT, size).into_font().color(&ink).pos(centred);
+        let little = (FONT, small).into_font().color(&ink).pos(centred);
+        let off = if note.is_empty() {
+            0
+        } else {
+            (0.35 * size) as i32
+        };
+        chart
+            .plotting_area()
+            .draw(&(EmptyElement::at((x, y)) + Text::new(main_text, (0, -off), big)))?;
+        if !note.is_empty() && small >= st.font(5.0) {
+            let below = (0.45 * size + 0.5 * small) as i32;
+            chart
+                .plotting_area()
+                .draw(&(EmptyElement::at((x, y)) + Text::new(note, (0, below), little)))?;
+        }
+        Ok(())
     }
 
     /// The colour bar of `hp` on `bar`, level with the cells.
