@@ -191,7 +191,7 @@ def estimates(run: Path, out: Path) -> None:
         return
     n = len(robots)
     fig, axes = plt.subplots(2, 1, figsize=(WIDTH, 3.0), sharex=True)
-    for ax, col, sym in zip(axes, ["m_hat", "i_hat"], ["m̂ [kg]", "Î [kg px²]"]):
+    for ax, col, sym in zip(axes, ["m_hat", "i_hat"], [r"$\hat{m}$ [kg]", r"$\hat{I}$ [kg px²]"]):
         v = np.where(w[col] == 0, np.nan, w[col])  # the last step carries no command
         for i in reversed(range(n)):
             ax.plot(t, v[:, i], label="leader" if i == 0 else f"F{i}", **style(i, n))

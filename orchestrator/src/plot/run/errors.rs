@@ -311,7 +311,7 @@ impl Figure {
         let (top, body) = area.split_vertically(lh);
         legend.draw(&top, st)?;
         let panels = body.split_evenly((2, 1));
-        let units = ["m̂ [kg]", "Î [kg px²]"];
+        let units = ["m_hat [kg]", "I_hat [kg px²]"];
         for (c, (panel_area, desc)) in panels.iter().zip(units).enumerate() {
             let est =
                 |i: usize| (0..tr.samples()).map(move |k| (tr.t[k], tr.est[k * tr.robots + i][c]));
