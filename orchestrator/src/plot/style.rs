@@ -18,7 +18,8 @@ pub(crate) fn register_bundled_font() -> bool {
 }
 
 /// The printed size a figure is drawn for. Text is 8-10 pt and lines about 1 pt at that size.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// A `clap::ValueEnum`, so that a command-line option can take it as `screen` or `column`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum FigureSize {
     /// 7 in wide at 200 dpi (1400 px): a page-wide figure, or a look on screen. With a title.
     /// The default.
