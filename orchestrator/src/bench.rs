@@ -197,6 +197,7 @@ pub fn main(a: &BenchArgs) -> ExitCode {
             log_every: a.log_every.max(1),
             quiet: true,
             plots: false,
+            figure_size: crate::plot::FigureSize::default(),
         };
         let (mut multi, mut p50, mut p99, mut inproc, mut baseline) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());

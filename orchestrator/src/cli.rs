@@ -126,6 +126,10 @@ pub struct RunArgs {
     /// Print summary.json on stdout at the end (for scripts: `formation run -q --json | jq`).
     #[arg(long)]
     pub json: bool,
+    /// Printed size of the figures: screen (7 in wide) or column (3.5 in, a one-column paper
+    /// figure with 8-10 pt text).
+    #[arg(long, value_enum, default_value_t)]
+    pub figure_size: crate::plot::FigureSize,
     /// Skip the plots.
     #[arg(long)]
     pub no_plots: bool,
@@ -308,6 +312,7 @@ fn run(a: &RunArgs) -> ExitCode {
         log_every: a.log_every,
         quiet: a.quiet,
         plots: !a.no_plots,
+        figure_size: a.figure_size,
     };
     if let Err(e) = crate::signals::install() {
         eprintln!("warning: signal handlers not installed: {e}");

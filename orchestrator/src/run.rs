@@ -30,6 +30,8 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Draw the plots.
     pub plots: bool,
+    /// The printed size of the figures.
+    pub figure_size: crate::plot::FigureSize,
 }
 
 /// What a finished run reports.
@@ -147,8 +149,13 @@ pub fn close_run(
     write_summary(&opts.out, &file)?;
     files.push(path);
     if opts.plots {
-        let plots = crate::plots::write_plots(&opts.out, &opts.out.join("log.bin"), spec)
-            .map_err(|e| RunError::Plot(e.to_string()))?;
+        let plots = crate::plot::run::write_plots_sized(
+            &opts.out,
+            &opts.out.join("log.bin"),
+            spec,
+            opts.figure_size,
+        )
+        .map_err(|e| RunError::Plot(e.to_string()))?;
         files.extend(plots);
     }
     if !opts.quiet {

@@ -231,6 +231,7 @@ pub fn main(a: &SweepArgs) -> ExitCode {
                         log_every: a.log_every,
                         quiet: true,
                         plots: false,
+                        figure_size: crate::plot::FigureSize::default(),
                     };
                     let r = if a.in_process {
                         run_in_process(&loaded[i], &opts, &|| false)
@@ -293,7 +294,7 @@ pub fn main(a: &SweepArgs) -> ExitCode {
         eprintln!("error: {}: {e}", csv_path.display());
         return ExitCode::FAILURE;
     }
-    match crate::sweep_plots::write_sweep_plots(&a.out, &points) {
+    match crate::plot::sweep::write_sweep_plots(&a.out, &points) {
         Ok(files) => {
             if !a.quiet {
                 for f in files {

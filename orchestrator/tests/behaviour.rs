@@ -67,6 +67,7 @@ fn run(name: &str, scheme: Option<Scheme>) -> Run {
             log_every: (steps - 1).max(1),
             quiet: true,
             plots: false,
+            figure_size: orchestrator::plot::FigureSize::default(),
         },
         &|| false,
     )

@@ -65,6 +65,7 @@ fn log_hash(name: &str) -> String {
         log_every: 1,
         quiet: true,
         plots: false,
+        figure_size: orchestrator::plot::FigureSize::default(),
     };
     run_in_process(&loaded, &opts, &|| false).unwrap();
     sha256_hex(&std::fs::read(opts.out.join("log.bin")).unwrap())

@@ -591,6 +591,7 @@ fn run_project(name: &str, level: Level, dt: f64) -> ProjectRun {
             log_every: log_every(dt),
             quiet: true,
             plots: false,
+            figure_size: orchestrator::plot::FigureSize::default(),
         },
         &|| false,
     )
