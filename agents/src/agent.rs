@@ -4,7 +4,7 @@
 
 use crate::follower::{Follower, FollowerGains, Scheme, Slot, mode};
 use crate::leader::KanayamaGains;
-use crate::link::{LinkModel, LinkReceiver, Stale, predict};
+use crate::link::{BufferError, LinkModel, LinkReceiver, Stale, predict};
 use crate::reference::{Path, PathError, Sampler};
 use crate::torque::{Mrac, MracParams, RateFilter};
 use ipc_types::agents_to_plant::Command;
@@ -98,6 +98,14 @@ pub enum AgentError {
         /// What is wrong.
         source: PathError,
     },
+    /// The receive buffer of the link from the parent cannot be allocated.
+    #[error("robot {robot}: {source}")]
+    LinkBuffer {
+        /// Robot index.
+        robot: u32,
+        /// Its size.
+        source: BufferError,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -152,7 +160,13 @@ impl Agent {
             } => Outer::Follower {
                 parent: *parent,
                 link: (!cfg.link.is_ideal())
-                    .then(|| Box::new(LinkReceiver::new(cfg.link, cfg.seed, u64::from(cfg.robot)))),
+                    .then(|| LinkReceiver::try_new(cfg.link, cfg.seed, u64::from(cfg.robot)))
+                    .transpose()
+                    .map_err(|source| AgentError::LinkBuffer {
+                        robot: cfg.robot,
+                        source,
+                    })?
+                    .map(Box::new),
                 stale: cfg.stale,
                 law: Box::new(Follower::new(
                     Slot {

@@ -153,19 +153,66 @@ pub struct LinkReceiver {
     last_deliver: u64,
 }
 
+/// The receive ring of `model` cannot be allocated (see [`LinkReceiver::buffer_bytes`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "the link's receive buffer of {slots} slots ({bytes} bytes, from a delay of up to {delay} \
+     steps) cannot be allocated"
+)]
+pub struct BufferError {
+    /// Slots the ring needs, `max(delay, max_delay) + 1`.
+    pub slots: u64,
+    /// Bytes it needs.
+    pub bytes: u128,
+    /// The larger of the fixed delay and `max_delay` [steps].
+    pub delay: u64,
+}
+
 impl LinkReceiver {
+    /// Bytes of one slot of the receive ring: `(deliver, sent, state)`.
+    pub const SLOT_BYTES: usize = std::mem::size_of::<(u64, u64, RobotState)>();
+
+    /// Slots of the receive ring of `model`: one per step a message may be in flight,
+    /// `max(delay, max_delay) + 1` (a scenario cuts both at the run's steps + 1).
+    pub fn ring_slots(model: &LinkModel) -> u64 {
+        model.delay.max(model.max_delay).saturating_add(1)
+    }
+
+    /// Bytes of the receive ring of `model`: `ring_slots * SLOT_BYTES`.
+    pub fn buffer_bytes(model: &LinkModel) -> u128 {
+        u128::from(Self::ring_slots(model)) * Self::SLOT_BYTES as u128
+    }
+
     /// The receiver of link `link` (the follower's robot id) for a run with `seed`.
+    ///
+    /// # Panics
+    /// When the receive ring cannot be allocated; [`LinkReceiver::try_new`] returns that instead.
     pub fn new(model: LinkModel, seed: u64, link: u64) -> Self {
-        let cap = (model.delay.max(model.max_delay) + 1) as usize;
-        Self {
+        Self::try_new(model, seed, link).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// The receiver of link `link` for a run with `seed`, or why its receive ring cannot be
+    /// allocated (too large for the address space or refused by the allocator), never an abort.
+    pub fn try_new(model: LinkModel, seed: u64, link: u64) -> Result<Self, BufferError> {
+        let slots = Self::ring_slots(&model);
+        let err = BufferError {
+            slots,
+            bytes: Self::buffer_bytes(&model),
+            delay: model.delay.max(model.max_delay),
+        };
+        let cap = usize::try_from(slots).map_err(|_| err)?;
+        let mut ring = Vec::new();
+        ring.try_reserve_exact(cap).map_err(|_| err)?;
+        ring.resize(cap, (DROPPED, 0, RobotState::default()));
+        Ok(Self {
             model,
             seed,
             link,
-            ring: vec![(DROPPED, 0, RobotState::default()); cap],
+            ring,
             held: None,
             bad: false,
             last_deliver: 0,
-        }
+        })
     }
 
     /// The fate of the message sent at step `k`: its delivery step, or [`DROPPED`].
@@ -271,6 +318,27 @@ pub fn predict(s: &RobotState, age: u64, dt: f64) -> RobotState {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn a_receive_ring_too_large_to_allocate_is_an_error_not_an_abort() {
+        let model = LinkModel {
+            delay: 1 << 50,
+            ..LinkModel::default()
+        };
+        assert_eq!(LinkReceiver::ring_slots(&model), (1 << 50) + 1);
+        let e = LinkReceiver::try_new(model, 1, 1).unwrap_err();
+        assert_eq!(e.bytes, ((1u128 << 50) + 1) * 72);
+        assert!(
+            e.to_string().contains("of up to 1125899906842624 steps"),
+            "{e}"
+        );
+        let huge = LinkModel {
+            max_delay: u64::MAX,
+            ..model
+        };
+        assert_eq!(LinkReceiver::ring_slots(&huge), u64::MAX);
+        assert!(LinkReceiver::try_new(huge, 1, 1).is_err());
+    }
 
     fn run(model: LinkModel, seed: u64, n: u64) -> Vec<u64> {
         let mut r = LinkReceiver::new(model, seed, 7);

@@ -79,10 +79,10 @@ pub struct RunArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Override the scenario's duration [s].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Override the step [s] (the paper's scenarios use 0.0005).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub dt: Option<f64>,
     /// Override every follower's scheme: paper, corrected or unified.
     #[arg(long)]
@@ -91,24 +91,24 @@ pub struct RunArgs {
     #[arg(long)]
     pub level: Option<ipc_types::Level>,
     /// Override the seed of every random draw.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>(0))]
     pub seed: Option<u64>,
     /// Override the number of followers of a `[formation]` (chain or star) scenario.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<usize>(0))]
     pub followers: Option<usize>,
     /// Fixed delay of every follower's link from its parent, e.g. 20ms, 0.02s, "40 steps" (a
     /// bare number is ms); applied in whole steps, round(latency / dt).
-    #[arg(long, value_name = "DURATION")]
+    #[arg(long, value_name = "DURATION", allow_hyphen_values = true)]
     pub latency: Option<String>,
     /// Random extra delay of every link, e.g. 5ms: the scale of the --jitter-dist distribution.
-    #[arg(long, value_name = "DURATION")]
+    #[arg(long, value_name = "DURATION", allow_hyphen_values = true)]
     pub jitter: Option<String>,
     /// Distribution of --jitter: uniform (on [0, jitter]), normal (std = jitter; the default) or
     /// pareto (heavy tail, scale = jitter, shape 2.5).
     #[arg(long, value_name = "DIST", value_parser = ["uniform", "normal", "pareto"])]
     pub jitter_dist: Option<String>,
     /// Probability that a message on any link is lost (Bernoulli), in [0, 1].
-    #[arg(long, value_name = "P")]
+    #[arg(long, value_name = "P", allow_negative_numbers = true)]
     pub loss: Option<f64>,
     /// Let messages on every link overtake earlier ones (default: in-order delivery).
     #[arg(long)]
@@ -130,7 +130,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub no_plots: bool,
     /// A step that takes longer than this is a hang [ms].
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, allow_negative_numbers = true, value_parser = whole::<u64>(1))]
     pub step_deadline_ms: u64,
     /// Robots hosted per agent process: a count (1 = one process per robot, the default) or
     /// `auto` (1 up to 64 robots, above that one agent process per CPU; the summary
@@ -143,7 +143,7 @@ pub struct RunArgs {
     /// Before blocking on its doorbell (or event), a process polls for its input this long,
     /// yielding the CPU between polls [us]; 0 blocks at once (purely event-driven, slower: see
     /// README).
-    #[arg(long, default_value_t = crate::multi::DEFAULT_SPIN_US)]
+    #[arg(long, default_value_t = crate::multi::DEFAULT_SPIN_US, allow_negative_numbers = true, value_parser = whole::<u64>(0))]
     pub spin_us: u64,
     /// How processes wake each other every step: `futex` (a shared futex page: one system call
     /// wakes every agent) or `events` (iceoryx2 events, one per agent process each way).
@@ -174,6 +174,14 @@ pub struct ExportArgs {
     /// Export every K-th logged step.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub every: u64,
+}
+
+/// A whole number from `min` to `i64::MAX`: a negative one is reported with the range, not as
+/// an unknown argument (`--seed -1`: "-1 is not in 0..=9223372036854775807").
+fn whole<T: TryFrom<i64> + Clone + Send + Sync + 'static>(
+    min: i64,
+) -> clap::builder::RangedI64ValueParser<T> {
+    clap::builder::RangedI64ValueParser::new().range(min..=i64::MAX)
 }
 
 fn summarize(dir: &std::path::Path) -> ExitCode {
@@ -274,6 +282,12 @@ fn run(a: &RunArgs) -> ExitCode {
         quiet: a.quiet,
         plots: !a.no_plots,
     };
+    let n = loaded.spec.robots();
+    let agent_processes = (!a.in_process).then(|| n.div_ceil(a.agents_per_process.per_process(n)));
+    if let Err(e) = crate::limits::check(&loaded.spec, &opts.out, a.log_every, agent_processes) {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     if let Err(e) = crate::signals::install() {
         eprintln!("warning: signal handlers not installed: {e}");
     }

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod cli;
 pub mod diverge;
 pub mod export;
+pub mod limits;
 pub mod log;
 pub mod metrics;
 pub mod multi;

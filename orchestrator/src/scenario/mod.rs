@@ -66,13 +66,16 @@
 //! - `link`: one link's tables in steps; `net`: every follower's link, overrides applied;
 //! - `formation`: the followers and their parent graph (`[[followers]]` or `[formation]`);
 //! - `validate`: the scenario as a whole; `output`: the [`RunSpec`] and the resolved TOML;
-//! - `builtin`: the shipped scenarios.
+//! - `builtin`: the shipped scenarios; `fuzz` (tests only): mutated shipped scenarios must load or
+//!   fail with a located error.
 
 mod builtin;
 mod duration;
 mod errors;
 mod expr;
 mod formation;
+#[cfg(test)]
+mod fuzz;
 mod link;
 pub mod names;
 mod net;

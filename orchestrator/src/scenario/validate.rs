@@ -18,6 +18,8 @@ use super::resolve::{Gains, Robot, RobotDefaults, parse_level, parse_scheme, res
 use super::{MAX_ROBOTS, Overrides};
 
 const DEFAULT_DURATION: f64 = 100.0;
+/// Most steps a run may have, 2^53: every step time `k dt` is then exact in `k`.
+pub(super) const MAX_STEPS: u64 = 1 << 53;
 const DEFAULT_DT: f64 = 0.0005;
 const DEFAULT_SETTLE: f64 = 0.01;
 const DEFAULT_BAND: f64 = 0.1;
@@ -188,8 +190,15 @@ fn run_length(
     let dt = cx.opt(raw.dt.as_ref(), "dt", Rule::Positive, DEFAULT_DT)?;
     let (duration, dt) = (ov.duration.unwrap_or(duration), ov.dt.unwrap_or(dt));
     let steps = (duration / dt).round();
-    if steps < 1.0 {
-        let what = format!("must be at least half a step (dt = {dt} s), got {duration}");
+    // Past 2^53 steps a step's time k dt is no longer exact (and k + 1 would overflow at u64).
+    if !(1.0..=MAX_STEPS as f64).contains(&steps) {
+        let what = if steps < 1.0 {
+            format!("must be at least half a step (dt = {dt} s), got {duration}")
+        } else {
+            format!(
+                "must be at most {MAX_STEPS} steps of dt = {dt} s, got {duration} ({steps:e} steps)"
+            )
+        };
         return Err(match (ov.duration, &raw.duration) {
             (Some(_), _) => ScenarioError::Override {
                 flag: "duration",
