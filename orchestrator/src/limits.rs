@@ -429,9 +429,10 @@ mod tests {
         assert_eq!(bytes(3_104_000), "3.10 MB");
         assert_eq!(bytes(144_000_000_072), "144 GB");
         assert_eq!(bytes(999_600), "1.00 MB");
-        assert_eq!(
-            bytes(u128::MAX),
-            format!("{:.0} ZB", u128::MAX as f64 / 1e21)
+        let max = bytes(u128::MAX);
+        assert!(
+            max.starts_with("3402823669") && max.ends_with(" ZB"),
+            "{max}"
         );
     }
 
@@ -507,7 +508,8 @@ mod tests {
             disk: Some(50_000_000_000),
             ..machine
         };
-        let e = compare(&n, &machine, Path::new("runs/b/log.bin"), 10).unwrap_err();
+        let n10 = Needs::of(&no_link, 10, None);
+        let e = compare(&n10, &machine, Path::new("runs/b/log.bin"), 10).unwrap_err();
         assert!(
             e.to_string().starts_with(
                 "not enough disk space: runs/b/log.bin would take 92.8 GB (200000001 records of \

@@ -9,7 +9,7 @@
 //! A mutant that loads must give a resolved TOML that loads back to the same [`RunSpec`], and
 //! agents that can be built.
 //!
-//! `FORMATION_FUZZ_CASES` sets the number of mutants (default 4,000, about 20 s in release on
+//! `FORMATION_FUZZ_CASES` sets the number of mutants (default 20,000, 10-20 s in release on
 //! 2 cores); a failure prints the mutant's seed for `PROPTEST_` replay and the shrunk mutations.
 
 use proptest::prelude::*;
@@ -103,14 +103,14 @@ enum Mutation {
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     prop_oneof![
-        (any::<usize>(), 0u8..8).prop_map(|(at, bit)| Mutation::FlipBit { at, bit }),
-        any::<usize>().prop_map(|at| Mutation::DeleteLine { at }),
-        any::<usize>().prop_map(|at| Mutation::DuplicateLine { at }),
-        (any::<usize>(), any::<usize>()).prop_map(|(a, b)| Mutation::SwapLines { a, b }),
+        1 => (any::<usize>(), 0u8..8).prop_map(|(at, bit)| Mutation::FlipBit { at, bit }),
+        1 => any::<usize>().prop_map(|at| Mutation::DeleteLine { at }),
+        1 => any::<usize>().prop_map(|at| Mutation::DuplicateLine { at }),
+        1 => (any::<usize>(), any::<usize>()).prop_map(|(a, b)| Mutation::SwapLines { a, b }),
         3 => (any::<usize>(), 0..VALUES.len())
             .prop_map(|(which, value)| Mutation::Number { which, value }),
         2 => (any::<usize>(), 0..LINES.len()).prop_map(|(at, line)| Mutation::InsertLine { at, line }),
-        any::<usize>().prop_map(|keep| Mutation::Truncate { keep }),
+        1 => any::<usize>().prop_map(|keep| Mutation::Truncate { keep }),
     ]
 }
 
@@ -209,7 +209,7 @@ fn cases() -> u32 {
     std::env::var("FORMATION_FUZZ_CASES")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(4000)
+        .unwrap_or(20_000)
 }
 
 proptest! {
@@ -278,4 +278,53 @@ fn the_mutations_do_what_they_say() {
     assert!(located("f.toml", "f.toml:3:14: x: y"));
     assert!(!located("f.toml", "f.toml: x: y"));
     assert!(!located("f.toml", "f.toml:0:1: x"));
+}
+
+/// What the fuzz target found, one regression test each.
+mod found {
+    use super::super::test_util::{assert_error, builtin_text};
+
+    #[test]
+    fn an_estimate_factor_that_overflows_the_mass_is_refused_at_the_factor() {
+        let text = builtin_text("paper-line").replace(
+            "estimate_factors = [1.5, 0.5]",
+            "estimate_factors = [1e308, 0.5]",
+        );
+        let line = 1 + text[..text.find("[1e308").unwrap()].matches('\n').count();
+        assert_error(
+            &text,
+            line,
+            "leader.mass",
+            "gives an initial estimate of inf",
+        );
+    }
+
+    #[test]
+    fn a_jitter_of_more_steps_than_a_float_holds_is_refused() {
+        let text = builtin_text("triangle-lossy");
+        let at = text.find("std = ").expect("a normal jitter");
+        let end = at + text[at..].find(['}', ',']).unwrap();
+        let text = format!("{}std = 1e308 {}", &text[..at], &text[end..]);
+        let line = 1 + text[..at].matches('\n').count();
+        assert_error(
+            &text,
+            line,
+            "network.jitter.std",
+            "must be a finite number of steps",
+        );
+    }
+
+    #[test]
+    fn a_run_of_more_than_2_pow_53_steps_is_refused_at_its_duration() {
+        let text = builtin_text("paper-line").replace("duration = 100", "duration = 1e300");
+        let line = 1 + text[..text.find("duration = 1e300").unwrap()]
+            .matches('\n')
+            .count();
+        assert_error(
+            &text,
+            line,
+            "duration",
+            "must be at most 9007199254740992 steps",
+        );
+    }
 }

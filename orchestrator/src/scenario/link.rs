@@ -184,7 +184,21 @@ impl RawJitter {
                     format!("missing; a {kind} jitter needs it"),
                 )
             })?;
-            Ok::<_, ScenarioError>(check_dur(cx, v, &field)?.steps(clock.dt))
+            let d = check_dur(cx, v, &field)?;
+            let steps = d.steps(clock.dt);
+            if steps.is_finite() {
+                Ok(steps)
+            } else {
+                // The resolved file would hold `inf steps`, which no parser reads back.
+                Err(cx.at(
+                    v.span(),
+                    &field,
+                    format!(
+                        "must be a finite number of steps of dt = {} s, got {d}",
+                        clock.dt
+                    ),
+                ))
+            }
         };
         Ok(match found {
             JitterKind::None => Jitter::None,

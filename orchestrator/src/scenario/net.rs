@@ -62,7 +62,17 @@ impl LinkOverrides {
                 ));
             }
             (Some(t), dist) => {
-                let scale = dur("jitter", t)?.steps(clock.dt);
+                let d = dur("jitter", t)?;
+                let scale = d.steps(clock.dt);
+                if !scale.is_finite() {
+                    return Err(bad(
+                        "jitter",
+                        format!(
+                            "must be a finite number of steps of dt = {} s, got {d}",
+                            clock.dt
+                        ),
+                    ));
+                }
                 let dist = dist.as_deref().unwrap_or("normal");
                 Some(match lookup(JITTER_DISTS, dist) {
                     Some(JitterKind::Uniform) => Jitter::Uniform { max: scale },

@@ -126,6 +126,16 @@ impl BodyFields<'_> {
 pub(super) struct RobotDefaults {
     pub(super) body: BodyParams,
     pub(super) factors: Vec<f64>,
+    /// Where `[robot]` gives `estimate_factors`, `mass` and `inertia` (for an estimate that
+    /// overflows, `f * mass` or `f * inertia`).
+    spans: DefaultSpans,
+}
+
+#[derive(Default)]
+struct DefaultSpans {
+    factors: Vec<Range<usize>>,
+    mass: Option<Range<usize>>,
+    inertia: Option<Range<usize>>,
 }
 
 impl RobotDefaults {
@@ -168,7 +178,20 @@ impl RobotDefaults {
                 .map(|(i, f)| cx.num(f, &format!("robot.estimate_factors[{i}]"), Rule::Positive))
                 .collect::<Result<_, _>>()?,
         };
-        Ok(Self { body, factors })
+        let spans = DefaultSpans {
+            factors: r
+                .estimate_factors
+                .as_ref()
+                .map(|l| l.get_ref().iter().map(Spanned::span).collect())
+                .unwrap_or_default(),
+            mass: r.mass.as_ref().map(Spanned::span),
+            inertia: r.inertia.as_ref().map(Spanned::span),
+        };
+        Ok(Self {
+            body,
+            factors,
+            spans,
+        })
     }
 
     /// Robot `i`'s body and initial estimates `(m^0, I^0)`.
@@ -187,6 +210,35 @@ impl RobotDefaults {
             self.body.inertia,
         )?;
         let f = self.factors[i % self.factors.len()];
+        // An estimate given by its factor must be finite too (1e308 * 1.5 is not).
+        let product = |own_span: Option<&Spanned<Num>>,
+                       default_span: &Option<Range<usize>>,
+                       name: &str,
+                       v: f64| {
+            if (f * v).is_finite() {
+                return Ok(());
+            }
+            let span = own_span
+                .map(Spanned::span)
+                .or_else(|| self.spans.factors.get(i % self.factors.len()).cloned())
+                .or_else(|| default_span.clone())
+                .unwrap_or(0..0);
+            Err(cx.at(
+                span,
+                join(at, name),
+                format!(
+                    "times the estimate factor {f} gives an initial estimate of {}: must be \
+                     finite, got {v}",
+                    f * v
+                ),
+            ))
+        };
+        if own.mass_estimate.is_none() {
+            product(own.mass, &self.spans.mass, "mass", mass)?;
+        }
+        if own.inertia_estimate.is_none() {
+            product(own.inertia, &self.spans.inertia, "inertia", inertia)?;
+        }
         let m_hat0 = cx.opt(
             own.mass_estimate,
             &join(at, "mass_estimate"),

@@ -196,7 +196,7 @@ fn run_length(
             format!("must be at least half a step (dt = {dt} s), got {duration}")
         } else {
             format!(
-                "must be at most {MAX_STEPS} steps of dt = {dt} s, got {duration} ({steps:e} steps)"
+                "must be at most {MAX_STEPS} steps of dt = {dt} s, got {duration:e} ({steps:e} steps)"
             )
         };
         return Err(match (ov.duration, &raw.duration) {
