@@ -446,3 +446,146 @@ fn a_hung_agent_is_named_within_the_step_deadline_and_leaves_nothing() {
     assert!(took < Duration::from_secs(5), "took {took:?}");
     assert_nothing_left(orch);
 }
+
+#[test]
+fn a_run_too_large_for_the_machine_is_refused_up_front_with_the_figure_and_the_limit() {
+    let tmp = temp_dir("limits");
+    let out = tmp.path().join("b");
+    let out_s = out.to_str().unwrap();
+    // Issue 11 item 4: 288 GB of link receive buffers (it aborted allocating 144 GB).
+    let o = run(
+        &[
+            "run",
+            "paper-line",
+            "--duration",
+            "1e6",
+            "--latency",
+            "1e6s",
+            "--in-process",
+            "--quiet",
+            "--out",
+            out_s,
+        ],
+        Duration::from_mins(1),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    assert!(
+        err.contains("not enough memory: the run needs 288 GB") && err.contains("is available"),
+        "stderr: {err}"
+    );
+    // The same in multi-process mode, where the agent aborted.
+    let o = run(
+        &[
+            "run",
+            "paper-line",
+            "--duration",
+            "1e6",
+            "--latency",
+            "1e6s",
+            "--quiet",
+            "--out",
+            out_s,
+        ],
+        Duration::from_mins(1),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    // A log larger than the filesystem: 1e12 steps of 464 B.
+    let o = run(
+        &[
+            "run",
+            "paper-line",
+            "--duration",
+            "5e8",
+            "--in-process",
+            "--quiet",
+            "--out",
+            out_s,
+        ],
+        Duration::from_mins(1),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    assert!(
+        err.contains("not enough disk space") && err.contains("log.bin would take 464 TB"),
+        "stderr: {err}"
+    );
+    assert!(!out.exists(), "nothing is written for a refused run");
+}
+
+#[test]
+fn negative_numbers_reach_validation_and_an_unusable_out_exits_2_naming_it() {
+    let tmp = temp_dir("cli");
+    let out = tmp.path().join("r");
+    let out_s = out.to_str().unwrap();
+    for (opt, says) in [
+        ("--dt", "--dt: must be positive"),
+        ("--duration", "--duration: must be positive"),
+        (
+            "--followers",
+            "'--followers <FOLLOWERS>': -1 is not in 0..=",
+        ),
+        ("--latency", "--latency: must be zero or positive"),
+        ("--jitter", "--jitter: must be zero or positive"),
+        ("--loss", "--loss: must be a probability"),
+        ("--seed", "'--seed <SEED>': -1 is not in 0..="),
+        (
+            "--step-deadline-ms",
+            "'--step-deadline-ms <STEP_DEADLINE_MS>': -1 is not in 1..=",
+        ),
+        ("--spin-us", "'--spin-us <SPIN_US>': -1 is not in 0..="),
+    ] {
+        let o = run(
+            &["run", "paper-line", opt, "-1", "--quiet", "--out", out_s],
+            Duration::from_mins(1),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{opt}: {err}");
+        assert!(err.contains(says), "{opt}: {err}");
+    }
+    let o = run(
+        &[
+            "run",
+            "paper-line",
+            "--step-deadline-ms",
+            "0",
+            "--quiet",
+            "--out",
+            out_s,
+        ],
+        Duration::from_mins(1),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!out.exists());
+    let file = tmp.path().join("file");
+    std::fs::write(&file, "x").unwrap();
+    let under = file.join("run");
+    for (bad, says) in [
+        (file.clone(), "exists and is not a folder".to_string()),
+        (under.clone(), format!("{} is not a folder", file.display())),
+        (
+            PathBuf::from("/dev/null"),
+            "exists and is not a folder".to_string(),
+        ),
+    ] {
+        let o = run(
+            &[
+                "run",
+                "paper-line",
+                "--duration",
+                "0.1",
+                "--quiet",
+                "--out",
+                bad.to_str().unwrap(),
+            ],
+            Duration::from_mins(1),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{}: {err}", bad.display());
+        assert!(
+            err.contains(&format!("--out {}: {says}", bad.display())),
+            "{}: {err}",
+            bad.display()
+        );
+    }
+}
