@@ -7,7 +7,7 @@
 //! The faults: `kill -9` and `SIGSTOP` of the plant and of a random agent, and SIGHUP, SIGTERM
 //! and SIGINT of the orchestrator. The steps and robots come from a seeded generator; the seed
 //! is printed (`FORMATION_CHAOS_SEED=<seed>` repeats a run, `FORMATION_CHAOS_ROUNDS` sets how
-//! many times every fault is tried, default 2: 14 runs, well under 2 minutes in release).
+//! many times every fault is tried, default 4: 28 runs, about 45 s on 2 cores).
 
 use formation_tests::*;
 use std::io::Read;
@@ -15,8 +15,8 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Robots of chain-10: the leader and 10 followers, one agent process each.
-const ROBOTS: usize = 11;
+/// Robots of chain-10: the leader and 9 followers, one agent process each.
+const ROBOTS: usize = 10;
 
 /// SplitMix64: a small seeded generator, so a failing run can be repeated.
 struct Rng(u64);
@@ -177,7 +177,7 @@ fn every_fault_at_a_random_step_ends_as_documented_and_leaves_a_readable_log() {
     let rounds: usize = std::env::var("FORMATION_CHAOS_ROUNDS")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(2);
+        .unwrap_or(4);
     eprintln!("chaos seed: {seed} (FORMATION_CHAOS_SEED={seed} repeats this run)");
     let mut rng = Rng(seed);
     let tmp = temp_dir("chaos");
