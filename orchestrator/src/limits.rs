@@ -32,8 +32,8 @@ use agents::link::LinkReceiver;
 use crate::log::ENTRY_BYTES;
 use crate::spec::RunSpec;
 
-/// Memory of a plant or agent process besides its link buffers [bytes]: its resident set with
-/// iceoryx2's mappings, measured 2-3 MB for an agent of chain-10 (`VmRSS`), rounded up.
+/// Memory of a plant or agent process besides its link buffers [bytes]: an allowance for its
+/// resident set with iceoryx2's mappings (an estimate, not yet measured against `VmRSS`).
 pub const PROCESS_BYTES: u64 = 4 << 20;
 
 /// Bytes of the log's JSON header without its robots (an upper bound).
