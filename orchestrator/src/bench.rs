@@ -305,21 +305,33 @@ mod tests {
             dir.path(),
             &format!("sleep 1000 & echo $! > {}\nwait", pid_file.display()),
         );
-        let start = Instant::now();
-        let got = run_baseline_within(&bin, 3, 100, Duration::from_millis(500));
-        assert_eq!(got, None);
-        assert!(
-            start.elapsed() < Duration::from_secs(10),
-            "{:?}",
-            start.elapsed()
-        );
-        let child: i32 = std::fs::read_to_string(&pid_file)
-            .unwrap()
-            .trim()
-            .parse()
-            .unwrap();
+        // On a loaded machine the script may not have written its child's pid by the deadline:
+        // then try again with a longer one, so the test never depends on how fast a shell starts.
+        let mut deadline = Duration::from_millis(500);
+        let child: i32 = loop {
+            let (tx, rx) = std::sync::mpsc::channel();
+            let b = bin.clone();
+            std::thread::spawn(move || {
+                let _ = tx.send(run_baseline_within(&b, 3, 100, deadline));
+            });
+            // A watchdog, not a speed check: a hung baseline must not hang its caller.
+            let got = rx
+                .recv_timeout(deadline + Duration::from_secs(120))
+                .expect("run_baseline_within did not return after its deadline");
+            assert_eq!(got, None);
+            if let Ok(s) = std::fs::read_to_string(&pid_file)
+                && let Ok(pid) = s.trim().parse()
+            {
+                break pid;
+            }
+            assert!(
+                deadline < Duration::from_secs(60),
+                "the baseline never wrote its child's pid"
+            );
+            deadline *= 2;
+        };
         // Gone, or a zombie waiting for init: either way no longer running.
-        let deadline = Instant::now() + Duration::from_secs(5);
+        let start = Instant::now();
         loop {
             let stat = std::fs::read_to_string(format!("/proc/{child}/stat")).unwrap_or_default();
             let state = stat.rsplit(") ").next().and_then(|r| r.chars().next());
@@ -327,7 +339,7 @@ mod tests {
                 break;
             }
             assert!(
-                Instant::now() < deadline,
+                start.elapsed() < Duration::from_secs(60),
                 "the baseline's child {child} survived: {stat}"
             );
             std::thread::sleep(Duration::from_millis(20));

@@ -57,7 +57,12 @@ fn run(name: &str, scheme: Option<Scheme>) -> Run {
         },
     )
     .expect("a shipped scenario");
-    let dir = temp_dir(name);
+    run_loaded(name, loaded)
+}
+
+/// Runs a resolved scenario in process, in a fresh folder named after `tag`.
+fn run_loaded(tag: &str, loaded: Loaded) -> Run {
+    let dir = temp_dir(tag);
     // Logging every (steps - 1)-th step keeps steps 0, steps - 1 (the last command) and steps.
     let steps = loaded.spec.steps;
     let report = run_in_process(
@@ -81,7 +86,7 @@ fn run(name: &str, scheme: Option<Scheme>) -> Run {
         .expect("the last commanded step is logged")
         .entries;
     eprintln!(
-        "{name} ({scheme:?}): {}",
+        "{tag}: {}",
         orchestrator::metrics::summary_table(&report.summary)
     );
     Run {
@@ -339,4 +344,77 @@ fn circle_triangle_settles_with_the_unified_law() {
         assert!(t < 10.0, "F{id} settles at {t} s");
     }
     assert_final_errors_below(&r, 1e-6);
+}
+
+#[test]
+fn use_dbeta_makes_the_unified_followers_settle_early_on_the_figure_eight() {
+    // README: without the beta' term the figure-eight's followers count as settled only at
+    // 170-230 s (their error leaves the 1 % band now and then, as w_L never stays constant);
+    // with `use_dbeta = true` at 3.3-3.6 s.
+    let without = run("figure-eight", None);
+    let tmp = temp_dir("dbeta-file");
+    let file = tmp.path().join("figure-eight-dbeta.toml");
+    let base = orchestrator::scenario::builtin()
+        .iter()
+        .find(|(n, ..)| *n == "figure-eight")
+        .expect("figure-eight is shipped")
+        .2;
+    assert!(!base.contains("[gains"), "figure-eight sets gains itself");
+    std::fs::write(
+        &file,
+        format!("{base}\n[gains.unified]\nuse_dbeta = true\n"),
+    )
+    .unwrap();
+    let loaded = resolve(file.to_str().unwrap(), &Overrides::default()).expect("a valid file");
+    let with = run_loaded("figure-eight-dbeta", loaded);
+    for id in [1, 2] {
+        let t = with.settling(id).expect("settles with use_dbeta");
+        assert!(
+            (3.0..4.0).contains(&t),
+            "F{id} settles at {t} s with use_dbeta"
+        );
+        let t0 = without.settling(id);
+        assert!(
+            t0.is_none_or(|t| t > 100.0),
+            "F{id} settles at {t0:?} s without use_dbeta"
+        );
+    }
+    assert_final_errors_below(&with, 1e-3);
+}
+
+#[test]
+fn a_multi_process_run_without_the_plant_and_agent_binaries_says_how_to_build_them() {
+    use orchestrator::multi::{ProcessOptions, run_multi_process};
+    let loaded = resolve(
+        "paper-line",
+        &Overrides {
+            duration: Some(0.01),
+            ..Overrides::default()
+        },
+    )
+    .expect("a shipped scenario");
+    let empty = temp_dir("no-binaries");
+    let out = temp_dir("no-binaries-run");
+    let err = run_multi_process(
+        &loaded,
+        &RunOptions {
+            out: out.path().join("run"),
+            log_every: 1,
+            quiet: true,
+            plots: false,
+        },
+        &ProcessOptions {
+            bin_dir: Some(empty.path().to_path_buf()),
+            ..ProcessOptions::default()
+        },
+        &|| false,
+    )
+    .err()
+    .expect("no binaries, no run");
+    let msg = err.to_string();
+    let plant = empty.path().join("plant");
+    assert!(
+        msg.contains(&format!("{} not found", plant.display())) && msg.contains("cargo build"),
+        "{msg}"
+    );
 }

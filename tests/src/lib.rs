@@ -89,18 +89,127 @@ pub fn run(args: &[&str], limit: Duration) -> Output {
 /// `/proc/self/status` (e.g. `0-1,4`): a source independent of the orchestrator's own
 /// `sched_getaffinity` call.
 pub fn allowed_cpus() -> Vec<usize> {
-    let status = std::fs::read_to_string("/proc/self/status").expect("/proc/self/status");
+    cpus_allowed_of("self").expect("/proc/self/status")
+}
+
+/// The CPUs process `pid` (or `"self"`) may run on, from its `Cpus_allowed_list`; `None` when it
+/// is gone.
+pub fn cpus_allowed_of(pid: &str) -> Option<Vec<usize>> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let list = status
         .lines()
-        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
-        .expect("Cpus_allowed_list")
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))?
         .trim();
     let mut cpus = Vec::new();
     for part in list.split(',') {
         let (a, b) = part.split_once('-').unwrap_or((part, part));
-        cpus.extend(a.parse::<usize>().unwrap()..=b.parse::<usize>().unwrap());
+        cpus.extend(a.parse::<usize>().ok()?..=b.parse::<usize>().ok()?);
     }
-    cpus
+    Some(cpus)
+}
+
+/// Polls `done` every 20 ms until it holds; past `limit` the test fails with `what`. This bounds
+/// a wait (a watchdog); it does not assert how fast anything is.
+pub fn wait_until(what: &str, limit: Duration, mut done: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        assert!(
+            start.elapsed() < limit,
+            "watchdog: {what} not seen within {limit:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// What a process started by the orchestrator is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The plant process (`plant`, or `formation __plant`).
+    Plant,
+    /// An agent process (`agent`, or `formation __agent`).
+    Agent,
+}
+
+/// The role of process `pid` from its command line; `None` if it is neither or gone.
+pub fn role_of(pid: u32) -> Option<Role> {
+    let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+    let args: Vec<&[u8]> = cmdline
+        .split(|b| *b == 0)
+        .filter(|a| !a.is_empty())
+        .collect();
+    let prog = Path::new(std::str::from_utf8(args.first()?).ok()?).file_name()?;
+    match (prog.to_str()?, args.get(1).copied()) {
+        ("plant", _) | (_, Some(b"__plant")) => Some(Role::Plant),
+        ("agent", _) | (_, Some(b"__agent")) => Some(Role::Agent),
+        _ => None,
+    }
+}
+
+/// The live processes with `role` started by the orchestrator with pid `parent`, ascending.
+pub fn processes_of(parent: u32, role: Role) -> Vec<u32> {
+    let mut pids: Vec<u32> = children_of(parent)
+        .into_iter()
+        .filter(|&p| role_of(p) == Some(role))
+        .collect();
+    pids.sort_unstable();
+    pids
+}
+
+/// Whether process `pid` is gone or a zombie (no longer running).
+pub fn is_gone(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).map_or(true, |s| {
+        matches!(
+            s.rsplit(") ").next().and_then(|r| r.chars().next()),
+            None | Some('Z' | 'X')
+        )
+    })
+}
+
+/// What a run had while it ran: its processes and its files, seen from outside.
+#[derive(Debug, Clone)]
+pub struct Seen {
+    /// The orchestrator's pid.
+    pub orch: u32,
+    /// Every process it had started.
+    pub procs: Vec<u32>,
+    /// Every file with its prefix in `/dev/shm` and `/tmp/iceoryx2`.
+    pub files: Vec<String>,
+}
+
+impl Seen {
+    /// Takes the snapshot of a running run and checks it is not empty, so that a later "nothing
+    /// left" is not vacuous: the run has processes, files in `/dev/shm` and files under
+    /// `/tmp/iceoryx2`, all named with its prefix `fm_<orch>_`.
+    pub fn now(orch: u32) -> Self {
+        let procs = children_of(orch);
+        let files = iox_files_of(orch);
+        assert!(!procs.is_empty(), "no process of run {orch} seen");
+        for place in ["/dev/shm/", "/tmp/iceoryx2/"] {
+            assert!(
+                files.iter().any(|f| f.starts_with(place)),
+                "no file of run {orch} seen in {place} while it ran: {files:?}"
+            );
+        }
+        Self { orch, procs, files }
+    }
+
+    /// Checks that everything seen is gone: every process (waiting up to 30 s for the kernel to
+    /// reap it), every file, and that no new process or file with the run's prefix appeared.
+    pub fn assert_all_gone(&self) {
+        wait_until(
+            "the end of the run's processes",
+            Duration::from_secs(30),
+            || self.procs.iter().all(|&p| is_gone(p)) && children_of(self.orch).is_empty(),
+        );
+        let left: Vec<&String> = self
+            .files
+            .iter()
+            .filter(|f| Path::new(f).exists())
+            .collect();
+        assert!(left.is_empty(), "files left: {left:?}");
+        let now = iox_files_of(self.orch);
+        assert!(now.is_empty(), "files left: {now:?}");
+    }
 }
 
 /// Pids of live processes started by the orchestrator with pid `parent`.
