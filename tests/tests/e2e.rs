@@ -201,7 +201,10 @@ fn ctrl_c_stops_everything_keeps_the_log_and_leaves_nothing() {
     let o = wait_with_watchdog(child, Duration::from_secs(60));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(130), "stderr: {err}");
-    assert!(err.contains("interrupted at step"), "stderr: {err}");
+    assert!(
+        err.contains("interrupted by SIGINT at step"),
+        "stderr: {err}"
+    );
     seen.assert_all_gone();
     assert!(log_bytes(&out).len() > 1000);
 }
