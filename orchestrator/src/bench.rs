@@ -316,7 +316,7 @@ mod tests {
             });
             // A watchdog, not a speed check: a hung baseline must not hang its caller.
             let got = rx
-                .recv_timeout(deadline + Duration::from_secs(120))
+                .recv_timeout(deadline + Duration::from_mins(2))
                 .expect("run_baseline_within did not return after its deadline");
             assert_eq!(got, None);
             if let Ok(s) = std::fs::read_to_string(&pid_file)
@@ -325,7 +325,7 @@ mod tests {
                 break pid;
             }
             assert!(
-                deadline < Duration::from_secs(60),
+                deadline < Duration::from_mins(1),
                 "the baseline never wrote its child's pid"
             );
             deadline *= 2;
@@ -339,7 +339,7 @@ mod tests {
                 break;
             }
             assert!(
-                start.elapsed() < Duration::from_secs(60),
+                start.elapsed() < Duration::from_mins(1),
                 "the baseline's child {child} survived: {stat}"
             );
             std::thread::sleep(Duration::from_millis(20));

@@ -410,8 +410,7 @@ fn a_multi_process_run_without_the_plant_and_agent_binaries_says_how_to_build_th
         },
         &|| false,
     )
-    .err()
-    .expect("no binaries, no run");
+    .expect_err("no binaries, no run");
     let msg = err.to_string();
     let plant = empty.path().join("plant");
     assert!(

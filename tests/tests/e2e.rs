@@ -155,7 +155,7 @@ fn kill_9_of_an_agent_is_reported_with_its_robot_and_step_and_leaves_nothing() {
     let out = tmp.path().join("run");
     let LongRun { child, seen } = start_long_run(&out);
     signal(agent_pid_of_robot(seen.orch, 4), "-9");
-    let o = wait_with_watchdog(child, Duration::from_secs(60));
+    let o = wait_with_watchdog(child, Duration::from_mins(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "stderr: {err}");
     assert!(err.contains("robot 4"), "stderr: {err}");
@@ -176,7 +176,7 @@ fn kill_9_of_the_plant_is_reported_with_the_plant_and_step_and_leaves_nothing() 
     let plant = processes_of(seen.orch, Role::Plant);
     assert_eq!(plant.len(), 1, "one plant process");
     signal(plant[0], "-9");
-    let o = wait_with_watchdog(child, Duration::from_secs(60));
+    let o = wait_with_watchdog(child, Duration::from_mins(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "stderr: {err}");
     let line = err
@@ -198,7 +198,7 @@ fn ctrl_c_stops_everything_keeps_the_log_and_leaves_nothing() {
     let LongRun { child, seen } = start_long_run(&out);
     signal(seen.orch, "-INT");
     // A bounded wait, not a speed check: the run has 600 s to go, so stopping at all is the point.
-    let o = wait_with_watchdog(child, Duration::from_secs(60));
+    let o = wait_with_watchdog(child, Duration::from_mins(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(130), "stderr: {err}");
     assert!(
@@ -454,7 +454,7 @@ fn a_hung_agent_is_named_within_the_step_deadline_and_leaves_nothing() {
     let LongRun { child, seen } = start_long_run(&out);
     signal(agent_pid_of_robot(seen.orch, 3), "-STOP");
     // The run has 600 s to go: ending at all means the deadline (1 s) caught the hang.
-    let o = wait_with_watchdog(child, Duration::from_secs(60));
+    let o = wait_with_watchdog(child, Duration::from_mins(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "stderr: {err}");
     assert!(
