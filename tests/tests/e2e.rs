@@ -111,7 +111,7 @@ fn start_long_run(out: &Path) -> LongRun {
             && processes_of(orch, Role::Plant).len() == 1
             && out.join("log.bin").metadata().is_ok_and(|m| m.len() > 1000)
     });
-    // Ten robots, one agent process each (`--agents-per-process 1` is the default).
+    // Ten robots, one agent process each (the default `auto` hosting up to 64 robots).
     assert_eq!(processes_of(orch, Role::Agent).len(), 10);
     let seen = Seen::now(orch);
     LongRun {
@@ -378,6 +378,8 @@ fn a_chain_of_200_robots_runs_with_one_process_each() {
             "--no-plots",
             "--followers",
             "199",
+            "--agents-per-process",
+            "1",
             "--duration",
             "0.5",
             "--out",
