@@ -404,6 +404,7 @@ fn a_multi_process_run_without_the_plant_and_agent_binaries_says_how_to_build_th
             log_every: 1,
             quiet: true,
             plots: false,
+            figure_size: orchestrator::plot::FigureSize::default(),
         },
         &ProcessOptions {
             bin_dir: Some(empty.path().to_path_buf()),
