@@ -1,19 +1,22 @@
 //! A run whose log fills its file system stops at once with the file, the error and how far the
-//! log is readable (issue 11, item 7). Needs root to mount a 1 MiB tmpfs (CI runs as root).
+//! log is readable (issue 11, item 7). The log fits the 64 MiB tmpfs when the run starts (the
+//! up-front check lets it through); the test then fills the file system while the run writes.
+//! Needs root to mount the tmpfs (CI runs as root).
 
-use formation_tests::{run, temp_dir};
+use formation_tests::{formation, run, temp_dir, wait_with_watchdog};
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::time::Duration;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
-/// A 1 MiB tmpfs mounted on a fresh folder, unmounted when dropped (also when the test fails).
+/// A 64 MiB tmpfs mounted on a fresh folder, unmounted when dropped (also when the test fails).
 struct SmallFs(PathBuf);
 
 impl SmallFs {
     fn mount(at: &Path) -> Self {
         std::fs::create_dir_all(at).unwrap();
         let st = Command::new("mount")
-            .args(["-t", "tmpfs", "-o", "size=1M", "tmpfs"])
+            .args(["-t", "tmpfs", "-o", "size=64M", "tmpfs"])
             .arg(at)
             .status()
             .expect("mount");
@@ -28,13 +31,21 @@ impl Drop for SmallFs {
     }
 }
 
+/// Writes zeros into `path` until the file system is full.
+fn fill(path: &Path) {
+    let mut f = std::fs::File::create(path).unwrap();
+    let chunk = vec![0u8; 1 << 16];
+    while f.write_all(&chunk).is_ok() {}
+    let _ = f.flush();
+}
+
 #[test]
 fn a_full_disk_stops_the_run_naming_the_log_and_its_last_readable_step() {
     let tmp = temp_dir("full");
     let fs = SmallFs::mount(&tmp.path().join("small"));
     let out = fs.0.join("r");
-    let o = run(
-        &[
+    let child = formation()
+        .args([
             "run",
             "chain-10",
             "--duration",
@@ -42,10 +53,20 @@ fn a_full_disk_stops_the_run_naming_the_log_and_its_last_readable_step() {
             "--quiet",
             "--no-plots",
             "--out",
-            out.to_str().unwrap(),
-        ],
-        Duration::from_mins(3),
-    );
+        ])
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once the run writes its log, take the rest of the file system.
+    let log = out.join("log.bin");
+    let start = Instant::now();
+    while !log.metadata().is_ok_and(|m| m.len() > 0) && start.elapsed() < Duration::from_mins(1) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    fill(&fs.0.join("filler"));
+    let o = wait_with_watchdog(child, Duration::from_mins(3));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(
@@ -60,7 +81,7 @@ fn a_full_disk_stops_the_run_naming_the_log_and_its_last_readable_step() {
     // The log is readable to that step: copy it out of the full file system and export it.
     let copy = tmp.path().join("copy");
     std::fs::create_dir_all(&copy).unwrap();
-    std::fs::copy(out.join("log.bin"), copy.join("log.bin")).unwrap();
+    std::fs::copy(&log, copy.join("log.bin")).unwrap();
     let o = run(
         &["export", copy.to_str().unwrap(), "--format", "csv"],
         Duration::from_mins(2),
