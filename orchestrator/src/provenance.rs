@@ -26,7 +26,9 @@ pub struct Provenance {
     pub command_line: String,
     /// The seed of every random draw.
     pub seed: u64,
-    /// SHA-256 of the resolved scenario (`scenario.toml` in the run folder), hex.
+    /// SHA-256 of the resolved scenario (`scenario.toml` in the run folder) without its leading
+    /// comment lines (they name the file it was resolved from), hex: a re-run from the run
+    /// folder's `scenario.toml` gives the same hash.
     pub scenario_sha256: String,
 }
 
@@ -39,9 +41,18 @@ impl Provenance {
             git_describe: option_env!("FORMATION_GIT_DESCRIBE").map(Into::into),
             command_line: args.join(" "),
             seed,
-            scenario_sha256: sha256_hex(resolved_toml.as_bytes()),
+            scenario_sha256: scenario_hash(resolved_toml),
         }
     }
+}
+
+/// SHA-256 of a resolved scenario, leading comment lines left out.
+pub fn scenario_hash(resolved_toml: &str) -> String {
+    let body: Vec<&str> = resolved_toml
+        .lines()
+        .skip_while(|l| l.starts_with('#'))
+        .collect();
+    sha256_hex(body.join("\n").as_bytes())
 }
 
 /// Lower-case hex SHA-256 of `bytes`.
@@ -73,6 +84,16 @@ pub struct SummaryFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_scenario_hash_ignores_the_leading_comment_but_not_the_body() {
+        let a = scenario_hash("# resolved from a.toml\n# more\ndt = 0.5\n");
+        assert_eq!(
+            a,
+            scenario_hash("# resolved from b/scenario.toml\ndt = 0.5\n")
+        );
+        assert_ne!(a, scenario_hash("# resolved from a.toml\ndt = 0.25\n"));
+    }
 
     #[test]
     fn sha256_is_the_standard_digest() {

@@ -49,9 +49,14 @@ fn rerunning_a_runs_scenario_toml_reproduces_its_log_bit_for_bit() {
     let (a, b) = (summary(&first), summary(&again));
     assert_eq!(a["followers"], b["followers"]);
     assert_eq!(a["links"], b["links"]);
+    // The same scenario, so the same provenance hash (it leaves out the comment that names
+    // where the file was resolved from).
+    assert_eq!(
+        a["provenance"]["scenario_sha256"],
+        b["provenance"]["scenario_sha256"]
+    );
     // Resolving the written file again gives the same file, but for the line that names where
-    // it was resolved from. (summary.json's scenario_sha256 hashes that line too, so it differs
-    // between the two runs: reported in issue 16's note.)
+    // it was resolved from.
     let body = |d: &Path| {
         std::fs::read_to_string(d.join("scenario.toml"))
             .unwrap()
