@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod clock;
 pub mod diverge;
 pub mod export;
 pub mod limits;
