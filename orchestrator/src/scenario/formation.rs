@@ -238,7 +238,9 @@ fn starts_and_slots(
     let mut slots = vec![(0.0, 0.0); n + 1];
     for id in parents_first(parents).into_iter().skip(1) {
         let parent = poses[parents[id]].expect("parents come first");
-        let (pose, l_d, phi_d) = start_and_slot(cx, &list[id - 1], &follower_at(id - 1), parent)?;
+        let field = follower_at(id - 1);
+        let (pose, l_d, phi_d) = start_and_slot(cx, &list[id - 1], &field, parent)?;
+        finite_start(cx, list[id - 1].span(), &field, pose, l_d)?;
         poses[id] = Some(pose);
         slots[id] = (l_d, phi_d);
     }
@@ -329,6 +331,7 @@ pub(super) fn formation_followers(
         let (parent, which) = shape(id, branching);
         let phi_d = phis[which % phis.len()];
         let slot = slot_pose(nominal[parent], l_d, phi_d);
+        finite_start(cx, span.clone(), "formation", slot, l_d)?;
         nominal.push(slot);
         let s = if id % 2 == 1 { 1.0 } else { -1.0 };
         let (body, m_hat0, i_hat0) = defaults.robot(cx, id, "formation", BodyFields::NONE)?;
@@ -352,6 +355,32 @@ pub(super) fn formation_followers(
         });
     }
     Ok(())
+}
+
+/// A start pose or separation derived from the others (a slot far out, poses far apart) must
+/// still be finite: the run, and the resolved TOML that is written for it, need real numbers.
+fn finite_start(
+    cx: &Cx,
+    span: Range<usize>,
+    field: &str,
+    pose: Pose,
+    l_d: f64,
+) -> Result<(), ScenarioError> {
+    let finite = [pose.x, pose.y, pose.theta, l_d]
+        .iter()
+        .all(|v| v.is_finite());
+    if finite {
+        return Ok(());
+    }
+    Err(cx.at(
+        span,
+        field,
+        format!(
+            "gives a start that is not a finite number (pose [{}, {}, {}], l_d = {l_d}): \
+             choose separations and poses well inside +-1e300",
+            pose.x, pose.y, pose.theta
+        ),
+    ))
 }
 
 /// `formation.<name>` is missing; `what` says what it needs.
@@ -571,6 +600,16 @@ phi_d = 0
         assert_eq!(find_cycle(&[0, 0, 1, 2]), None);
         assert_eq!(find_cycle(&[0, 3, 1, 2]), Some(vec![1, 3, 2]));
         assert_eq!(find_cycle(&[0, 0, 3, 4, 2]), Some(vec![2, 3, 4]));
+    }
+
+    #[test]
+    fn a_slot_that_overflows_is_refused_where_it_is_set() {
+        let text = "[leader]\npose = [0, 0, 0]\n[formation]\nkind = \"chain\"\nfollowers = 3\n\
+                    l_d = 1e308\nphi_d = 0\n";
+        assert_error(text, 3, "formation", "not a finite number");
+        let text = "[leader]\npose = [0, 0, 0]\n[[followers]]\nparent = 0\n\
+                    pose = [-1e308, 0, 0]\n[[followers]]\nparent = 1\npose = [1e308, 0, 0]\n";
+        assert_error(text, 6, "followers[1]", "not a finite number");
     }
 
     #[test]

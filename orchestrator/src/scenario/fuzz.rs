@@ -10,10 +10,11 @@
 //! agents that can be built.
 //!
 //! `FORMATION_FUZZ_CASES` sets the number of mutants (default 20,000, 10-20 s in release on
-//! 2 cores); a failure prints the mutant's seed for `PROPTEST_` replay and the shrunk mutations.
+//! 2 cores) and `FORMATION_FUZZ_SEED` their seed (fixed by default, so every run of the suite
+//! gives the same verdict; `random` explores); a failure prints the shrunk mutations.
 
 use proptest::prelude::*;
-use proptest::test_runner::{Config, FileFailurePersistence};
+use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
 
 use super::builtin::BUILTIN;
 use super::errors::Cx;
@@ -212,9 +213,20 @@ fn cases() -> u32 {
         .unwrap_or(20_000)
 }
 
+/// The mutants' seed: `FORMATION_FUZZ_SEED` (a number, or `random` to explore), default fixed so
+/// that the test suite gives the same verdict on every run.
+fn seed() -> RngSeed {
+    match std::env::var("FORMATION_FUZZ_SEED").as_deref() {
+        Ok("random") => RngSeed::Random,
+        Ok(s) => RngSeed::Fixed(s.parse().expect("FORMATION_FUZZ_SEED is a u64 or `random`")),
+        Err(_) => RngSeed::Fixed(0x5eed_f0a1),
+    }
+}
+
 proptest! {
     #![proptest_config(Config {
         cases: cases(),
+        rng_seed: seed(),
         failure_persistence: Some(Box::new(FileFailurePersistence::Off)),
         ..Config::default()
     })]
