@@ -198,6 +198,7 @@ pub fn main(a: &BenchArgs) -> ExitCode {
             quiet: true,
             plots: false,
             figure_size: crate::plot::FigureSize::default(),
+            realtime: None,
         };
         let (mut multi, mut p50, mut p99, mut inproc, mut baseline) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());

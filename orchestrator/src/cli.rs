@@ -133,6 +133,12 @@ pub struct RunArgs {
     /// Skip the plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// Pace the steps to the wall clock: FACTOR simulated seconds per second (1 when given
+    /// without a value; 0.5 is half speed). summary.json `realtime` reports the steps that missed
+    /// their time and by how much. Without it a run goes as fast as it can.
+    #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1",
+          allow_negative_numbers = true, value_parser = positive_factor)]
+    pub realtime: Option<f64>,
     /// A step that takes longer than this is a hang [ms].
     #[arg(long, default_value_t = 1000, allow_negative_numbers = true, value_parser = whole::<u64>(1))]
     pub step_deadline_ms: u64,
@@ -182,6 +188,17 @@ pub struct ExportArgs {
     /// Export every K-th logged step.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub every: u64,
+}
+
+/// A real-time factor: a finite number above 0.
+fn positive_factor(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(f) if f.is_finite() && f > 0.0 => Ok(f),
+        _ => Err(format!(
+            "{s:?} is not a real-time factor: a number above 0 (1 = real time, 2 = twice as \
+             fast, 0.5 = half speed)"
+        )),
+    }
 }
 
 /// A whole number from `min` to `i64::MAX`: a negative one is reported with the range, not as
@@ -321,6 +338,7 @@ fn run(a: &RunArgs) -> ExitCode {
         quiet: a.quiet,
         plots: !a.no_plots,
         figure_size: a.figure_size,
+        realtime: a.realtime,
     };
     let n = loaded.spec.robots();
     let agent_processes = (!a.in_process).then(|| n.div_ceil(a.agents_per_process.per_process(n)));

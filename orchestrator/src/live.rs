@@ -326,6 +326,8 @@ pub struct IpcInfo<'a> {
     pub agent_processes: usize,
     /// The live options.
     pub live: &'a LiveArgs,
+    /// The real-time factor the steps are paced at (`--realtime`), if any.
+    pub realtime: Option<f64>,
 }
 
 /// The content of `ipc.json`.
@@ -363,6 +365,7 @@ pub fn ipc_json(spec: &RunSpec, info: &IpcInfo<'_>) -> Value {
         "steps": spec.steps,
         "seed": spec.seed,
         "step_deadline_ms": info.step_deadline.as_millis() as u64,
+        "realtime": info.realtime,
         "taps": info.live.taps,
         "agent_processes": info.agent_processes,
         "external": info.live.external,

@@ -40,6 +40,10 @@ pub struct Summary {
     /// How the multi-process run laid out its processes (absent for an in-process run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub processes: Option<ProcessLayout>,
+    /// How a run paced to the wall clock (`--realtime`) kept its schedule (absent otherwise: the
+    /// only wall-clock figures a summary can hold).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<plant::pacing::Pacing>,
 }
 
 /// The process layout of a multi-process run.
@@ -421,6 +425,7 @@ impl Metrics {
                 .map(|f| f.link.finish(f.id, f.parent as u32, self.dt))
                 .collect(),
             processes: None,
+            realtime: None,
         }
     }
 }

@@ -545,6 +545,7 @@ pub fn run_multi_process(
         step_deadline: popts.step_deadline,
         agent_processes: groups.len(),
         live: &popts.live,
+        realtime: opts.realtime,
     };
     crate::live::write_ipc_json(&opts.out, spec, &info)?;
     let stall_ms = (popts.step_deadline.as_millis() as u64 / 2).max(1);
@@ -564,6 +565,10 @@ pub fn run_multi_process(
             .timing_path
             .as_ref()
             .map(|p| p.to_string_lossy().into_owned()),
+        realtime: opts.realtime,
+        pacing_path: opts
+            .realtime
+            .map(|_| pacing_path(&opts.out).to_string_lossy().into_owned()),
     };
     let cpus = popts.placement.plan(&allowed_cpus(), groups.len());
     let mut plant = spawn(&plant_bin, &prefix, "plant".into(), cpus.plant)?;
@@ -602,7 +607,7 @@ pub fn run_multi_process(
 
     crate::signals::set_children(running.procs.iter().map(|p| p.child.id() as i32).collect());
     let mut resumed = crate::signals::resumed_count();
-    let mut progress = Progress::new(spec.steps, opts.quiet);
+    let mut progress = Progress::new(spec.steps, spec.dt, opts.quiet);
     let start = Instant::now();
     let mut next = 0u64; // the next step whose record we expect
     let mut last_progress = Instant::now();
@@ -616,6 +621,11 @@ pub fn run_multi_process(
     if !popts.live.external.is_empty() {
         startup_grace = popts.live.external_timeout() + popts.step_deadline;
     }
+    // A paced step also waits for its time to come: that wait is not a hang.
+    let step_limit = popts.step_deadline
+        + opts
+            .realtime
+            .map_or(Duration::ZERO, |f| Duration::from_secs_f64(spec.dt / f));
     let mut polls = 0u64;
     'outer: loop {
         let mut got_any = false;
@@ -673,11 +683,7 @@ pub fn run_multi_process(
             )));
             break;
         }
-        let limit = if next == 0 {
-            startup_grace
-        } else {
-            popts.step_deadline
-        };
+        let limit = if next == 0 { startup_grace } else { step_limit };
         if next == 0
             && last_progress.elapsed() > popts.live.external_timeout()
             && let Some(m) = crate::live::not_connected(
@@ -764,6 +770,9 @@ pub fn run_multi_process(
         return Err(f);
     }
     let mut summary = summary;
+    if opts.realtime.is_some() {
+        summary.realtime = Some(read_pacing(&opts.out)?);
+    }
     summary.processes = Some(crate::metrics::ProcessLayout {
         agent_processes: groups.len(),
         robots_per_process: k,
@@ -775,6 +784,23 @@ pub fn run_multi_process(
         agent_cpus: cpus.agents.clone(),
     });
     close_run(loaded, opts, summary, divergence, wall)
+}
+
+/// Where the plant writes its pacing report (a hidden file of the run folder, read and removed
+/// at the end).
+fn pacing_path(out: &std::path::Path) -> PathBuf {
+    out.join(".pacing.json")
+}
+
+/// The plant's pacing report, taken out of the run folder.
+fn read_pacing(out: &std::path::Path) -> Result<plant::pacing::Pacing, RunError> {
+    let path = pacing_path(out);
+    let text = std::fs::read_to_string(&path).map_err(|source| RunError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    let _ = std::fs::remove_file(&path);
+    serde_json::from_str(&text).map_err(|e| RunError::Process(format!("pacing report: {e}")))
 }
 
 #[cfg(test)]

@@ -32,6 +32,9 @@ pub struct RunOptions {
     pub plots: bool,
     /// The printed size of the figures.
     pub figure_size: crate::plot::FigureSize,
+    /// Pace the steps to the wall clock at this real-time factor ([`plant::pacing::Pacer`]);
+    /// `None` runs as fast as it can.
+    pub realtime: Option<f64>,
 }
 
 /// What a finished run reports.
@@ -179,21 +182,24 @@ pub fn write_summary(dir: &Path, file: &SummaryFile) -> Result<(), RunError> {
     std::fs::rename(&tmp, &path).map_err(io_err(&path))
 }
 
-/// A progress bar that appears once a run has taken longer than a second.
+/// A progress bar that appears once a run has taken longer than a second; it shows the
+/// real-time factor achieved so far (simulated time over wall-clock time).
 pub struct Progress {
     bar: Option<ProgressBar>,
     quiet: bool,
     total: u64,
+    dt: f64,
     start: Instant,
 }
 
 impl Progress {
-    /// A progress display for `total` steps.
-    pub fn new(total: u64, quiet: bool) -> Self {
+    /// A progress display for `total` steps of `dt` [s].
+    pub fn new(total: u64, dt: f64, quiet: bool) -> Self {
         Self {
             bar: None,
             quiet,
             total,
+            dt,
             start: Instant::now(),
         }
     }
@@ -215,6 +221,8 @@ impl Progress {
         }
         if let Some(b) = &self.bar {
             b.set_position(step);
+            let wall = self.start.elapsed().as_secs_f64();
+            b.set_message(format!("{:.2}x real time", step as f64 * self.dt / wall));
         }
     }
 
@@ -246,10 +254,18 @@ pub fn run_in_process(
     let n = spec.robots();
     let mut cmds = vec![Command::default(); n];
     let mut entries: Vec<LogEntry> = Vec::with_capacity(n);
-    let mut progress = Progress::new(spec.steps, opts.quiet);
+    let mut progress = Progress::new(spec.steps, spec.dt, opts.quiet);
+    let mut pacer = opts
+        .realtime
+        .map(|f| plant::pacing::Pacer::new(spec.dt, f, spec.steps));
+    // A paced run may spend seconds on a step: it then looks for a stop request every step.
+    let poll_every = if pacer.is_some() { 1 } else { 512 };
     let start = Instant::now();
     let mut interrupted = None;
     for k in 0..=spec.steps {
+        if let Some(p) = &mut pacer {
+            sleep_unless_stopped(p.ready(k, start.elapsed()), stop);
+        }
         let states = plant.states();
         if k < spec.steps {
             for (c, a) in cmds.iter_mut().zip(agents.iter_mut()) {
@@ -274,7 +290,7 @@ pub fn run_in_process(
         if k < spec.steps {
             plant.step(&cmds)?;
         }
-        if k % 512 == 0 {
+        if k % poll_every == 0 {
             progress.update(k);
             if stop() {
                 interrupted = Some(k + 1);
@@ -284,7 +300,8 @@ pub fn run_in_process(
     }
     progress.finish();
     let wall = start.elapsed();
-    let (summary, diverged) = sink.finish()?;
+    let (mut summary, diverged) = sink.finish()?;
+    summary.realtime = pacer.map(|p| p.report(wall));
     if let Some(step) = interrupted {
         return Err(RunError::Interrupted {
             step,
@@ -292,4 +309,18 @@ pub fn run_in_process(
         });
     }
     close_run(loaded, opts, summary, diverged, wall)
+}
+
+/// Sleeps for `d` in slices of at most 50 ms, returning early once `stop` says so (a slow paced
+/// run still ends promptly on Ctrl-C).
+pub fn sleep_unless_stopped(d: Duration, stop: &dyn Fn() -> bool) {
+    let slice = Duration::from_millis(50);
+    let end = Instant::now() + d;
+    loop {
+        let left = end.saturating_duration_since(Instant::now());
+        if left.is_zero() || (left > slice && stop()) {
+            return;
+        }
+        std::thread::sleep(left.min(slice));
+    }
 }

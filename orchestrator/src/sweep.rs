@@ -232,6 +232,7 @@ pub fn main(a: &SweepArgs) -> ExitCode {
                         quiet: true,
                         plots: false,
                         figure_size: crate::plot::FigureSize::default(),
+                        realtime: None,
                     };
                     let r = if a.in_process {
                         run_in_process(&loaded[i], &opts, &|| false)

@@ -73,6 +73,7 @@ fn run_loaded(tag: &str, loaded: Loaded) -> Run {
             quiet: true,
             plots: false,
             figure_size: orchestrator::plot::FigureSize::default(),
+            realtime: None,
         },
         &|| false,
     )
@@ -405,6 +406,7 @@ fn a_multi_process_run_without_the_plant_and_agent_binaries_says_how_to_build_th
             quiet: true,
             plots: false,
             figure_size: orchestrator::plot::FigureSize::default(),
+            realtime: None,
         },
         &ProcessOptions {
             bin_dir: Some(empty.path().to_path_buf()),

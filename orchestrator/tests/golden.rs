@@ -66,6 +66,7 @@ fn log_hash(name: &str) -> String {
         quiet: true,
         plots: false,
         figure_size: orchestrator::plot::FigureSize::default(),
+        realtime: None,
     };
     run_in_process(&loaded, &opts, &|| false).unwrap();
     sha256_hex(&std::fs::read(opts.out.join("log.bin")).unwrap())

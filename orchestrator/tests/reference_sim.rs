@@ -592,6 +592,7 @@ fn run_project(name: &str, level: Level, dt: f64) -> ProjectRun {
             quiet: true,
             plots: false,
             figure_size: orchestrator::plot::FigureSize::default(),
+            realtime: None,
         },
         &|| false,
     )

@@ -52,6 +52,14 @@ pub struct PlantJob {
     /// When set, time every step (wall clock, for benchmarks only; never logged) and write
     /// [`StepTiming`] as JSON to this file at the end.
     pub timing_path: Option<String>,
+    /// When set, pace the steps to the wall clock at this real-time factor
+    /// ([`crate::pacing::Pacer`]) and write the [`crate::pacing::Pacing`] report as JSON to
+    /// `pacing_path` at the end.
+    #[serde(default)]
+    pub realtime: Option<f64>,
+    /// Where the pacing report goes (with `realtime`).
+    #[serde(default)]
+    pub pacing_path: Option<String>,
 }
 
 /// Wall-clock timing of the plant's stepping loop, written for `formation bench`.
@@ -183,8 +191,14 @@ pub fn run(job: &PlantJob) -> Result<()> {
         rec.send().map_err(iox::err("send log"))?;
         Ok(())
     };
+    let mut pacer = job
+        .realtime
+        .map(|f| crate::pacing::Pacer::new(job.plant.dt, f, job.steps));
     for k in 0..=job.steps {
         let last = k == job.steps;
+        if let Some(p) = &mut pacer {
+            std::thread::sleep(p.ready(k, loop_start.elapsed()));
+        }
         let mut sample = states_pub
             .loan_slice_uninit(n)
             .map_err(iox::err("loan states"))?;
@@ -256,6 +270,10 @@ pub fn run(job: &PlantJob) -> Result<()> {
             p99_us: q(0.99),
         };
         std::fs::write(path, serde_json::to_string(&t)?).context("write the timing file")?;
+    }
+    if let (Some(p), Some(path)) = (&pacer, &job.pacing_path) {
+        let report = p.report(loop_start.elapsed());
+        std::fs::write(path, serde_json::to_string(&report)?).context("write the pacing file")?;
     }
     // Wait until the orchestrator has read the log and closes our standard input.
     let mut rest = Vec::new();

@@ -273,3 +273,103 @@ fn a_controller_that_stops_sending_fails_the_run_naming_its_robot_and_step() {
     );
     drop(ctl_out);
 }
+
+/// `formation run paper-line --duration 2 --realtime FACTOR` with `extra`, its wall time and
+/// summary.json.
+fn paced_run(dir: &Path, factor: &str, extra: &[&str]) -> (Duration, serde_json::Value) {
+    let t0 = std::time::Instant::now();
+    let child = formation()
+        .args(["run", &scenario("paper-line"), "--quiet", "--no-plots"])
+        .args(["--duration", "2", "--realtime", factor, "--out"])
+        .arg(dir)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start formation");
+    let out = wait_with_watchdog(child, WATCHDOG);
+    let wall = t0.elapsed();
+    assert_ok(&out);
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
+    (
+        wall,
+        serde_json::from_str(&text).expect("summary.json is JSON"),
+    )
+}
+
+/// The paced loop took `simulated / factor` within 5 %, and summary.json says so.
+fn assert_paced(summary: &serde_json::Value, factor: f64, simulated: f64) {
+    let rt = &summary["realtime"];
+    let num = |k: &str| {
+        rt[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("realtime.{k} in {rt}"))
+    };
+    assert_eq!(num("factor"), factor);
+    assert_eq!(num("steps"), 4001.0, "{rt}");
+    let want = simulated / factor;
+    assert!(
+        (num("wall_s") - want).abs() < 0.05 * want,
+        "the paced loop took {} s, not {want} s within 5 %: {rt}",
+        num("wall_s")
+    );
+    assert!(
+        (num("achieved_factor") - factor).abs() < 0.05 * factor,
+        "{rt}"
+    );
+    for k in [
+        "missed",
+        "lateness_p50_ms",
+        "lateness_p99_ms",
+        "lateness_max_ms",
+    ] {
+        assert!(num(k) >= 0.0, "{rt}");
+    }
+    assert!(num("lateness_p50_ms") <= num("lateness_p99_ms"), "{rt}");
+    assert!(num("lateness_p99_ms") <= num("lateness_max_ms"), "{rt}");
+}
+
+#[test]
+fn realtime_paces_two_simulated_seconds_to_two_wall_seconds_and_changes_no_byte_of_the_log() {
+    let tmp = temp_dir("realtime");
+    let (paced, fast) = (tmp.path().join("paced"), tmp.path().join("fast"));
+    let p = prefix("rt");
+    let (wall, summary) = paced_run(&paced, "1", &["--iox-prefix", &p]);
+    assert_paced(&summary, 1.0, 2.0);
+    // Start-up and the end of the run come on top of the paced loop, never off it.
+    assert!(wall >= Duration::from_secs(2), "{wall:?}");
+    assert!(wall < Duration::from_secs(4), "{wall:?}");
+    let out = wait_with_watchdog(
+        start_run(
+            &scenario("paper-line"),
+            &fast,
+            &prefix("fast"),
+            &["--duration", "2"],
+        ),
+        WATCHDOG,
+    );
+    assert_ok(&out);
+    assert!(
+        log_bytes(&paced) == log_bytes(&fast),
+        "pacing changed the log"
+    );
+    let fast: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fast.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        fast.get("realtime").is_none(),
+        "an unpaced run reports pacing"
+    );
+    assert!(
+        files_with_prefix(&p).is_empty(),
+        "{:?}",
+        files_with_prefix(&p)
+    );
+}
+
+#[test]
+fn realtime_with_a_factor_paces_the_in_process_run_too() {
+    let tmp = temp_dir("realtime-fast");
+    let (wall, summary) = paced_run(tmp.path(), "4", &["--in-process"]);
+    assert_paced(&summary, 4.0, 2.0);
+    assert!(wall >= Duration::from_millis(500), "{wall:?}");
+}

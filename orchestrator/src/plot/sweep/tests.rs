@@ -56,6 +56,7 @@ fn summary(lat: f64, loss: f64, seed: u64, n: u32) -> Summary {
         },
         links,
         processes: None,
+        realtime: None,
     }
 }
 
