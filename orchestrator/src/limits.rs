@@ -43,7 +43,7 @@ pub const HEADER_BYTES: u64 = 4096;
 pub const ROBOT_HEADER_BYTES: u64 = 128;
 
 /// What a run takes, from its spec alone.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Needs {
     /// Bytes of every follower's link receive ring together.
     pub link_bytes: u128,
@@ -90,6 +90,27 @@ impl Needs {
             log_bytes: u128::from(HEADER_BYTES + ROBOT_HEADER_BYTES * n)
                 + records * u128::from(record_bytes),
             processes,
+        }
+    }
+
+    /// The needs of a sweep of `points` run `jobs` at a time, every log kept: the memory and
+    /// processes of the `jobs` largest runs at once, the disk of all logs together. The points
+    /// share one scenario, so their records have one size.
+    pub fn of_sweep(points: &[Needs], jobs: usize) -> Self {
+        let jobs = jobs.clamp(1, points.len().max(1));
+        let widest = points
+            .iter()
+            .max_by_key(|n| n.memory_bytes())
+            .copied()
+            .unwrap_or_default();
+        let at_once = jobs as u128;
+        Self {
+            link_bytes: widest.link_bytes * at_once,
+            process_bytes: widest.process_bytes * at_once,
+            processes: widest.processes * jobs as u64,
+            records: points.iter().map(|n| n.records).sum(),
+            log_bytes: points.iter().map(|n| n.log_bytes).sum(),
+            ..widest
         }
     }
 
@@ -256,6 +277,26 @@ pub fn check(
     let log = out.join("log.bin");
     let machine = Machine::probe(&existing, &log, needs.processes > 0);
     compare(&needs, &machine, &log, log_every)
+}
+
+/// Checks, like [`check`], that a sweep of `specs` into `out`, run `jobs` at a time with
+/// `agent_processes` each (`None`: in-process), fits the machine.
+pub fn check_sweep(
+    specs: &[&RunSpec],
+    out: &Path,
+    log_every: u64,
+    jobs: usize,
+    agent_processes: Option<usize>,
+) -> Result<(), LimitError> {
+    let existing = check_out(out)?;
+    let points: Vec<Needs> = specs
+        .iter()
+        .map(|s| Needs::of(s, log_every, agent_processes))
+        .collect();
+    let needs = Needs::of_sweep(&points, jobs);
+    let logs = out.join("runs");
+    let machine = Machine::probe(&existing, &logs, needs.processes > 0);
+    compare(&needs, &machine, &logs, log_every)
 }
 
 /// Checks that the run can create `out` (or write in it, when it is a folder already) without
@@ -543,6 +584,34 @@ mod tests {
                 .contains("the run starts 12 (a plant and 11 agent processes)")
         );
         assert!(compare(&Needs::of(&s, 1, None), &machine, Path::new("x"), 1).is_ok());
+    }
+
+    #[test]
+    fn a_sweep_needs_the_disk_of_all_its_logs_and_the_memory_of_its_jobs_at_once() {
+        let lossy = |seed| Overrides {
+            latency: Some(format!("{}ms", 10 * (seed + 1))),
+            seed: Some(seed),
+            ..Overrides::default()
+        };
+        let points: Vec<Needs> = (0..6)
+            .map(|k| Needs::of(&spec("chain-10", &lossy(k)), 1, Some(10)))
+            .collect();
+        let sweep = Needs::of_sweep(&points, 2);
+        let one = points[0];
+        assert_eq!(sweep.log_bytes, 6 * one.log_bytes);
+        assert_eq!(sweep.records, 6 * one.records);
+        let widest = points[5];
+        assert!(widest.memory_bytes() > one.memory_bytes());
+        assert_eq!(sweep.memory_bytes(), 2 * widest.memory_bytes());
+        assert_eq!(sweep.processes, 2 * 11);
+        // Room for one log but not six: the sweep is refused, a single point is not.
+        let machine = Machine {
+            disk: Some(u64::try_from(2 * one.log_bytes).unwrap()),
+            ..Machine::default()
+        };
+        assert!(compare(&one, &machine, Path::new("x"), 1).is_ok());
+        let e = compare(&sweep, &machine, Path::new("x"), 1).unwrap_err();
+        assert!(matches!(e, LimitError::Disk { .. }), "{e}");
     }
 
     #[test]

@@ -6,7 +6,7 @@
 //! the seed of the repetition. The rows of `sweep.csv` are one per (run, follower).
 
 use crate::metrics::Summary;
-use crate::multi::{Placement, ProcessOptions, run_multi_process};
+use crate::multi::{Hosting, Placement, ProcessOptions, run_multi_process};
 use crate::run::{RunOptions, run_in_process};
 use crate::scenario::{self, Dur, Overrides};
 use clap::Args;
@@ -194,6 +194,14 @@ pub fn main(a: &SweepArgs) -> ExitCode {
                 return ExitCode::from(2);
             }
         }
+    }
+    let specs: Vec<&crate::spec::RunSpec> = loaded.iter().map(|l| &l.spec).collect();
+    let n = specs.first().map_or(1, |s| s.robots());
+    let agent_processes = (!a.in_process).then(|| n.div_ceil(Hosting::Auto.per_process(n)));
+    if let Err(e) = crate::limits::check_sweep(&specs, &a.out, a.log_every, a.jobs, agent_processes)
+    {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
     }
     if let Err(e) = std::fs::create_dir_all(&a.out) {
         eprintln!("error: {}: {e}", a.out.display());

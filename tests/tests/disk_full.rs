@@ -1,6 +1,7 @@
 //! A run whose log fills its file system stops at once with the file, the error and how far the
 //! log is readable (issue 11, item 7). The log fits the 64 MiB tmpfs when the run starts (the
 //! up-front check lets it through); the test then fills the file system while the run writes.
+//! A run folder on a read-only file system is bad input: exit 2 naming it, nothing started.
 //! Needs root to mount the tmpfs (CI runs as root).
 
 use formation_tests::{formation, run, temp_dir, wait_with_watchdog};
@@ -9,14 +10,18 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// A 64 MiB tmpfs mounted on a fresh folder, unmounted when dropped (also when the test fails).
+/// A tmpfs (64 MiB unless told) mounted on a fresh folder, unmounted when dropped (also when the test fails).
 struct SmallFs(PathBuf);
 
 impl SmallFs {
     fn mount(at: &Path) -> Self {
+        Self::mount_with(at, "size=64M")
+    }
+
+    fn mount_with(at: &Path, options: &str) -> Self {
         std::fs::create_dir_all(at).unwrap();
         let st = Command::new("mount")
-            .args(["-t", "tmpfs", "-o", "size=64M", "tmpfs"])
+            .args(["-t", "tmpfs", "-o", options, "tmpfs"])
             .arg(at)
             .status()
             .expect("mount");
@@ -92,4 +97,22 @@ fn a_full_disk_stops_the_run_naming_the_log_and_its_last_readable_step() {
         .lines()
         .count();
     assert_eq!(rows as u64, 1 + (k + 1) * 10);
+}
+
+#[test]
+fn a_run_folder_on_a_read_only_file_system_exits_2_naming_it_and_starts_nothing() {
+    let tmp = temp_dir("ro");
+    let fs = SmallFs::mount_with(&tmp.path().join("ro"), "ro,size=1M");
+    let out = fs.0.join("r");
+    for mode in [&["--in-process"][..], &[]] {
+        let mut args = vec!["run", "paper-line", "--duration", "0.5", "--quiet", "--out"];
+        args.push(out.to_str().unwrap());
+        args.extend_from_slice(mode);
+        let o = run(&args, Duration::from_mins(1));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{mode:?}: {err}");
+        assert!(err.contains(out.to_str().unwrap()), "{mode:?}: {err}");
+        assert!(err.contains("read-only"), "{mode:?}: {err}");
+        assert!(!out.exists(), "{mode:?}");
+    }
 }

@@ -467,6 +467,25 @@ fn a_hung_agent_is_named_within_the_step_deadline_and_leaves_nothing() {
 }
 
 #[test]
+fn a_hung_plant_is_named_within_the_step_deadline_and_leaves_nothing() {
+    let tmp = temp_dir("hangplant");
+    let out = tmp.path().join("run");
+    let LongRun { child, seen } = start_long_run(&out);
+    let plant = processes_of(seen.orch, Role::Plant);
+    assert_eq!(plant.len(), 1, "one plant process");
+    signal(plant[0], "-STOP");
+    let o = wait_with_watchdog(child, Duration::from_mins(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert!(
+        err.contains("the plant made no progress on step") && err.contains("the log holds steps"),
+        "stderr: {err}"
+    );
+    seen.assert_all_gone();
+    assert!(log_bytes(&out).len() > 1000);
+}
+
+#[test]
 fn a_run_too_large_for_the_machine_is_refused_up_front_with_the_figure_and_the_limit() {
     let tmp = temp_dir("limits");
     let out = tmp.path().join("b");
@@ -553,6 +572,7 @@ fn negative_numbers_reach_validation_and_an_unusable_out_exits_2_naming_it() {
             "'--step-deadline-ms <STEP_DEADLINE_MS>': -1 is not in 1..=",
         ),
         ("--spin-us", "'--spin-us <SPIN_US>': -1 is not in 0..="),
+        ("--realtime", "\"-1\" is not a real-time factor"),
     ] {
         let o = run(
             &["run", "paper-line", opt, "-1", "--quiet", "--out", out_s],
