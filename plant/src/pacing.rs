@@ -2,11 +2,12 @@
 //! run was against that schedule. Pure arithmetic on durations the caller measured; nothing here
 //! reads a clock or sleeps.
 //!
-//! With step `dt` [s] and real-time factor `F` (2 = twice as fast as real time), step k is due
-//! `k dt / F` after the loop started. The schedule is absolute, so an early or late step does not
-//! shift the ones after it. Step k *misses its deadline* when the loop is ready to release it
-//! (the previous step integrated) only after it was due; its lateness is
-//! `max(0, ready_k - k dt / F)`. Step 0 is never late.
+//! Step 0 is the warm-up: on their first exchange the processes map each other's shared memory,
+//! which took up to 100 ms here. The schedule starts when step 1 is ready: with step `dt` [s] and
+//! real-time factor `F` (2 = twice as fast as real time), step k >= 1 is due `(k - 1) dt / F`
+//! after that. The schedule is absolute, so an early or late step does not shift the ones after
+//! it. Step k *misses its deadline* when the loop is ready to release it (the previous step
+//! integrated) only after it was due; its lateness is `max(0, ready_k - due_k)`.
 
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -16,7 +17,9 @@ use std::time::Duration;
 pub struct Pacer {
     factor: f64,
     period_s: f64,
-    /// Lateness of each observed step [ns], in step order; capacity reserved up front.
+    /// When step 1 was ready, on the caller's clock; `None` before.
+    origin: Option<Duration>,
+    /// Lateness of each paced step (1, 2, ...) [ns], in step order; capacity reserved up front.
     late_ns: Vec<u64>,
 }
 
@@ -25,7 +28,7 @@ pub struct Pacer {
 pub struct Pacing {
     /// The requested real-time factor (simulated seconds per wall-clock second).
     pub factor: f64,
-    /// Steps paced.
+    /// Steps paced (every step but the warm-up step 0).
     pub steps: u64,
     /// Steps that were ready only after they were due.
     pub missed: u64,
@@ -35,7 +38,7 @@ pub struct Pacing {
     pub lateness_p99_ms: f64,
     /// The largest lateness [ms].
     pub lateness_max_ms: f64,
-    /// Wall-clock time of the paced loop [s].
+    /// Wall-clock time from step 1 to the end of the loop [s].
     pub wall_s: f64,
     /// The factor achieved: simulated time of the paced steps over `wall_s`.
     pub achieved_factor: f64,
@@ -52,18 +55,25 @@ impl Pacer {
         Self {
             factor,
             period_s: dt / factor,
-            late_ns: Vec::with_capacity(usize::try_from(steps).unwrap_or(0).saturating_add(1)),
+            origin: None,
+            late_ns: Vec::with_capacity(usize::try_from(steps).unwrap_or(0)),
         }
     }
 
-    /// When step `k` is due, counted from the start of the loop: `k dt / F`.
+    /// When step `k >= 1` is due, counted from when step 1 was ready: `(k - 1) dt / F`.
     pub fn due(&self, k: u64) -> Duration {
-        Duration::from_secs_f64(k as f64 * self.period_s)
+        Duration::from_secs_f64(k.saturating_sub(1) as f64 * self.period_s)
     }
 
-    /// Records that step `k` was ready `ready` after the start of the loop, and returns how long
-    /// to wait before releasing it (zero when it is late).
-    pub fn ready(&mut self, k: u64, ready: Duration) -> Duration {
+    /// Records that step `k` was ready at `now` (on any clock that only moves forward, the same
+    /// at every call), and returns how long to wait before releasing it: zero when it is late,
+    /// and for steps 0 and 1, which set the schedule.
+    pub fn ready(&mut self, k: u64, now: Duration) -> Duration {
+        if k == 0 {
+            return Duration::ZERO;
+        }
+        let origin = *self.origin.get_or_insert(now);
+        let ready = now.saturating_sub(origin);
         let due = self.due(k);
         let late = ready.saturating_sub(due);
         self.late_ns
@@ -71,9 +81,8 @@ impl Pacer {
         due.saturating_sub(ready)
     }
 
-    /// The report after the loop, which took `wall`; the steps observed, 0 to k, simulated
-    /// `k dt`.
-    pub fn report(&self, wall: Duration) -> Pacing {
+    /// The report after the loop, which ended at `end` on the clock of [`Pacer::ready`].
+    pub fn report(&self, end: Duration) -> Pacing {
         let steps = self.late_ns.len() as u64;
         let mut sorted = self.late_ns.clone();
         sorted.sort_unstable();
@@ -82,8 +91,9 @@ impl Pacer {
                 .get(((sorted.len().saturating_sub(1)) as f64 * f).round() as usize)
                 .map_or(0.0, |&ns| ns as f64 / 1e6)
         };
-        let simulated = steps.saturating_sub(1) as f64 * self.period_s * self.factor;
-        let wall_s = wall.as_secs_f64();
+        // From step 1 to the end of the last step: `steps` steps of dt.
+        let simulated = steps as f64 * self.period_s * self.factor;
+        let wall_s = end.saturating_sub(self.origin.unwrap_or(end)).as_secs_f64();
         Pacing {
             factor: self.factor,
             steps,
@@ -110,45 +120,53 @@ mod tests {
     }
 
     #[test]
-    fn steps_are_due_at_k_dt_over_the_factor() {
+    fn steps_are_due_k_minus_1_periods_after_step_1() {
         let p = Pacer::new(0.01, 2.0, 10);
-        assert_eq!(p.due(0), Duration::ZERO);
-        assert_eq!(p.due(4), ms(20));
+        assert_eq!(p.due(1), Duration::ZERO);
+        assert_eq!(p.due(5), ms(20));
         let slow = Pacer::new(0.01, 0.5, 10);
-        assert_eq!(slow.due(4), ms(80));
+        assert_eq!(slow.due(5), ms(80));
     }
 
     #[test]
     fn an_early_step_waits_until_due_and_a_late_one_does_not_wait() {
         let mut p = Pacer::new(0.01, 1.0, 10);
+        // A slow warm-up (step 0 at 0, step 1 at 100 ms) is not lateness: it sets the origin.
         assert_eq!(p.ready(0, Duration::ZERO), Duration::ZERO);
-        assert_eq!(p.ready(1, ms(3)), ms(7));
-        assert_eq!(p.ready(2, ms(25)), Duration::ZERO);
-        // The schedule is absolute: step 3 is due at 30 ms, not 10 ms after step 2.
-        assert_eq!(p.ready(3, ms(26)), ms(4));
+        assert_eq!(p.ready(1, ms(100)), Duration::ZERO);
+        assert_eq!(p.ready(2, ms(103)), ms(7));
+        assert_eq!(p.ready(3, ms(125)), Duration::ZERO);
+        // The schedule is absolute: step 4 is due at 130 ms, not 10 ms after step 3.
+        assert_eq!(p.ready(4, ms(126)), ms(4));
+        let r = p.report(ms(140));
+        assert_eq!((r.steps, r.missed), (4, 1));
+        assert!((r.lateness_max_ms - 5.0).abs() < 1e-6, "{r:?}");
     }
 
     #[test]
     fn the_report_counts_late_steps_and_their_lateness_quantiles() {
         let mut p = Pacer::new(0.01, 1.0, 100);
-        for k in 0..100u64 {
+        let origin = ms(50);
+        p.ready(0, Duration::ZERO);
+        for k in 1..=100u64 {
             // Every tenth step is 1..10 ms late, the rest early.
-            let ready = if k % 10 == 9 {
-                p.due(k) + ms(k / 10 + 1)
+            let ready = if k % 10 == 0 {
+                origin + p.due(k) + ms(k / 10)
             } else {
-                p.due(k).saturating_sub(ms(1))
+                origin + p.due(k).saturating_sub(ms(1))
             };
             p.ready(k, ready);
         }
-        let r = p.report(Duration::from_secs_f64(0.99));
+        // 100 steps of 10 ms simulated in 1 s: real time exactly.
+        let r = p.report(origin + Duration::from_secs(1));
         assert_eq!(r.steps, 100);
         assert_eq!(r.missed, 10);
         assert_eq!(r.lateness_p50_ms, 0.0);
         // 100 values: the 99th percentile is the 99th smallest, 9 ms.
         assert!((r.lateness_p99_ms - 9.0).abs() < 1e-6, "{r:?}");
         assert!((r.lateness_max_ms - 10.0).abs() < 1e-6, "{r:?}");
-        // 99 steps of 10 ms simulated in 0.99 s: real time exactly.
         assert!((r.achieved_factor - 1.0).abs() < 1e-9, "{r:?}");
+        assert!((r.wall_s - 1.0).abs() < 1e-9, "{r:?}");
     }
 
     #[test]

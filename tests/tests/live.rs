@@ -306,7 +306,7 @@ fn assert_paced(summary: &serde_json::Value, factor: f64, simulated: f64) {
             .unwrap_or_else(|| panic!("realtime.{k} in {rt}"))
     };
     assert_eq!(num("factor"), factor);
-    assert_eq!(num("steps"), 4001.0, "{rt}");
+    assert_eq!(num("steps"), 4000.0, "{rt}");
     let want = simulated / factor;
     assert!(
         (num("wall_s") - want).abs() < 0.05 * want,
