@@ -35,6 +35,7 @@ Examples:
   formation run paper-line --latency 100ms --loss 0.3 --stale predict
   formation sweep paper-triangle --latency 0,20,50,100ms --loss 0,0.1,0.3 --seeds 3
   formation export runs/paper-line --format csv,parquet,mcap
+  formation run paper-line --realtime 0.5        paced to the wall clock, at half speed
   formation bench                                steps/s multi-process vs in-process vs plain iceoryx2";
 
 /// The subcommands.
@@ -462,5 +463,49 @@ pub fn main() -> ExitCode {
         }
         Cmd::Bench(a) => crate::bench::main(&a),
         Cmd::Sweep(a) => crate::sweep::main(&a),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(std::iter::once("formation").chain(args.iter().copied()))
+    }
+
+    fn run_args(args: &[&str]) -> RunArgs {
+        match parse(args).expect("valid").command {
+            Cmd::Run(a) => a,
+            other => panic!("not a run: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn realtime_defaults_to_1_alone_and_takes_a_positive_factor() {
+        assert_eq!(run_args(&["run", "paper-line"]).realtime, None);
+        assert_eq!(
+            run_args(&["run", "paper-line", "--realtime"]).realtime,
+            Some(1.0)
+        );
+        assert_eq!(
+            run_args(&["run", "paper-line", "--realtime", "0.5"]).realtime,
+            Some(0.5)
+        );
+        for bad in ["0", "-2", "inf", "nan", "fast"] {
+            let e = parse(&["run", "--realtime", bad]).unwrap_err().to_string();
+            assert!(e.contains("is not a real-time factor"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn options_of_a_multi_process_run_are_refused_with_in_process() {
+        for opt in [&["--iox-prefix", "mine"][..], &["--external", "1"]] {
+            let mut args = vec!["run", "paper-line", "--in-process"];
+            args.extend_from_slice(opt);
+            let e = parse(&args).unwrap_err();
+            assert_eq!(e.kind(), clap::error::ErrorKind::ArgumentConflict, "{opt:?}");
+        }
     }
 }

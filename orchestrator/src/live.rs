@@ -49,7 +49,7 @@ pub struct LiveArgs {
     /// (letters, digits, `_` and `-`, at most 48 bytes; a trailing `_` is added if missing).
     /// Refused while a run with that prefix is live. Default: `fm_<pid>_<seq>_`, written to
     /// ipc.json in the run folder either way.
-    #[arg(long, value_name = "NAME", value_parser = parse_prefix)]
+    #[arg(long, value_name = "NAME", value_parser = parse_prefix, conflicts_with = "in_process")]
     pub iox_prefix: Option<String>,
     /// Robots whose controller runs outside (`python/external_follower.py`, docs/protocol.md):
     /// no agent process is started for them and step 0 waits until an outside process has
