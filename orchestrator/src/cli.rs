@@ -182,7 +182,7 @@ pub struct ExportArgs {
     /// Formats to write, comma-separated: csv (log.csv), parquet (log.parquet), mcap (log.mcap,
     /// for Foxglove).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "csv")]
-    pub format: Vec<crate::export::Format>,
+    pub format: Vec<crate::record::export::Format>,
     /// Same as --format csv (kept for scripts written before --format).
     #[arg(long, hide = true)]
     pub csv: bool,
@@ -211,8 +211,8 @@ fn whole<T: TryFrom<i64> + Clone + Send + Sync + 'static>(
 }
 
 fn summarize(dir: &std::path::Path) -> ExitCode {
-    use crate::summarize::SummarizeError;
-    match crate::summarize::summarize(dir) {
+    use crate::record::summarize::SummarizeError;
+    match crate::record::summarize::summarize(dir) {
         Ok(r) => {
             if let Some(why) = r.end.describe(r.run_steps) {
                 eprintln!("note: {why}");
@@ -241,7 +241,7 @@ fn export(a: &ExportArgs) -> ExitCode {
     let mut formats = a.format.clone();
     formats.dedup();
     for f in formats {
-        match crate::export::export(&a.dir, f, a.every) {
+        match crate::record::export::export(&a.dir, f, a.every) {
             Ok(x) => {
                 if let Some(why) = x.end.describe(x.header.steps) {
                     eprintln!("warning: {}: {why}", a.dir.join("log.bin").display());
@@ -505,7 +505,11 @@ mod tests {
             let mut args = vec!["run", "paper-line", "--in-process"];
             args.extend_from_slice(opt);
             let e = parse(&args).unwrap_err();
-            assert_eq!(e.kind(), clap::error::ErrorKind::ArgumentConflict, "{opt:?}");
+            assert_eq!(
+                e.kind(),
+                clap::error::ErrorKind::ArgumentConflict,
+                "{opt:?}"
+            );
         }
     }
 }

@@ -4,20 +4,13 @@
 
 pub mod bench;
 pub mod cli;
-pub mod clock;
-pub mod diverge;
-pub mod export;
 pub mod limits;
 pub mod live;
-pub mod log;
-pub mod metrics;
 pub mod multi;
 pub mod plot;
-pub mod provenance;
+pub mod record;
 pub mod run;
 pub mod scenario;
 pub mod signals;
-pub mod sink;
 pub mod spec;
-pub mod summarize;
 pub mod sweep;

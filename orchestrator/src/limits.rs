@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 use agents::Role;
 use agents::link::LinkReceiver;
 
-use crate::log::ENTRY_BYTES;
+use crate::record::log::ENTRY_BYTES;
 use crate::spec::RunSpec;
 
 /// Memory of a plant or agent process besides its link buffers [bytes]: an allowance for its

@@ -460,12 +460,12 @@ mod tests {
         assert_eq!(l["RobotState"]["size"], 56);
         assert_eq!(l["StatesHeader"]["size"], 24);
         assert_eq!(l["Command"]["size"], 96);
-        assert_eq!(l["LogEntry"]["size"], crate::log::ENTRY_BYTES);
+        assert_eq!(l["LogEntry"]["size"], crate::record::log::ENTRY_BYTES);
         // The command's fields sit in the log entry at the state's size plus their offset.
         for f in l["Command"]["fields"].as_array().unwrap() {
             let name = f["name"].as_str().unwrap();
             let name = if name == "step" { "cmd_step" } else { name };
-            let log = crate::log::ENTRY_FIELDS
+            let log = crate::record::log::ENTRY_FIELDS
                 .iter()
                 .find(|g| g.name == name)
                 .unwrap();

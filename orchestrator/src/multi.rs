@@ -5,9 +5,9 @@
 //! then only reads: the log records the plant publishes (into the [`LogSink`]), the stall reports,
 //! and the exit status of its children. See `ARCHITECTURE.md` for the protocol.
 
+use crate::record::sink::Recorded;
 use crate::run::{Progress, RunError, RunOptions, RunReport, close_run, open_run};
 use crate::scenario::Loaded;
-use crate::sink::Recorded;
 use agents::process::AgentJob;
 use ipc_types::iox::{self, Limits, Services};
 use ipc_types::{LogEntry, plant_to_orchestrator::Stall};
@@ -773,7 +773,7 @@ pub fn run_multi_process(
     if opts.realtime.is_some() {
         summary.realtime = Some(read_pacing(&opts.out)?);
     }
-    summary.processes = Some(crate::metrics::ProcessLayout {
+    summary.processes = Some(crate::record::metrics::ProcessLayout {
         agent_processes: groups.len(),
         robots_per_process: k,
         hosting: match popts.agents_per_process {

@@ -4,12 +4,12 @@
 //! of step k; all commands of step k are held while the plant integrates from k to k+1. Step k's
 //! log record holds the states of step k and the commands computed from them.
 
-use crate::diverge::Divergence;
-use crate::log::{LogError, LogHeader};
-use crate::metrics::{Metrics, Summary, summary_table};
-use crate::provenance::{Provenance, SCHEMA_VERSION, SummaryFile};
+use crate::record::diverge::Divergence;
+use crate::record::log::{LogError, LogHeader};
+use crate::record::metrics::{Metrics, Summary, summary_table};
+use crate::record::sink::{LogSink, Recorded};
+use crate::record::summary::{Provenance, SCHEMA_VERSION, SummaryFile, WriteError, write_summary};
 use crate::scenario::Loaded;
-use crate::sink::{LogSink, Recorded};
 use crate::spec::RunSpec;
 use agents::{Agent, AgentError};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -87,6 +87,15 @@ pub enum RunError {
     /// A process of the multi-process run failed.
     #[error("{0}")]
     Process(String),
+}
+
+impl From<WriteError> for RunError {
+    fn from(e: WriteError) -> Self {
+        RunError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -171,15 +180,6 @@ pub fn close_run(
         wall,
         files,
     })
-}
-
-/// Writes `dir/summary.json` through a temporary file, so a reader never sees half of it.
-pub fn write_summary(dir: &Path, file: &SummaryFile) -> Result<(), RunError> {
-    let path = dir.join("summary.json");
-    let json = serde_json::to_string_pretty(file).expect("a summary always serialises");
-    let tmp = dir.join(".summary.json.tmp");
-    std::fs::write(&tmp, json + "\n").map_err(io_err(&tmp))?;
-    std::fs::rename(&tmp, &path).map_err(io_err(&path))
 }
 
 /// A progress bar that appears once a run has taken longer than a second; it shows the

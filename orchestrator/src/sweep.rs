@@ -5,8 +5,8 @@
 //! leader-to-follower link given the latency (fixed delay) and Bernoulli loss of the point, and
 //! the seed of the repetition. The rows of `sweep.csv` are one per (run, follower).
 
-use crate::metrics::Summary;
 use crate::multi::{Hosting, Placement, ProcessOptions, run_multi_process};
+use crate::record::sweep_point::Point;
 use crate::run::{RunOptions, run_in_process};
 use crate::scenario::{self, Dur, Overrides};
 use clap::Args;
@@ -69,25 +69,6 @@ pub fn parse_latencies(s: &str) -> Result<Vec<Dur>, String> {
         Some(d) => Err(format!("--latency: {d} is not a duration >= 0")),
         None => Ok(lat),
     }
-}
-
-/// One grid point's result.
-#[derive(Debug, Clone)]
-pub struct Point {
-    /// Latency [ms].
-    pub latency_ms: f64,
-    /// Loss probability.
-    pub loss: f64,
-    /// Seed.
-    pub seed: u64,
-    /// The run's summary (None when the run failed).
-    pub summary: Option<Summary>,
-    /// `ok`, `diverged` (the summary covers the steps up to it) or `failed`.
-    pub status: &'static str,
-    /// Why the run diverged or failed (empty when ok).
-    pub reason: String,
-    /// Depth of each follower in the formation tree (1 = follows the leader), by follower order.
-    pub depth: Vec<u32>,
 }
 
 fn depths(parents: &[Option<u32>]) -> Vec<u32> {

@@ -10,8 +10,8 @@
 use agents::Scheme;
 use agents::follower::mode;
 use ipc_types::{Level, LogEntry};
-use orchestrator::log::LogReader;
-use orchestrator::metrics::{FollowerSummary, Summary};
+use orchestrator::record::log::LogReader;
+use orchestrator::record::metrics::{FollowerSummary, Summary};
 use orchestrator::run::{RunOptions, run_in_process};
 use orchestrator::scenario::{Loaded, Overrides, resolve};
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, SQRT_2};
@@ -89,7 +89,7 @@ fn run_loaded(tag: &str, loaded: Loaded) -> Run {
         .entries;
     eprintln!(
         "{tag}: {}",
-        orchestrator::metrics::summary_table(&report.summary)
+        orchestrator::record::metrics::summary_table(&report.summary)
     );
     Run {
         loaded,

@@ -6,7 +6,7 @@
 //! To re-record after a deliberate change: `GOLDEN_PRINT=1 cargo test --release -p orchestrator
 //! --test golden -- --nocapture` and paste the printed table.
 
-use orchestrator::provenance::sha256_hex;
+use orchestrator::record::summary::sha256_hex;
 use orchestrator::run::{RunOptions, run_in_process};
 use orchestrator::scenario::{Overrides, builtin, resolve};
 

@@ -19,8 +19,8 @@
 use agents::Role;
 use agents::reference::Path;
 use ipc_types::Level;
-use orchestrator::log::{LogReader, StepRecord};
-use orchestrator::metrics::Summary;
+use orchestrator::record::log::{LogReader, StepRecord};
+use orchestrator::record::metrics::Summary;
 use orchestrator::run::{RunOptions, run_in_process};
 use orchestrator::scenario::{Overrides, resolve};
 use std::f64::consts::{FRAC_PI_2, PI};

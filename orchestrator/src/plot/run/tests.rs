@@ -1,6 +1,6 @@
 use super::*;
-use crate::log::LogWriter;
-use crate::metrics::tests::{entries, two_robot_spec};
+use crate::record::log::LogWriter;
+use crate::record::metrics::tests::{entries, two_robot_spec};
 use ipc_types::agents_to_plant::Command;
 
 fn temp_dir(name: &str) -> PathBuf {

@@ -5,7 +5,7 @@
 //! settling times are found over every record, so no peak or excursion between kept points is
 //! lost.
 
-use crate::log::{LogHeader, StepRecord};
+use crate::record::log::{LogHeader, StepRecord};
 use agents::{separation_bearing, wrap};
 
 /// Most points kept per series [points].

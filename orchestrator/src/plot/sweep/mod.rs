@@ -25,7 +25,7 @@ use super::axes::Scale;
 use super::draw::DrawResult;
 use super::render::{Picture, render_png_svg};
 use super::style::{FigureSize, PALETTE, Style, colour_map, register_bundled_font};
-use crate::sweep::Point;
+use crate::record::sweep_point::Point;
 use lines::Series;
 use plotters::coord::Shift;
 use plotters::prelude::*;

@@ -1,5 +1,5 @@
 use super::*;
-use crate::metrics::{FollowerSummary, LeaderSummary, LinkSummary, Summary};
+use crate::record::metrics::{FollowerSummary, LeaderSummary, LinkSummary, Summary};
 use approx::assert_relative_eq;
 
 fn temp_dir(name: &str) -> PathBuf {

@@ -66,7 +66,7 @@ pub fn check(step: u64, dt: f64, entries: &[LogEntry]) -> Option<Divergence> {
     for (i, e) in entries.iter().enumerate() {
         for (field, v) in fields(e) {
             if v.is_nan() || v.abs() > RUNAWAY {
-                let text = crate::clock::Clock::new(dt).seconds(step);
+                let text = crate::record::clock::Clock::new(dt).seconds(step);
                 return Some(Divergence {
                     robot: i as u32,
                     step,

@@ -8,9 +8,9 @@
 //! allocates, and the stepping side never waits on the disk unless the writer falls a whole queue
 //! behind.
 
-use crate::diverge::Divergence;
-use crate::log::{LogError, LogHeader, LogReader, LogWriter, StepRecord};
-use crate::metrics::{Metrics, Summary};
+use crate::record::diverge::Divergence;
+use crate::record::log::{LogError, LogHeader, LogReader, LogWriter, StepRecord};
+use crate::record::metrics::{Metrics, Summary};
 use crossbeam_channel::{Receiver, Sender, bounded};
 use ipc_types::LogEntry;
 use std::path::Path;
@@ -68,11 +68,11 @@ impl LogSink {
     }
 
     /// Records step `step`: metrics always, the log when the step is logged. A step whose state
-    /// or command diverged ([`crate::diverge::check`]) is logged whatever `log_every` says, is
+    /// or command diverged ([`crate::record::diverge::check`]) is logged whatever `log_every` says, is
     /// kept out of the metrics, and ends the run ([`Recorded::Diverged`]).
     #[inline]
     pub fn record(&mut self, step: u64, entries: &[LogEntry]) -> Recorded {
-        let diverged = crate::diverge::check(step, self.dt, entries);
+        let diverged = crate::record::diverge::check(step, self.dt, entries);
         if diverged.is_none() {
             self.metrics.push(step, entries);
             if !(step.is_multiple_of(self.every) || step == self.last) {

@@ -6,11 +6,10 @@
 //! have written had it stopped at the log's last complete step. With `--log-every K > 1` the
 //! sums see only every K-th step (the caller is told).
 
-use crate::diverge::Divergence;
-use crate::log::{LogEnd, LogError, LogReader};
-use crate::metrics::Metrics;
-use crate::provenance::{SCHEMA_VERSION, SummaryFile};
-use crate::run::{RunError, write_summary};
+use crate::record::diverge::Divergence;
+use crate::record::log::{LogEnd, LogError, LogReader};
+use crate::record::metrics::Metrics;
+use crate::record::summary::{SCHEMA_VERSION, SummaryFile, WriteError, write_summary};
 use crate::scenario::{self, Overrides, ScenarioError};
 use std::path::{Path, PathBuf};
 
@@ -33,7 +32,7 @@ pub enum SummarizeError {
     Mismatch(PathBuf),
     /// summary.json cannot be written.
     #[error(transparent)]
-    Write(#[from] RunError),
+    Write(#[from] WriteError),
 }
 
 /// What [`summarize`] rebuilt.
@@ -65,7 +64,7 @@ pub fn summarize(dir: &Path) -> Result<Rebuilt, SummarizeError> {
     let mut metrics = Metrics::new(&loaded.spec);
     let mut diverged: Option<Divergence> = None;
     while let Some(rec) = reader.next_record().map_err(log_err)? {
-        if let Some(d) = crate::diverge::check(rec.step, h.dt, &rec.entries) {
+        if let Some(d) = crate::record::diverge::check(rec.step, h.dt, &rec.entries) {
             diverged = Some(d);
             break;
         }

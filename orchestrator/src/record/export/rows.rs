@@ -13,7 +13,7 @@
 //! `t` is `step * dt` computed in decimal, so it prints without float noise (`0.0045`, not
 //! `0.0045000000000000005`) and parses to the double nearest that decimal.
 
-use crate::log::LogHeader;
+use crate::record::log::LogHeader;
 use agents::{separation_bearing, wrap};
 use ipc_types::LogEntry;
 
@@ -85,7 +85,7 @@ pub fn derived(h: &LogHeader, step: u64, robot: usize, entries: &[LogEntry]) -> 
     })
 }
 
-pub use crate::clock::Clock;
+pub use crate::record::clock::Clock;
 
 #[cfg(test)]
 mod tests {

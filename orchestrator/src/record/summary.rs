@@ -7,8 +7,8 @@
 //! ```
 //! The provenance holds no clock time or host name, so the same command gives the same file.
 
-use crate::diverge::Divergence;
-use crate::metrics::Summary;
+use crate::record::diverge::Divergence;
+use crate::record::metrics::Summary;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
@@ -79,6 +79,30 @@ pub struct SummaryFile {
     /// How the run was made (absent when rebuilt from a log by `formation summarize`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub provenance: Option<Provenance>,
+}
+
+/// `summary.json` (or its temporary file) could not be written.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {source}", path.display())]
+pub struct WriteError {
+    /// The file.
+    pub path: std::path::PathBuf,
+    /// Why.
+    #[source]
+    pub source: std::io::Error,
+}
+
+/// Writes `dir/summary.json` through a temporary file, so a reader never sees half of it.
+pub fn write_summary(dir: &std::path::Path, file: &SummaryFile) -> Result<(), WriteError> {
+    let path = dir.join("summary.json");
+    let json = serde_json::to_string_pretty(file).expect("a summary always serialises");
+    let tmp = dir.join(".summary.json.tmp");
+    let err = |path: &std::path::Path| {
+        let path = path.to_path_buf();
+        move |source| WriteError { path, source }
+    };
+    std::fs::write(&tmp, json + "\n").map_err(err(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(err(&path))
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@
 
 use super::Sink;
 use super::rows::{Clock, Derived, derived};
-use crate::log::{LogHeader, StepRecord};
+use crate::record::log::{LogHeader, StepRecord};
 use ipc_types::LogEntry;
 use mcap::records::MessageHeader;
 use serde::Serialize;

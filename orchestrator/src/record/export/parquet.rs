@@ -5,7 +5,7 @@
 
 use super::Sink;
 use super::rows::{COLUMNS, Clock, derived};
-use crate::log::{LogHeader, StepRecord};
+use crate::record::log::{LogHeader, StepRecord};
 use parquet::data_type::{DoubleType, Int32Type, Int64Type};
 use parquet::file::properties::WriterProperties;
 use parquet::file::writer::SerializedFileWriter;

@@ -1,6 +1,6 @@
 //! A small log for the export tests: two robots whose every field differs.
 
-use crate::log::{LogHeader, LogWriter, StepRecord};
+use crate::record::log::{LogHeader, LogWriter, StepRecord};
 use ipc_types::LogEntry;
 use std::path::Path;
 

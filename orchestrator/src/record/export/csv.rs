@@ -6,7 +6,7 @@
 
 use super::Sink;
 use super::rows::{COLUMNS, Clock, derived};
-use crate::log::{LogHeader, StepRecord};
+use crate::record::log::{LogHeader, StepRecord};
 use ipc_types::LogEntry;
 use std::io::{self, Write};
 

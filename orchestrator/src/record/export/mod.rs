@@ -13,7 +13,7 @@ pub mod mcap;
 pub mod parquet;
 pub mod rows;
 
-use crate::log::{LogEnd, LogError, LogHeader, LogReader, StepRecord};
+use crate::record::log::{LogEnd, LogError, LogHeader, LogReader, StepRecord};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
