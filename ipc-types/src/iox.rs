@@ -251,8 +251,6 @@ pub fn die_with_parent(parent: Option<i32>) {
 
 /// Environment variable carrying the orchestrator's pid to the processes it starts.
 pub const PARENT_PID_ENV: &str = "FORMATION_PARENT_PID";
-/// Environment variable carrying the run's iceoryx2 prefix to the processes it starts.
-pub const PREFIX_ENV: &str = "FORMATION_IOX_PREFIX";
 
 /// Environment variable naming the CPU a process of the run is pinned to (unset: not pinned).
 pub const CPU_ENV: &str = "FORMATION_CPU";

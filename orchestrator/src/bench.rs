@@ -4,7 +4,7 @@
 //! Absolute figures on a shared 2-core VM swing about 3x from hour to hour, so the table states
 //! the ratio to the baseline measured in the same run, interleaved repetition by repetition.
 
-use crate::multi::{Placement, ProcessOptions, run_multi_process};
+use crate::process::{Placement, ProcessOptions, run_multi_process};
 use crate::run::{RunOptions, run_in_process};
 use crate::scenario::{self, Overrides};
 use clap::Args;
@@ -34,16 +34,16 @@ pub struct BenchArgs {
     pub baseline_src: PathBuf,
     /// Robots hosted per agent process: a count or `auto`.
     #[arg(long, default_value = "1")]
-    pub agents_per_process: crate::multi::Hosting,
+    pub agents_per_process: crate::process::Hosting,
     /// Where the processes run.
     #[arg(long, value_enum, default_value_t = Placement::Spread)]
     pub placement: Placement,
     /// Poll before blocking this long [us], yielding between polls (0: block at once).
-    #[arg(long, default_value_t = crate::multi::DEFAULT_SPIN_US)]
+    #[arg(long, default_value_t = crate::process::DEFAULT_SPIN_US)]
     pub spin_us: u64,
     /// How processes wake each other every step.
-    #[arg(long, value_enum, default_value_t = crate::multi::Wake::Futex)]
-    pub wake: crate::multi::Wake,
+    #[arg(long, value_enum, default_value_t = crate::process::Wake::Futex)]
+    pub wake: crate::process::Wake,
     /// Write every K-th step to the log (1 = full-rate logging; metrics always see every step).
     #[arg(long, default_value_t = 1)]
     pub log_every: u64,
@@ -144,7 +144,7 @@ fn run_baseline_within(
     }
     let text = reader.join().unwrap_or_default();
     // The baseline leaves its global management segment behind; it is not ours to keep.
-    crate::multi::remove_files_with_prefix(&prefix);
+    crate::process::remove_files_with_prefix(&prefix);
     if !finished {
         return None;
     }
@@ -239,7 +239,7 @@ pub fn main(a: &BenchArgs) -> ExitCode {
             }
             // The baseline starts one process per robot and cannot host several: it is only
             // comparable (and only feasible) with one process per robot.
-            if a.agents_per_process == crate::multi::Hosting::Fixed(1)
+            if a.agents_per_process == crate::process::Hosting::Fixed(1)
                 && let Some(b) = &base
                 && let Some(s) = run_baseline(b, n, steps)
             {

@@ -1,6 +1,6 @@
 //! The `formation` command line.
 
-use crate::multi::{ProcessOptions, run_multi_process};
+use crate::process::{ProcessOptions, run_multi_process};
 use crate::run::{RunError, RunOptions, run_in_process};
 use crate::scenario::{self, Overrides};
 use clap::{Args, Parser, Subcommand};
@@ -148,22 +148,22 @@ pub struct RunArgs {
     /// agent processes) or a count (1 = one process per robot at any N). The choice is printed
     /// and reported in summary.json `processes`.
     #[arg(long, default_value = "auto")]
-    pub agents_per_process: crate::multi::Hosting,
+    pub agents_per_process: crate::process::Hosting,
     /// Where the plant and agents run (pinned with sched_setaffinity; the summary reports it).
-    #[arg(long, value_enum, default_value_t = crate::multi::Placement::Spread)]
-    pub placement: crate::multi::Placement,
+    #[arg(long, value_enum, default_value_t = crate::process::Placement::Spread)]
+    pub placement: crate::process::Placement,
     /// Before blocking on its doorbell (or event), a process polls for its input this long,
     /// yielding the CPU between polls [us]; 0 blocks at once (purely event-driven, slower: see
     /// README).
-    #[arg(long, default_value_t = crate::multi::DEFAULT_SPIN_US, allow_negative_numbers = true, value_parser = whole::<u64>(0))]
+    #[arg(long, default_value_t = crate::process::DEFAULT_SPIN_US, allow_negative_numbers = true, value_parser = whole::<u64>(0))]
     pub spin_us: u64,
     /// How processes wake each other every step: `futex` (a shared futex page: one system call
     /// wakes every agent) or `events` (iceoryx2 events, one per agent process each way).
-    #[arg(long, value_enum, default_value_t = crate::multi::Wake::Futex)]
-    pub wake: crate::multi::Wake,
-    /// Taps, `--iox-prefix` and external controllers (`crate::live`).
+    #[arg(long, value_enum, default_value_t = crate::process::Wake::Futex)]
+    pub wake: crate::process::Wake,
+    /// Taps, `--iox-prefix` and external controllers (`crate::process::live`).
     #[command(flatten)]
-    pub live: crate::live::LiveArgs,
+    pub live: crate::process::live::LiveArgs,
 }
 
 /// Arguments of `formation export`.
@@ -276,12 +276,12 @@ fn overrides(a: &RunArgs) -> Overrides {
 
 /// The one line that says how the robots are hosted, e.g. "multi-process (2 agent processes of
 /// up to 500 robots, auto)".
-fn hosting_line(h: crate::multi::Hosting, n: usize) -> String {
+fn hosting_line(h: crate::process::Hosting, n: usize) -> String {
     let k = h.per_process(n);
     let procs = n.div_ceil(k);
     let how = match h {
-        crate::multi::Hosting::Auto => "auto",
-        crate::multi::Hosting::Fixed(_) => "--agents-per-process",
+        crate::process::Hosting::Auto => "auto",
+        crate::process::Hosting::Fixed(_) => "--agents-per-process",
     };
     if k == 1 {
         format!("multi-process (one agent process per robot, {how})")
@@ -292,15 +292,15 @@ fn hosting_line(h: crate::multi::Hosting, n: usize) -> String {
 
 /// A warning when the requested hosting starts far more processes than `auto` would, on this
 /// machine's CPUs (each extra process costs a context switch per step).
-fn hosting_warning(h: crate::multi::Hosting, n: usize) -> Option<String> {
-    use crate::multi::Hosting;
+fn hosting_warning(h: crate::process::Hosting, n: usize) -> Option<String> {
+    use crate::process::Hosting;
     let asked = n.div_ceil(h.per_process(n));
     let auto = n.div_ceil(Hosting::Auto.per_process(n));
     (matches!(h, Hosting::Fixed(_)) && asked >= 4 * auto && asked > 64).then(|| {
         format!(
             "{asked} agent processes for {n} robots on {} CPUs will be far slower than the {auto} \
              that --agents-per-process auto (the default) starts",
-            crate::multi::allowed_cpus().len()
+            crate::process::allowed_cpus().len()
         )
     })
 }
@@ -343,16 +343,17 @@ fn run(a: &RunArgs) -> ExitCode {
     };
     let n = loaded.spec.robots();
     let agent_processes = (!a.in_process).then(|| n.div_ceil(a.agents_per_process.per_process(n)));
-    if let Err(e) = crate::limits::check(&loaded.spec, &opts.out, a.log_every, agent_processes) {
+    if let Err(e) = crate::run::limits::check(&loaded.spec, &opts.out, a.log_every, agent_processes)
+    {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }
-    if let Err(e) = crate::signals::install() {
+    if let Err(e) = crate::run::signals::install() {
         eprintln!("warning: signal handlers not installed: {e}");
     }
     let stop = || {
-        crate::signals::suspend_if_asked();
-        crate::signals::stop_signal().is_some()
+        crate::run::signals::suspend_if_asked();
+        crate::run::signals::stop_signal().is_some()
     };
     if !a.in_process
         && let Some(w) = hosting_warning(a.agents_per_process, loaded.spec.robots())

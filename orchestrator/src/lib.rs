@@ -4,13 +4,10 @@
 
 pub mod bench;
 pub mod cli;
-pub mod limits;
-pub mod live;
-pub mod multi;
 pub mod plot;
+pub mod process;
 pub mod record;
 pub mod run;
 pub mod scenario;
-pub mod signals;
 pub mod spec;
 pub mod sweep;

@@ -5,7 +5,7 @@
 //! leader-to-follower link given the latency (fixed delay) and Bernoulli loss of the point, and
 //! the seed of the repetition. The rows of `sweep.csv` are one per (run, follower).
 
-use crate::multi::{Hosting, Placement, ProcessOptions, run_multi_process};
+use crate::process::{Hosting, Placement, ProcessOptions, run_multi_process};
 use crate::record::sweep_point::Point;
 use crate::run::{RunOptions, run_in_process};
 use crate::scenario::{self, Dur, Overrides};
@@ -179,7 +179,8 @@ pub fn main(a: &SweepArgs) -> ExitCode {
     let specs: Vec<&crate::spec::RunSpec> = loaded.iter().map(|l| &l.spec).collect();
     let n = specs.first().map_or(1, |s| s.robots());
     let agent_processes = (!a.in_process).then(|| n.div_ceil(Hosting::Auto.per_process(n)));
-    if let Err(e) = crate::limits::check_sweep(&specs, &a.out, a.log_every, a.jobs, agent_processes)
+    if let Err(e) =
+        crate::run::limits::check_sweep(&specs, &a.out, a.log_every, a.jobs, agent_processes)
     {
         eprintln!("error: {e}");
         return ExitCode::from(2);

@@ -387,7 +387,7 @@ fn use_dbeta_makes_the_unified_followers_settle_early_on_the_figure_eight() {
 
 #[test]
 fn a_multi_process_run_without_the_plant_and_agent_binaries_says_how_to_build_them() {
-    use orchestrator::multi::{ProcessOptions, run_multi_process};
+    use orchestrator::process::{ProcessOptions, run_multi_process};
     let loaded = resolve(
         "paper-line",
         &Overrides {

@@ -13,7 +13,7 @@
 //! * **`ipc.json`** in the run folder says all an outsider needs: prefix, services, type names and
 //!   layouts, wake mode, robots and parents, step deadline.
 
-use crate::multi::Wake;
+use crate::process::Wake;
 use crate::run::RunError;
 use crate::spec::RunSpec;
 use agents::AgentConfig;
@@ -157,7 +157,7 @@ pub fn claim_prefix(prefix: &str) -> Result<(), RunError> {
             alive.join(", ")
         )));
     }
-    crate::multi::remove_files_with_prefix(prefix);
+    crate::process::remove_files_with_prefix(prefix);
     Ok(())
 }
 
@@ -438,7 +438,7 @@ pub fn write_ipc_json(out: &Path, spec: &RunSpec, info: &IpcInfo<'_>) -> Result<
 #[cfg(test)]
 mod tests {
     use super::{LiveArgs, layouts, parse_prefix};
-    use crate::multi::Wake;
+    use crate::process::Wake;
 
     #[test]
     fn prefixes_are_checked_and_end_with_an_underscore() {

@@ -1,0 +1,164 @@
+//! Finding the plant and agent binaries, starting the processes of a run, and stopping them.
+
+use super::ProcessOptions;
+use super::cleanup::remove_files_with_prefix;
+use crate::run::RunError;
+use ipc_types::iox;
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Child, ChildStdin, Command, Stdio};
+
+/// A process of the run and what it is.
+pub(super) struct Proc {
+    pub(super) child: Child,
+    pub(super) what: String,
+    /// It has exited with success: an agent does so after the last step's states, which may be
+    /// seen before the last log record is read.
+    pub(super) done: bool,
+}
+
+pub(super) fn describe_exit(status: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exited with code {c}"),
+        (None, Some(s)) => format!("was killed by signal {s} ({})", signal_name(s)),
+        _ => "ended".into(),
+    }
+}
+
+fn signal_name(s: i32) -> &'static str {
+    use signal_hook::consts::signal;
+    match s {
+        signal::SIGKILL => "SIGKILL",
+        signal::SIGTERM => "SIGTERM",
+        signal::SIGSEGV => "SIGSEGV",
+        signal::SIGABRT => "SIGABRT",
+        signal::SIGINT => "SIGINT",
+        signal::SIGBUS => "SIGBUS",
+        signal::SIGFPE => "SIGFPE",
+        _ => "signal",
+    }
+}
+
+pub(super) fn bin_dir(opts: &ProcessOptions) -> Result<PathBuf, RunError> {
+    if let Some(d) = &opts.bin_dir {
+        return Ok(d.clone());
+    }
+    let exe = std::env::current_exe()
+        .map_err(|e| RunError::Process(format!("cannot locate the formation binary: {e}")))?;
+    Ok(exe
+        .parent()
+        .map(std::path::Path::to_path_buf)
+        .unwrap_or_default())
+}
+
+/// How to start one kind of process: its own binary, or (when that binary is missing, as after a
+/// bare `cargo run`) the `formation` binary itself with a hidden subcommand.
+#[derive(Debug, Clone)]
+pub(super) struct Launcher {
+    program: PathBuf,
+    arg: Option<&'static str>,
+}
+
+impl Launcher {
+    pub(super) fn find(
+        dir: &std::path::Path,
+        name: &'static str,
+        fallback: bool,
+    ) -> Result<Self, RunError> {
+        let own = dir.join(name);
+        if own.exists() {
+            return Ok(Self {
+                program: own,
+                arg: None,
+            });
+        }
+        let exe = std::env::current_exe().ok().filter(|_| fallback);
+        match exe {
+            Some(program) => Ok(Self {
+                program,
+                arg: Some(if name == "plant" {
+                    crate::cli::PLANT_SUBCOMMAND
+                } else {
+                    crate::cli::AGENT_SUBCOMMAND
+                }),
+            }),
+            None => Err(RunError::Process(format!(
+                "{} not found; build the workspace (`cargo build --release`) so plant and agent \
+                 sit next to formation",
+                own.display()
+            ))),
+        }
+    }
+}
+
+pub(super) fn spawn(bin: &Launcher, what: String, cpu: Option<usize>) -> Result<Proc, RunError> {
+    let mut cmd = Command::new(&bin.program);
+    cmd.args(bin.arg);
+    if let Some(c) = cpu {
+        cmd.env(iox::CPU_ENV, c.to_string());
+    }
+    let child = cmd
+        .env(iox::PARENT_PID_ENV, std::process::id().to_string())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        // Its own process group: a Ctrl-C in the terminal reaches only the orchestrator, which
+        // then stops the run in order and keeps the log.
+        .process_group(0)
+        .spawn()
+        .map_err(|e| {
+            RunError::Process(format!(
+                "cannot start {} ({what}): {e}; build it with `cargo build --release`",
+                bin.program.display()
+            ))
+        })?;
+    Ok(Proc {
+        child,
+        what,
+        done: false,
+    })
+}
+
+/// Everything the orchestrator holds while a multi-process run is on; dropping it kills and reaps
+/// every child and removes the run's iceoryx2 files, whatever happened.
+pub(super) struct Running {
+    pub(super) procs: Vec<Proc>,
+    pub(super) plant_stdin: Option<ChildStdin>,
+    pub(super) prefix: String,
+}
+
+impl Running {
+    pub(super) fn kill_all(&mut self) {
+        for p in &mut self.procs {
+            let _ = p.child.kill();
+        }
+        for p in &mut self.procs {
+            let _ = p.child.wait();
+        }
+        self.procs.clear();
+    }
+
+    /// The first child that has exited, without waiting.
+    /// The first child that has failed (exited without success), without waiting. A child that
+    /// exited with success is marked done and not reported.
+    pub(super) fn failed(&mut self) -> Option<(usize, std::process::ExitStatus)> {
+        for (i, p) in self.procs.iter_mut().enumerate().filter(|(_, p)| !p.done) {
+            if let Ok(Some(s)) = p.child.try_wait() {
+                if !s.success() {
+                    return Some((i, s));
+                }
+                p.done = true;
+            }
+        }
+        None
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        self.plant_stdin = None;
+        self.kill_all();
+        remove_files_with_prefix(&self.prefix);
+    }
+}

@@ -1,0 +1,90 @@
+//! The run folder: created with the resolved scenario and the log sink before the first step,
+//! closed with `summary.json`, the plots and the summary table after the last.
+
+use super::{RunError, RunOptions, RunReport, io_err};
+use crate::record::diverge::Divergence;
+use crate::record::log::LogHeader;
+use crate::record::metrics::{Metrics, Summary, summary_table};
+use crate::record::sink::LogSink;
+use crate::record::summary::{Provenance, SCHEMA_VERSION, SummaryFile, write_summary};
+use crate::scenario::Loaded;
+use crate::spec::RunSpec;
+use ipc_types::Level;
+use std::time::Duration;
+
+/// The log header for a run.
+pub fn log_header(spec: &RunSpec, log_every: u64) -> LogHeader {
+    LogHeader {
+        scenario: spec.name.clone(),
+        dt: spec.dt,
+        steps: spec.steps,
+        log_every: log_every.max(1),
+        parents: spec.parents(),
+        slots: spec.slots(),
+        level: match spec.plant.level {
+            Level::Kinematic => "kinematic".into(),
+            Level::Dynamic => "dynamic".into(),
+        },
+    }
+}
+
+/// Creates the run folder, writes the resolved scenario, and starts the log sink.
+pub fn open_run(loaded: &Loaded, opts: &RunOptions) -> Result<LogSink, RunError> {
+    std::fs::create_dir_all(&opts.out).map_err(io_err(&opts.out))?;
+    let scen = opts.out.join("scenario.toml");
+    std::fs::write(&scen, &loaded.resolved_toml).map_err(io_err(&scen))?;
+    let summary = opts.out.join("summary.json");
+    // A summary left from an earlier run in the same folder would be taken for this one's.
+    let _ = std::fs::remove_file(&summary);
+    let header = log_header(&loaded.spec, opts.log_every);
+    Ok(LogSink::start(
+        &opts.out.join("log.bin"),
+        &header,
+        Metrics::new(&loaded.spec),
+    )?)
+}
+
+/// Writes `summary.json` (with provenance and divergence) and the plots, prints the table
+/// unless quiet. A diverged run's plots show it up to the step it diverged.
+pub fn close_run(
+    loaded: &Loaded,
+    opts: &RunOptions,
+    summary: Summary,
+    diverged: Option<Divergence>,
+    wall: Duration,
+) -> Result<RunReport, RunError> {
+    let spec = &loaded.spec;
+    let mut files = vec![opts.out.join("scenario.toml"), opts.out.join("log.bin")];
+    let path = opts.out.join("summary.json");
+    let file = SummaryFile {
+        schema_version: SCHEMA_VERSION,
+        summary,
+        diverged,
+        provenance: Some(Provenance::of_this_process(
+            &loaded.resolved_toml,
+            spec.seed,
+        )),
+    };
+    write_summary(&opts.out, &file)?;
+    files.push(path);
+    if opts.plots {
+        let plots = crate::plot::run::write_plots_sized(
+            &opts.out,
+            &opts.out.join("log.bin"),
+            spec,
+            opts.figure_size,
+        )
+        .map_err(|e| RunError::Plot(e.to_string()))?;
+        files.extend(plots);
+    }
+    if !opts.quiet {
+        eprintln!("{}", summary_table(&file.summary));
+    }
+    Ok(RunReport {
+        summary: file.summary,
+        diverged: file.diverged,
+        out: opts.out.clone(),
+        wall,
+        files,
+    })
+}

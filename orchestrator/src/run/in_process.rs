@@ -1,0 +1,101 @@
+//! The whole closed loop in one process: the reference every multi-process run reproduces.
+
+use super::{Progress, RunError, RunOptions, RunReport, close_run, open_run};
+use crate::record::sink::Recorded;
+use crate::scenario::Loaded;
+use agents::Agent;
+use ipc_types::LogEntry;
+use ipc_types::agents_to_plant::Command;
+use plant::Plant;
+use std::time::{Duration, Instant};
+
+/// Runs the whole closed loop in this process (the reference for the multi-process run).
+///
+/// `stop` is polled every few hundred steps; when it returns true the run ends with
+/// [`RunError::Interrupted`] after the log has been flushed.
+pub fn run_in_process(
+    loaded: &Loaded,
+    opts: &RunOptions,
+    stop: &dyn Fn() -> bool,
+) -> Result<RunReport, RunError> {
+    let spec = &loaded.spec;
+    let mut plant = Plant::new(&spec.plant)?;
+    let mut agents = spec
+        .agents
+        .iter()
+        .map(Agent::new)
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut sink = open_run(loaded, opts)?;
+    let n = spec.robots();
+    let mut cmds = vec![Command::default(); n];
+    let mut entries: Vec<LogEntry> = Vec::with_capacity(n);
+    let mut progress = Progress::new(spec.steps, spec.dt, opts.quiet);
+    let mut pacer = opts
+        .realtime
+        .map(|f| plant::pacing::Pacer::new(spec.dt, f, spec.steps));
+    // A paced run may spend seconds on a step: it then looks for a stop request every step.
+    let poll_every = if pacer.is_some() { 1 } else { 512 };
+    let start = Instant::now();
+    let mut interrupted = None;
+    for k in 0..=spec.steps {
+        if let Some(p) = &mut pacer {
+            sleep_unless_stopped(p.ready(k, start.elapsed()), stop);
+        }
+        let states = plant.states();
+        if k < spec.steps {
+            for (c, a) in cmds.iter_mut().zip(agents.iter_mut()) {
+                *c = a.step(k, states);
+            }
+        } else {
+            for (i, c) in cmds.iter_mut().enumerate() {
+                *c = Command::idle(k, i as u32);
+            }
+        }
+        entries.clear();
+        entries.extend(
+            states
+                .iter()
+                .zip(&cmds)
+                .map(|(s, c)| LogEntry { state: *s, cmd: *c }),
+        );
+        match sink.record(k, &entries) {
+            Recorded::Kept => {}
+            Recorded::WriterStopped | Recorded::Diverged => break,
+        }
+        if k < spec.steps {
+            plant.step(&cmds)?;
+        }
+        if k % poll_every == 0 {
+            progress.update(k);
+            if stop() {
+                interrupted = Some(k + 1);
+                break;
+            }
+        }
+    }
+    progress.finish();
+    let wall = start.elapsed();
+    let (mut summary, diverged) = sink.finish()?;
+    summary.realtime = pacer.map(|p| p.report(wall));
+    if let Some(step) = interrupted {
+        return Err(RunError::Interrupted {
+            step,
+            signal: crate::run::signals::stop_signal(),
+        });
+    }
+    close_run(loaded, opts, summary, diverged, wall)
+}
+
+/// Sleeps for `d` in slices of at most 50 ms, returning early once `stop` says so (a slow paced
+/// run still ends promptly on Ctrl-C).
+pub fn sleep_unless_stopped(d: Duration, stop: &dyn Fn() -> bool) {
+    let slice = Duration::from_millis(50);
+    let end = Instant::now() + d;
+    loop {
+        let left = end.saturating_duration_since(Instant::now());
+        if left.is_zero() || (left > slice && stop()) {
+            return;
+        }
+        std::thread::sleep(left.min(slice));
+    }
+}

@@ -1,0 +1,114 @@
+//! Running a scenario: the run folder, the in-process closed loop, and what a run leaves behind.
+//!
+//! Step semantics, shared with the multi-process run: at step k every controller reads the states
+//! of step k; all commands of step k are held while the plant integrates from k to k+1. Step k's
+//! log record holds the states of step k and the commands computed from them.
+//!
+//! `folder` makes and closes the run folder, `in_process` is the reference loop, `progress` the
+//! bar; `limits` checks a run against the machine before it starts, `signals` turns signals into
+//! stop requests. May import `record`, `plot`, `scenario` and `spec`; never `process` or `cli`.
+
+mod folder;
+mod in_process;
+pub mod limits;
+mod progress;
+pub mod signals;
+
+pub use folder::{close_run, log_header, open_run};
+pub use in_process::{run_in_process, sleep_unless_stopped};
+pub use progress::Progress;
+
+use crate::record::diverge::Divergence;
+use crate::record::log::LogError;
+use crate::record::metrics::Summary;
+use crate::record::summary::WriteError;
+use agents::AgentError;
+use plant::PlantError;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// How a run is carried out and what it leaves behind.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The run folder (created; its previous log, summary and plots are replaced).
+    pub out: PathBuf,
+    /// Log every K-th step to disk (metrics always use every step).
+    pub log_every: u64,
+    /// No progress bar and no summary table.
+    pub quiet: bool,
+    /// Draw the plots.
+    pub plots: bool,
+    /// The printed size of the figures.
+    pub figure_size: crate::plot::FigureSize,
+    /// Pace the steps to the wall clock at this real-time factor ([`plant::pacing::Pacer`]);
+    /// `None` runs as fast as it can.
+    pub realtime: Option<f64>,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// The metrics of the run.
+    pub summary: Summary,
+    /// Where the run diverged, if it did (it then stopped at that step).
+    pub diverged: Option<Divergence>,
+    /// The run folder.
+    pub out: PathBuf,
+    /// Wall-clock time of the stepping loop.
+    pub wall: Duration,
+    /// Files written into the run folder.
+    pub files: Vec<PathBuf>,
+}
+
+/// Errors of a run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The run folder or a file in it could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The log failed.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// The plant rejected its configuration.
+    #[error("plant: {0}")]
+    Plant(#[from] PlantError),
+    /// A controller rejected its configuration.
+    #[error("agent: {0}")]
+    Agent(#[from] AgentError),
+    /// The plots failed.
+    #[error("plots: {0}")]
+    Plot(String),
+    /// The run was stopped before its end (Ctrl-C, SIGTERM, SIGHUP); the log holds every
+    /// finished step.
+    #[error("interrupted by {} at step {step}; the log holds steps 0 to {}", signal.map_or("a stop request", crate::run::signals::name), step.saturating_sub(1))]
+    Interrupted {
+        /// The first step that did not finish.
+        step: u64,
+        /// The signal that stopped it, if a signal did.
+        signal: Option<i32>,
+    },
+    /// A process of the multi-process run failed.
+    #[error("{0}")]
+    Process(String),
+}
+
+impl From<WriteError> for RunError {
+    fn from(e: WriteError) -> Self {
+        RunError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
+}
+
+pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
