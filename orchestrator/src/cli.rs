@@ -428,17 +428,11 @@ fn run(a: &RunArgs) -> ExitCode {
     }
 }
 
-/// Hidden first argument that makes `formation` act as the plant process (used when the `plant`
-/// binary is not next to it, as after a bare `cargo run`).
-pub const PLANT_SUBCOMMAND: &str = "__plant";
-/// Hidden first argument that makes `formation` act as an agent process.
-pub const AGENT_SUBCOMMAND: &str = "__agent";
-
 /// Runs the command line; the whole of `formation`'s `main`.
 pub fn main() -> ExitCode {
     match std::env::args().nth(1).as_deref() {
-        Some(PLANT_SUBCOMMAND) => return plant::process::main(),
-        Some(AGENT_SUBCOMMAND) => return agents::process::main(),
+        Some(crate::process::PLANT_SUBCOMMAND) => return plant::process::main(),
+        Some(crate::process::AGENT_SUBCOMMAND) => return agents::process::main(),
         _ => {}
     }
     let cli = Cli::parse();

@@ -8,6 +8,12 @@ use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use std::process::{Child, ChildStdin, Command, Stdio};
 
+/// Hidden first argument that makes `formation` act as the plant process (used when the `plant`
+/// binary is not next to it, as after a bare `cargo run`).
+pub const PLANT_SUBCOMMAND: &str = "__plant";
+/// Hidden first argument that makes `formation` act as an agent process.
+pub const AGENT_SUBCOMMAND: &str = "__agent";
+
 /// A process of the run and what it is.
 pub(super) struct Proc {
     pub(super) child: Child,
@@ -78,9 +84,9 @@ impl Launcher {
             Some(program) => Ok(Self {
                 program,
                 arg: Some(if name == "plant" {
-                    crate::cli::PLANT_SUBCOMMAND
+                    PLANT_SUBCOMMAND
                 } else {
-                    crate::cli::AGENT_SUBCOMMAND
+                    AGENT_SUBCOMMAND
                 }),
             }),
             None => Err(RunError::Process(format!(

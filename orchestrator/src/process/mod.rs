@@ -18,6 +18,7 @@ pub mod live;
 
 pub use cleanup::{raise_nofile_limit, remove_files_with_prefix, remove_stale_runs};
 pub use hosting::{CpuPlan, DEFAULT_SPIN_US, Hosting, Placement, Wake, allowed_cpus};
+pub use launch::{AGENT_SUBCOMMAND, PLANT_SUBCOMMAND};
 
 use cleanup::unique_prefix;
 use launch::{Launcher, Running, bin_dir, describe_exit, spawn};
