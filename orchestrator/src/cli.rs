@@ -1,7 +1,7 @@
 //! The `formation` command line.
 
 use crate::process::{ProcessOptions, run_multi_process};
-use crate::run::{RunError, RunOptions, run_in_process};
+use crate::run::{ProcessError, RunError, RunOptions, run_in_process};
 use crate::scenario::{self, Overrides};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
@@ -420,6 +420,12 @@ fn run(a: &RunArgs) -> ExitCode {
         Err(e @ RunError::Interrupted { signal, .. }) => {
             eprintln!("{e} (in {})", opts.out.display());
             ExitCode::from(signal.map_or(EXIT_INTERRUPTED, |s| 128 + s as u8))
+        }
+        Err(e @ RunError::Process(ProcessError::Live(_) | ProcessError::OpenFiles { .. })) => {
+            // Bad --external or --iox-prefix use, or a layout the open-file limit refuses:
+            // found before any process started.
+            eprintln!("error: {e}");
+            ExitCode::from(2)
         }
         Err(e) => {
             eprintln!("error: {e}");

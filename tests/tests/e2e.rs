@@ -628,3 +628,49 @@ fn negative_numbers_reach_validation_and_an_unusable_out_exits_2_naming_it() {
         );
     }
 }
+
+#[test]
+fn a_too_low_open_file_limit_or_a_robot_that_does_not_exist_is_bad_input() {
+    let tmp = temp_dir("nofile");
+    let out = tmp.path().join("r");
+    let bin = bin_dir().join("formation");
+    // `ulimit -n` sets the hard limit too, so the run cannot raise it.
+    let o = wait_with_watchdog(
+        Command::new("bash")
+            .arg("-c")
+            .arg(format!(
+                "ulimit -n 100 && exec {} run chain-10 --duration 0.5 --quiet --no-plots --out {}",
+                bin.display(),
+                out.display()
+            ))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+        Duration::from_mins(1),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("10 agent processes need about 134 open files but the limit is 100"),
+        "{err}"
+    );
+    let o = run(
+        &[
+            "run",
+            "paper-line",
+            "--external",
+            "7",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_mins(1),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--external 7: the scenario has robots 0 to 2"),
+        "{err}"
+    );
+}

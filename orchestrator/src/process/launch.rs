@@ -2,7 +2,7 @@
 
 use super::ProcessOptions;
 use super::cleanup::remove_files_with_prefix;
-use crate::run::RunError;
+use crate::run::{ProcessError, RunError};
 use ipc_types::iox;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
@@ -51,7 +51,7 @@ pub(super) fn bin_dir(opts: &ProcessOptions) -> Result<PathBuf, RunError> {
         return Ok(d.clone());
     }
     let exe = std::env::current_exe()
-        .map_err(|e| RunError::Process(format!("cannot locate the formation binary: {e}")))?;
+        .map_err(|e| ProcessError::Binary(format!("cannot locate the formation binary: {e}")))?;
     Ok(exe
         .parent()
         .map(std::path::Path::to_path_buf)
@@ -89,11 +89,12 @@ impl Launcher {
                     AGENT_SUBCOMMAND
                 }),
             }),
-            None => Err(RunError::Process(format!(
+            None => Err(ProcessError::Binary(format!(
                 "{} not found; build the workspace (`cargo build --release`) so plant and agent \
                  sit next to formation",
                 own.display()
-            ))),
+            ))
+            .into()),
         }
     }
 }
@@ -113,11 +114,10 @@ pub(super) fn spawn(bin: &Launcher, what: String, cpu: Option<usize>) -> Result<
         // then stops the run in order and keeps the log.
         .process_group(0)
         .spawn()
-        .map_err(|e| {
-            RunError::Process(format!(
-                "cannot start {} ({what}): {e}; build it with `cargo build --release`",
-                bin.program.display()
-            ))
+        .map_err(|source| ProcessError::Spawn {
+            program: bin.program.display().to_string(),
+            what: what.clone(),
+            source,
         })?;
     Ok(Proc {
         child,

@@ -14,7 +14,7 @@
 //!   layouts, wake mode, robots and parents, step deadline.
 
 use crate::process::Wake;
-use crate::run::RunError;
+use crate::run::{ProcessError, RunError};
 use crate::spec::RunSpec;
 use agents::AgentConfig;
 use ipc_types::agents_to_plant::Command;
@@ -137,7 +137,7 @@ pub fn parse_prefix(s: &str) -> Result<String, String> {
 pub fn claim_prefix(prefix: &str) -> Result<(), RunError> {
     use iceoryx2::node::{NodeState, NodeView};
     use iceoryx2::prelude::*;
-    let cfg = iox::config(prefix).map_err(|e| RunError::Process(e.to_string()))?;
+    let cfg = iox::config(prefix).map_err(|e| ProcessError::Live(e.to_string()))?;
     let mut alive = Vec::new();
     Node::<ipc::Service>::list(&cfg, |state| {
         if let NodeState::Alive(v) = &state {
@@ -149,13 +149,14 @@ pub fn claim_prefix(prefix: &str) -> Result<(), RunError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| RunError::Process(format!("list the nodes of prefix {prefix:?}: {e:?}")))?;
+    .map_err(|e| ProcessError::Live(format!("list the nodes of prefix {prefix:?}: {e:?}")))?;
     if !alive.is_empty() {
-        return Err(RunError::Process(format!(
+        return Err(ProcessError::Live(format!(
             "a run with iceoryx2 prefix {prefix:?} is live (nodes: {}); stop it or choose \
              another --iox-prefix",
             alive.join(", ")
-        )));
+        ))
+        .into());
     }
     crate::process::remove_files_with_prefix(prefix);
     Ok(())
@@ -167,15 +168,14 @@ pub fn internal_agents(spec: &RunSpec, live: &LiveArgs) -> Result<Vec<AgentConfi
     let n = spec.robots();
     for (i, r) in live.external.iter().enumerate() {
         if *r as usize >= n {
-            return Err(RunError::Process(format!(
-                "--external {r}: the scenario has robots 0..={}",
+            return Err(ProcessError::Live(format!(
+                "--external {r}: the scenario has robots 0 to {}",
                 n.saturating_sub(1)
-            )));
+            ))
+            .into());
         }
         if live.external[..i].contains(r) {
-            return Err(RunError::Process(format!(
-                "--external names robot {r} twice"
-            )));
+            return Err(ProcessError::Live(format!("--external names robot {r} twice")).into());
         }
     }
     Ok(spec

@@ -24,7 +24,7 @@ use cleanup::unique_prefix;
 use launch::{Launcher, Running, bin_dir, describe_exit, spawn};
 
 use crate::record::sink::Recorded;
-use crate::run::{Progress, RunError, RunOptions, RunReport, close_run, open_run};
+use crate::run::{ProcessError, Progress, RunError, RunOptions, RunReport, close_run, open_run};
 use crate::scenario::Loaded;
 use agents::process::AgentJob;
 use ipc_types::iox::{self, Limits, Services};
@@ -96,12 +96,12 @@ pub fn run_multi_process(
     // About 7 descriptors per agent process in the orchestrator (measured: 6.5), plus slack.
     let need = 7 * groups.len() as u64 + 64;
     if nofile < need {
-        return Err(RunError::Process(format!(
-            "{} agent processes need about {need} open files but the limit is {nofile}; \
-             raise it (`ulimit -n {need}` or /etc/security/limits.conf) or host several robots \
-             per process with --agents-per-process",
-            groups.len()
-        )));
+        return Err(ProcessError::OpenFiles {
+            processes: groups.len(),
+            need,
+            limit: nofile,
+        }
+        .into());
     }
     let prefix = match &popts.live.iox_prefix {
         Some(p) => {
@@ -115,7 +115,10 @@ pub fn run_multi_process(
         plant_stdin: None,
         prefix: prefix.clone(),
     };
-    let ipc = |e: iox::IpcError| RunError::Process(e.to_string());
+    let ipc = |e: iox::IpcError| ProcessError::Ipc {
+        what: "shared memory".into(),
+        detail: e.to_string(),
+    };
     let cfg = iox::config(&prefix).map_err(ipc)?;
     let node = iox::node_without_signal_handling(&cfg, "orchestrator").map_err(ipc)?;
     let entry_bytes = std::mem::size_of::<LogEntry>() * n.max(1);
@@ -134,19 +137,18 @@ pub fn run_multi_process(
         .subscriber_builder()
         .buffer_size(log_buffer)
         .create()
-        .map_err(|e| RunError::Process(format!("log subscriber: {e:?}")))?;
+        .map_err(|e| ipc_err("log subscriber", e))?;
     let stall_sub = sv
         .stall
         .subscriber_builder()
         .create()
-        .map_err(|e| RunError::Process(format!("stall subscriber: {e:?}")))?;
+        .map_err(|e| ipc_err("stall subscriber", e))?;
 
     // Created before any child starts, so every child inherits it; closed (and gone) when the
     // last process of the run exits.
     let bell = match wake {
         Wake::Futex => Some(
-            ipc_types::doorbell::Doorbell::create(&prefix)
-                .map_err(|e| RunError::Process(e.to_string()))?,
+            ipc_types::doorbell::Doorbell::create(&prefix).map_err(|e| ipc_err("doorbell", e))?,
         ),
         Wake::Events => None,
     };
@@ -189,7 +191,10 @@ pub fn run_multi_process(
     let mut stdin = plant.child.stdin.take().expect("piped stdin");
     let job = serde_json::to_string(&plant_job).expect("a job always serialises");
     running.procs.push(plant);
-    writeln!(stdin, "{job}").map_err(|e| RunError::Process(format!("plant job: {e}")))?;
+    writeln!(stdin, "{job}").map_err(|source| ProcessError::Job {
+        what: "plant",
+        source,
+    })?;
     running.plant_stdin = Some(stdin);
     for (i, g) in groups.iter().enumerate() {
         let ids: Vec<u32> = g.iter().map(|a| a.robot).collect();
@@ -213,9 +218,10 @@ pub fn run_multi_process(
         // One write: serde_json straight into the pipe makes a system call per token, and the
         // agent a read per call (N = 10,000 in 2 agent processes: 5.9 s of start-up).
         let job = serde_json::to_vec(&job).expect("a job always serialises");
-        stdin
-            .write_all(&job)
-            .map_err(|e| RunError::Process(format!("agent job: {e}")))?;
+        stdin.write_all(&job).map_err(|source| ProcessError::Job {
+            what: "agent",
+            source,
+        })?;
         drop(stdin);
     }
 
@@ -248,15 +254,18 @@ pub fn run_multi_process(
                 Ok(Some(s)) => s,
                 Ok(None) => break,
                 Err(e) => {
-                    failure = Some(RunError::Process(format!("log receive: {e:?}")));
+                    failure = Some(ProcessError::Lockstep(format!("log receive: {e:?}")).into());
                     break 'outer;
                 }
             };
             let step = sample.user_header().step;
             if step != next {
-                failure = Some(RunError::Process(format!(
-                    "log record of step {step} arrived when step {next} was due"
-                )));
+                failure = Some(
+                    ProcessError::Lockstep(format!(
+                        "log record of step {step} arrived when step {next} was due"
+                    ))
+                    .into(),
+                );
                 break 'outer;
             }
             let recorded = sink.record(step, sample.payload());
@@ -291,10 +300,14 @@ pub fn run_multi_process(
             && let Some((i, status)) = running.failed()
         {
             let what = running.procs[i].what.clone();
-            failure = Some(RunError::Process(format!(
-                "{what} {} at step {next}; the log holds steps 0..{next}",
-                describe_exit(status)
-            )));
+            failure = Some(
+                ProcessError::Exited {
+                    what,
+                    how: describe_exit(status),
+                    step: next,
+                }
+                .into(),
+            );
             break;
         }
         let limit = if next == 0 { startup_grace } else { step_limit };
@@ -306,30 +319,25 @@ pub fn run_multi_process(
                 publishers,
             )
         {
-            failure = Some(RunError::Process(m));
+            failure = Some(ProcessError::NotConnected(m).into());
             break;
         }
         if last_progress.elapsed() > limit {
-            let who = match last_stall {
-                Some(s) if s.step == next => {
-                    let ids: Vec<String> = s
+            let e = match last_stall {
+                Some(s) if s.step == next => ProcessError::NoCommand {
+                    robots: s
                         .robots
                         .iter()
-                        .filter(|&&r| r != u32::MAX)
-                        .map(ToString::to_string)
-                        .collect();
-                    format!(
-                        "robot(s) {} sent no command for step {next} within {:?} ({} missing)",
-                        ids.join(", "),
-                        limit,
-                        s.missing
-                    )
-                }
-                _ => format!("the plant made no progress on step {next} within {limit:?}"),
+                        .copied()
+                        .filter(|&r| r != u32::MAX)
+                        .collect(),
+                    missing: s.missing,
+                    step: next,
+                    limit,
+                },
+                _ => ProcessError::NoProgress { step: next, limit },
             };
-            failure = Some(RunError::Process(format!(
-                "{who}; the log holds steps 0..{next}"
-            )));
+            failure = Some(e.into());
             break;
         }
         if stop() {
@@ -358,11 +366,11 @@ pub fn run_multi_process(
                 match p.child.try_wait() {
                     Ok(Some(s)) if !s.success() => {
                         failure.get_or_insert_with(|| {
-                            RunError::Process(format!(
-                                "{} {} after the run",
-                                p.what,
-                                describe_exit(s)
-                            ))
+                            ProcessError::ExitedAfter {
+                                what: p.what.clone(),
+                                how: describe_exit(s),
+                            }
+                            .into()
                         });
                         break;
                     }
@@ -414,5 +422,15 @@ fn read_pacing(out: &std::path::Path) -> Result<plant::pacing::Pacing, RunError>
         source,
     })?;
     let _ = std::fs::remove_file(&path);
-    serde_json::from_str(&text).map_err(|e| RunError::Process(format!("pacing report: {e}")))
+    serde_json::from_str(&text).map_err(|e| {
+        ProcessError::Lockstep(format!("the plant's pacing report {}: {e}", path.display())).into()
+    })
+}
+
+/// An iceoryx2 or doorbell error while setting up `what`.
+fn ipc_err(what: &str, e: impl std::fmt::Debug) -> ProcessError {
+    ProcessError::Ipc {
+        what: what.into(),
+        detail: format!("{e:?}"),
+    }
 }

@@ -11,11 +11,13 @@
 mod folder;
 mod in_process;
 pub mod limits;
+mod process_error;
 mod progress;
 pub mod signals;
 
 pub use folder::{close_run, log_header, open_run};
 pub use in_process::{run_in_process, sleep_unless_stopped};
+pub use process_error::ProcessError;
 pub use progress::Progress;
 
 use crate::record::diverge::Divergence;
@@ -92,9 +94,9 @@ pub enum RunError {
         /// The signal that stopped it, if a signal did.
         signal: Option<i32>,
     },
-    /// A process of the multi-process run failed.
-    #[error("{0}")]
-    Process(String),
+    /// A process of the multi-process run failed, or could not be set up.
+    #[error(transparent)]
+    Process(#[from] ProcessError),
 }
 
 impl From<WriteError> for RunError {
