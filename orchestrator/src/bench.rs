@@ -153,6 +153,49 @@ fn run_baseline_within(
         .and_then(|v| v.parse().ok())
 }
 
+/// The medians of one robot count's repetitions [steps/s, us].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Row {
+    n: usize,
+    multi: f64,
+    p50_us: f64,
+    p99_us: f64,
+    in_process: f64,
+    /// NaN when the baseline did not run (it starts one process per robot).
+    baseline: f64,
+}
+
+/// The Markdown table `formation bench` prints.
+fn table(rows: &[Row]) -> String {
+    let mut t = String::from(
+        "| robots | multi-process steps/s | us/step p50 | us/step p99 | in-process steps/s | \
+         baseline steps/s | multi / baseline | multi / in-process |\n\
+         |---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in rows {
+        // The baseline cannot run every size (it starts one process per robot): say so.
+        let (b, ratio) = if r.baseline.is_nan() {
+            ("n/a".to_string(), "n/a".to_string())
+        } else {
+            (
+                format!("{:.0}", r.baseline),
+                format!("{:.2}", r.multi / r.baseline),
+            )
+        };
+        t += &format!(
+            "| {} | {:.0} | {:.1} | {:.1} | {:.0} | {b} | {ratio} | {:.4} |\n",
+            r.n,
+            r.multi,
+            r.p50_us,
+            r.p99_us,
+            r.in_process,
+            r.multi / r.in_process
+        );
+    }
+    t
+}
+
+/// The middle value (the upper of the two middle ones for an even count); NaN for none.
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -246,38 +289,57 @@ pub fn main(a: &BenchArgs) -> ExitCode {
                 baseline.push(s);
             }
         }
-        rows.push((
+        rows.push(Row {
             n,
-            median(&mut multi),
-            median(&mut p50),
-            median(&mut p99),
-            median(&mut inproc),
-            median(&mut baseline),
-        ));
+            multi: median(&mut multi),
+            p50_us: median(&mut p50),
+            p99_us: median(&mut p99),
+            in_process: median(&mut inproc),
+            baseline: median(&mut baseline),
+        });
     }
     drop(tmp_guard);
-    println!(
-        "| robots | multi-process steps/s | us/step p50 | us/step p99 | in-process steps/s | baseline steps/s | multi / baseline | multi / in-process |"
-    );
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
-    for (n, m, p50, p99, ip, b) in rows {
-        // The baseline cannot run every size (it starts one process per robot): say so.
-        let (b, ratio) = if b.is_nan() {
-            ("n/a".to_string(), "n/a".to_string())
-        } else {
-            (format!("{b:.0}"), format!("{:.2}", m / b))
-        };
-        println!(
-            "| {n} | {m:.0} | {p50:.1} | {p99:.1} | {ip:.0} | {b} | {ratio} | {:.4} |",
-            m / ip
-        );
-    }
+    print!("{}", table(&rows));
     ExitCode::SUCCESS
 }
 
 #[cfg(test)]
 mod tests {
-    use super::run_baseline_within;
+    use super::{Row, median, run_baseline_within, table};
+
+    #[test]
+    fn the_median_is_the_middle_repetition_and_nan_for_none() {
+        assert_eq!(median(&mut [5300.0, 4100.0, 5100.0]), 5100.0);
+        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), 3.0);
+        assert!(median(&mut []).is_nan());
+    }
+
+    #[test]
+    fn the_table_gives_the_ratios_and_says_n_a_without_a_baseline() {
+        let row = |n, baseline| Row {
+            n,
+            multi: 5200.0,
+            p50_us: 180.04,
+            p99_us: 420.0,
+            in_process: 52000.0,
+            baseline,
+        };
+        let t = table(&[row(50, 1625.0), row(1000, f64::NAN)]);
+        let lines: Vec<&str> = t.lines().collect();
+        assert_eq!(lines.len(), 4, "{t}");
+        assert!(
+            lines[0].starts_with("| robots | multi-process steps/s |"),
+            "{t}"
+        );
+        assert_eq!(
+            lines[2],
+            "| 50 | 5200 | 180.0 | 420.0 | 52000 | 1625 | 3.20 | 0.1000 |"
+        );
+        assert_eq!(
+            lines[3],
+            "| 1000 | 5200 | 180.0 | 420.0 | 52000 | n/a | n/a | 0.1000 |"
+        );
+    }
     use std::time::{Duration, Instant};
 
     /// A stand-in baseline: prints a figure, or hangs with a child of its own.
