@@ -167,6 +167,7 @@ struct Row {
 
 /// The Markdown table `formation bench` prints.
 fn table(rows: &[Row]) -> String {
+    use std::fmt::Write as _;
     let mut t = String::from(
         "| robots | multi-process steps/s | us/step p50 | us/step p99 | in-process steps/s | \
          baseline steps/s | multi / baseline | multi / in-process |\n\
@@ -182,8 +183,9 @@ fn table(rows: &[Row]) -> String {
                 format!("{:.2}", r.multi / r.baseline),
             )
         };
-        t += &format!(
-            "| {} | {:.0} | {:.1} | {:.1} | {:.0} | {b} | {ratio} | {:.4} |\n",
+        let _ = writeln!(
+            t,
+            "| {} | {:.0} | {:.1} | {:.1} | {:.0} | {b} | {ratio} | {:.4} |",
             r.n,
             r.multi,
             r.p50_us,

@@ -391,6 +391,16 @@ fn run(a: &RunArgs) -> ExitCode {
         };
         run_multi_process(&loaded, &opts, &popts, &stop)
     };
+    report(a, loaded.spec.steps, &opts.out, result)
+}
+
+/// Says how the run ended and gives its exit code (the table in the README).
+fn report(
+    a: &RunArgs,
+    steps: u64,
+    out: &std::path::Path,
+    result: Result<crate::run::RunReport, RunError>,
+) -> ExitCode {
     match result {
         Ok(r) if r.diverged.is_some() => {
             let d = r.diverged.as_ref().expect("checked");
@@ -405,10 +415,10 @@ fn run(a: &RunArgs) -> ExitCode {
         }
         Ok(r) => {
             if !a.quiet {
-                let sps = loaded.spec.steps as f64 / r.wall.as_secs_f64().max(1e-9);
+                let sps = steps as f64 / r.wall.as_secs_f64().max(1e-9);
                 eprintln!(
                     "{} steps in {:.2} s ({:.0} steps/s); wrote {}",
-                    loaded.spec.steps,
+                    steps,
                     r.wall.as_secs_f64(),
                     sps,
                     r.out.display()
@@ -418,7 +428,7 @@ fn run(a: &RunArgs) -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e @ RunError::Interrupted { signal, .. }) => {
-            eprintln!("{e} (in {})", opts.out.display());
+            eprintln!("{e} (in {})", out.display());
             ExitCode::from(signal.map_or(EXIT_INTERRUPTED, |s| 128 + s as u8))
         }
         Err(e @ RunError::Process(ProcessError::Live(_) | ProcessError::OpenFiles { .. })) => {

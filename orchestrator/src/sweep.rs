@@ -132,18 +132,15 @@ pub fn sweep_csv(points: &[Point]) -> String {
     s
 }
 
-/// Runs the sweep.
-pub fn main(a: &SweepArgs) -> ExitCode {
-    let lat = match parse_latencies(&a.latency) {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
-    };
+/// One grid point: latency, loss probability, seed.
+type GridPoint = (Dur, f64, u64);
+
+/// The grid of `a` and every point's scenario, all checked before any process starts; the
+/// message of bad input otherwise.
+fn load_grid(a: &SweepArgs) -> Result<(Vec<GridPoint>, Vec<scenario::Loaded>), String> {
+    let lat = parse_latencies(&a.latency)?;
     if let Some(p) = a.loss.iter().find(|p| !(0.0..=1.0).contains(*p)) {
-        eprintln!("error: --loss: {p} is not a probability in [0, 1]");
-        return ExitCode::from(2);
+        return Err(format!("--loss: {p} is not a probability in [0, 1]"));
     }
     let mut grid = Vec::new();
     for &l in &lat {
@@ -153,7 +150,6 @@ pub fn main(a: &SweepArgs) -> ExitCode {
             }
         }
     }
-    // Check every point's scenario before any process starts.
     let mut loaded = Vec::with_capacity(grid.len());
     for &(l, p, seed) in &grid {
         let ov = Overrides {
@@ -168,27 +164,80 @@ pub fn main(a: &SweepArgs) -> ExitCode {
             stale: a.stale.clone(),
             ..Overrides::default()
         };
-        match scenario::resolve(&a.scenario, &ov) {
-            Ok(x) => loaded.push(x),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(2);
-            }
-        }
+        loaded.push(scenario::resolve(&a.scenario, &ov).map_err(|e| e.to_string())?);
     }
     let specs: Vec<&crate::spec::RunSpec> = loaded.iter().map(|l| &l.spec).collect();
     let n = specs.first().map_or(1, |s| s.robots());
     let agent_processes = (!a.in_process).then(|| n.div_ceil(Hosting::Auto.per_process(n)));
-    if let Err(e) =
-        crate::run::limits::check_sweep(&specs, &a.out, a.log_every, a.jobs, agent_processes)
-    {
-        eprintln!("error: {e}");
-        return ExitCode::from(2);
+    crate::run::limits::check_sweep(&specs, &a.out, a.log_every, a.jobs, agent_processes)
+        .map_err(|e| e.to_string())?;
+    Ok((grid, loaded))
+}
+
+/// Runs one grid point into its folder under `a.out/runs`; says on `bar` when it diverged or
+/// failed.
+fn run_point(
+    a: &SweepArgs,
+    point: GridPoint,
+    loaded: &scenario::Loaded,
+    bar: &ProgressBar,
+) -> Point {
+    let (l, p, seed) = point;
+    let l = l.millis().unwrap_or(l.value() * loaded.spec.dt * 1000.0);
+    let opts = RunOptions {
+        out: a
+            .out
+            .join("runs")
+            .join(format!("lat{l}ms-loss{p}-seed{seed}")),
+        log_every: a.log_every,
+        quiet: true,
+        plots: false,
+        figure_size: crate::plot::FigureSize::default(),
+        realtime: None,
+    };
+    let r = if a.in_process {
+        run_in_process(loaded, &opts, &|| false)
+    } else {
+        let popts = ProcessOptions {
+            step_deadline: Duration::from_secs(5),
+            // Runs at once would pin their plants to the same CPU.
+            placement: if a.jobs > 1 {
+                Placement::Os
+            } else {
+                Placement::default()
+            },
+            ..ProcessOptions::default()
+        };
+        run_multi_process(loaded, &opts, &popts, &|| false)
+    };
+    let (summary, status, reason) = match r {
+        Ok(r) => match &r.diverged {
+            None => (Some(r.summary), "ok", String::new()),
+            Some(d) => {
+                let why = d.to_string();
+                bar.println(format!("run lat {l} ms, loss {p}, seed {seed}: {why}"));
+                (Some(r.summary), "diverged", why)
+            }
+        },
+        Err(e) => {
+            bar.println(format!("run lat {l} ms, loss {p}, seed {seed} failed: {e}"));
+            (None, "failed", e.to_string())
+        }
+    };
+    Point {
+        latency_ms: l,
+        loss: p,
+        seed,
+        summary,
+        status,
+        reason,
+        depth: depths(&loaded.spec.parents()),
     }
-    if let Err(e) = std::fs::create_dir_all(&a.out) {
-        eprintln!("error: {}: {e}", a.out.display());
-        return ExitCode::FAILURE;
-    }
+}
+
+/// Runs every point, `a.jobs` at a time; the points in grid order.
+fn run_grid(a: &SweepArgs, grid: &[GridPoint], loaded: &[scenario::Loaded]) -> Vec<Point> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {
@@ -200,112 +249,70 @@ pub fn main(a: &SweepArgs) -> ExitCode {
         b
     };
     let results: Mutex<Vec<Option<Point>>> = Mutex::new(vec![None; grid.len()]);
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let failed = std::sync::atomic::AtomicBool::new(false);
+    let next = AtomicUsize::new(0);
     std::thread::scope(|s| {
         for _ in 0..a.jobs.max(1) {
             s.spawn(|| {
                 loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let i = next.fetch_add(1, Ordering::Relaxed);
                     if i >= grid.len() {
                         break;
                     }
-                    let (l, p, seed) = grid[i];
-                    let l = l.millis().unwrap_or(l.value() * loaded[i].spec.dt * 1000.0);
-                    let dir = a
-                        .out
-                        .join("runs")
-                        .join(format!("lat{l}ms-loss{p}-seed{seed}"));
-                    let opts = RunOptions {
-                        out: dir,
-                        log_every: a.log_every,
-                        quiet: true,
-                        plots: false,
-                        figure_size: crate::plot::FigureSize::default(),
-                        realtime: None,
-                    };
-                    let r = if a.in_process {
-                        run_in_process(&loaded[i], &opts, &|| false)
-                    } else {
-                        let popts = ProcessOptions {
-                            step_deadline: Duration::from_secs(5),
-                            // Runs at once would pin their plants to the same CPU.
-                            placement: if a.jobs > 1 {
-                                Placement::Os
-                            } else {
-                                Placement::default()
-                            },
-                            ..ProcessOptions::default()
-                        };
-                        run_multi_process(&loaded[i], &opts, &popts, &|| false)
-                    };
-                    let (summary, status, reason) = match r {
-                        Ok(r) => match &r.diverged {
-                            None => (Some(r.summary), "ok", String::new()),
-                            Some(d) => {
-                                let why = d.to_string();
-                                bar.println(format!(
-                                    "run lat {l} ms, loss {p}, seed {seed}: {why}"
-                                ));
-                                (Some(r.summary), "diverged", why)
-                            }
-                        },
-                        Err(e) => {
-                            bar.println(format!(
-                                "run lat {l} ms, loss {p}, seed {seed} failed: {e}"
-                            ));
-                            failed.store(true, std::sync::atomic::Ordering::Relaxed);
-                            (None, "failed", e.to_string())
-                        }
-                    };
-                    let depth = depths(&loaded[i].spec.parents());
-                    results.lock().expect("no panics while held")[i] = Some(Point {
-                        latency_ms: l,
-                        loss: p,
-                        seed,
-                        summary,
-                        status,
-                        reason,
-                        depth,
-                    });
+                    let point = run_point(a, grid[i], &loaded[i], &bar);
+                    results.lock().expect("no panics while held")[i] = Some(point);
                     bar.inc(1);
                 }
             });
         }
     });
     bar.finish_and_clear();
-    let points: Vec<Point> = results
+    results
         .into_inner()
         .expect("no panics while held")
         .into_iter()
         .flatten()
-        .collect();
+        .collect()
+}
+
+/// Writes sweep.csv and the sweep figures, prints the table (and the JSON with `--json`).
+fn write_outputs(a: &SweepArgs, points: &[Point]) -> Result<(), String> {
     let csv_path = a.out.join("sweep.csv");
-    if let Err(e) = write_atomic(&csv_path, &sweep_csv(&points)) {
-        eprintln!("error: {}: {e}", csv_path.display());
-        return ExitCode::FAILURE;
-    }
-    match crate::plot::sweep::write_sweep_plots(&a.out, &points) {
-        Ok(files) => {
-            if !a.quiet {
-                for f in files {
-                    eprintln!("wrote {}", f.display());
-                }
-            }
-        }
-        Err(e) => {
-            eprintln!("error: sweep plots: {e}");
-            return ExitCode::FAILURE;
-        }
-    }
+    write_atomic(&csv_path, &sweep_csv(points))
+        .map_err(|e| format!("{}: {e}", csv_path.display()))?;
+    let files = crate::plot::sweep::write_sweep_plots(&a.out, points)
+        .map_err(|e| format!("sweep plots: {e}"))?;
     if !a.quiet {
+        for f in files {
+            eprintln!("wrote {}", f.display());
+        }
         eprintln!("wrote {}", csv_path.display());
-        eprint!("{}", sweep_table(&points));
+        eprint!("{}", sweep_table(points));
     }
     if a.json {
-        println!("{}", sweep_json(&points));
+        println!("{}", sweep_json(points));
     }
-    if failed.load(std::sync::atomic::Ordering::Relaxed) {
+    Ok(())
+}
+
+/// Runs the sweep: exit 0, 1 when a run or an output failed, 2 on bad input.
+pub fn main(a: &SweepArgs) -> ExitCode {
+    let (grid, loaded) = match load_grid(a) {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Err(e) = std::fs::create_dir_all(&a.out) {
+        eprintln!("error: {}: {e}", a.out.display());
+        return ExitCode::FAILURE;
+    }
+    let points = run_grid(a, &grid, &loaded);
+    if let Err(e) = write_outputs(a, &points) {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
+    if points.iter().any(|p| p.status == "failed") {
         ExitCode::FAILURE
     } else {
         ExitCode::SUCCESS

@@ -13,7 +13,11 @@
 use crate::{Plant, PlantConfig};
 use anyhow::{Context, Result, bail};
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::listener::ListenerWaitError;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use ipc_types::LogEntry;
@@ -94,47 +98,59 @@ fn read_job() -> Result<PlantJob> {
     serde_json::from_str(&line).context("parse the job")
 }
 
-/// Runs the plant's side of the lockstep for a whole run.
-pub fn run(job: &PlantJob) -> Result<()> {
-    let cfg = iox::config(&job.prefix)?;
-    let node = iox::node(&cfg, "plant")?;
-    let sv = Services::open(&node)?;
-    let n = job.plant.initial.len();
-    let states_pub = sv
-        .states
-        .publisher_builder()
-        .initial_max_slice_len(n)
-        .create()
-        .map_err(iox::err("states publisher"))?;
-    let states_ntf = sv
-        .states_ev
-        .notifier_builder()
-        .create()
-        .map_err(iox::err("states notifier"))?;
-    let cmd_sub = sv
-        .commands
-        .subscriber_builder()
-        .create()
-        .map_err(iox::err("commands subscriber"))?;
-    let cmd_lst = sv
-        .commands_ev
-        .listener_builder()
-        .create()
-        .map_err(iox::err("commands listener"))?;
-    let log_pub = sv
-        .log
-        .publisher_builder()
-        .initial_max_slice_len(n)
-        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-        .create()
-        .map_err(iox::err("log publisher"))?;
-    let stall_pub = sv
-        .stall
-        .publisher_builder()
-        .create()
-        .map_err(iox::err("stall publisher"))?;
+/// The plant's ports on the run's services.
+struct Ports {
+    states_pub: Publisher<ipc::Service, [RobotState], StatesHeader>,
+    states_ntf: Notifier<ipc::Service>,
+    cmd_sub: Subscriber<ipc::Service, [Command], ()>,
+    cmd_lst: Listener<ipc::Service>,
+    log_pub: Publisher<ipc::Service, [LogEntry], LogHeader>,
+    stall_pub: Publisher<ipc::Service, Stall, ()>,
+}
 
-    // Every agent process must be connected before step 0, or its first states are lost.
+impl Ports {
+    /// Opens every port of the plant on `sv` for `n` robots.
+    fn open(sv: &Services, n: usize) -> Result<Self> {
+        Ok(Self {
+            states_pub: sv
+                .states
+                .publisher_builder()
+                .initial_max_slice_len(n)
+                .create()
+                .map_err(iox::err("states publisher"))?,
+            states_ntf: sv
+                .states_ev
+                .notifier_builder()
+                .create()
+                .map_err(iox::err("states notifier"))?,
+            cmd_sub: sv
+                .commands
+                .subscriber_builder()
+                .create()
+                .map_err(iox::err("commands subscriber"))?,
+            cmd_lst: sv
+                .commands_ev
+                .listener_builder()
+                .create()
+                .map_err(iox::err("commands listener"))?,
+            log_pub: sv
+                .log
+                .publisher_builder()
+                .initial_max_slice_len(n)
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                .create()
+                .map_err(iox::err("log publisher"))?,
+            stall_pub: sv
+                .stall
+                .publisher_builder()
+                .create()
+                .map_err(iox::err("stall publisher"))?,
+        })
+    }
+}
+
+/// Waits until every agent process is connected (before step 0, or its first states are lost).
+fn wait_for_agents(sv: &Services, node: &Node<ipc::Service>, job: &PlantJob) -> Result<()> {
     let p = job.agent_processes;
     let t0 = Instant::now();
     while sv.states.dynamic_config().number_of_subscribers() < p
@@ -153,6 +169,51 @@ pub fn run(job: &PlantJob) -> Result<()> {
             bail!("terminated while waiting for the agents");
         }
     }
+    Ok(())
+}
+
+/// Writes the step timing (`job.timing_path`, benchmarks) and the pacing report
+/// (`job.pacing_path`) of a loop that started at `loop_start`.
+fn write_reports(
+    job: &PlantJob,
+    times: &mut [u32],
+    pacer: Option<&crate::pacing::Pacer>,
+    loop_start: Instant,
+) -> Result<()> {
+    if let Some(path) = &job.timing_path {
+        let total = loop_start.elapsed().as_secs_f64();
+        times.sort_unstable();
+        let q = |f: f64| f64::from(times[((times.len() - 1) as f64 * f) as usize]) / 1e3;
+        let t = StepTiming {
+            steps_per_s: job.steps as f64 / total,
+            p50_us: q(0.5),
+            p99_us: q(0.99),
+        };
+        std::fs::write(path, serde_json::to_string(&t)?).context("write the timing file")?;
+    }
+    if let (Some(p), Some(path)) = (pacer, &job.pacing_path) {
+        let report = p.report(loop_start.elapsed());
+        std::fs::write(path, serde_json::to_string(&report)?).context("write the pacing file")?;
+    }
+    Ok(())
+}
+
+/// Runs the plant's side of the lockstep for a whole run.
+pub fn run(job: &PlantJob) -> Result<()> {
+    let cfg = iox::config(&job.prefix)?;
+    let node = iox::node(&cfg, "plant")?;
+    let sv = Services::open(&node)?;
+    let n = job.plant.initial.len();
+    let Ports {
+        states_pub,
+        states_ntf,
+        cmd_sub,
+        cmd_lst,
+        log_pub,
+        stall_pub,
+    } = Ports::open(&sv, n)?;
+    wait_for_agents(&sv, &node, job)?;
+    let p = job.agent_processes;
 
     let bell = job
         .doorbell_fd
@@ -178,19 +239,8 @@ pub fn run(job: &PlantJob) -> Result<()> {
     let mut t_prev = loop_start;
     // The states of the step whose log record is still to be published.
     let mut prev = plant.states().to_vec();
-    let publish_log = |k: u64, states: &[RobotState], cmds: &[Command]| -> Result<()> {
-        let mut rec = log_pub.loan_slice_uninit(n).map_err(iox::err("loan log"))?;
-        *rec.user_header_mut() = LogHeader {
-            step: k,
-            robots: n as u64,
-        };
-        let rec = rec.write_from_fn(|i| LogEntry {
-            state: states[i],
-            cmd: cmds[i],
-        });
-        rec.send().map_err(iox::err("send log"))?;
-        Ok(())
-    };
+    let publish_log =
+        |k, states: &[RobotState], cmds: &[Command]| publish_log(&log_pub, k, states, cmds);
     let mut pacer = job
         .realtime
         .map(|f| crate::pacing::Pacer::new(job.plant.dt, f, job.steps));
@@ -199,26 +249,14 @@ pub fn run(job: &PlantJob) -> Result<()> {
         if let Some(p) = &mut pacer {
             std::thread::sleep(p.ready(k, loop_start.elapsed()));
         }
-        let mut sample = states_pub
-            .loan_slice_uninit(n)
-            .map_err(iox::err("loan states"))?;
-        *sample.user_header_mut() = StatesHeader {
-            step: k,
-            robots: n as u64,
-            last: u64::from(last),
-        };
         let states = plant.states();
-        let sample = sample.write_from_fn(|i| states[i]);
-        sample.send().map_err(iox::err("send states"))?;
-        match &bell {
-            Some(b) => {
-                b.ring_states();
-                notify_taps(&sv.states_ev, &states_ntf, p);
-            }
-            None => {
-                states_ntf.notify().map_err(iox::err("notify states"))?;
-            }
-        }
+        let wake = StatesWake {
+            bell: bell.as_ref(),
+            ev: &sv.states_ev,
+            ntf: &states_ntf,
+            agent_processes: p,
+        };
+        publish_states(&states_pub, &wake, k, last, states)?;
         // The record of the previous step goes out while the agents compute this one: it is off
         // the path from the last command to the next states.
         if k > 0 {
@@ -260,24 +298,72 @@ pub fn run(job: &PlantJob) -> Result<()> {
             t_prev = now;
         }
     }
-    if let Some(path) = &job.timing_path {
-        let total = loop_start.elapsed().as_secs_f64();
-        times.sort_unstable();
-        let q = |f: f64| f64::from(times[((times.len() - 1) as f64 * f) as usize]) / 1e3;
-        let t = StepTiming {
-            steps_per_s: job.steps as f64 / total,
-            p50_us: q(0.5),
-            p99_us: q(0.99),
-        };
-        std::fs::write(path, serde_json::to_string(&t)?).context("write the timing file")?;
-    }
-    if let (Some(p), Some(path)) = (&pacer, &job.pacing_path) {
-        let report = p.report(loop_start.elapsed());
-        std::fs::write(path, serde_json::to_string(&report)?).context("write the pacing file")?;
-    }
+    write_reports(job, &mut times, pacer.as_ref(), loop_start)?;
     // Wait until the orchestrator has read the log and closes our standard input.
     let mut rest = Vec::new();
     let _ = std::io::Read::read_to_end(&mut std::io::stdin(), &mut rest);
+    Ok(())
+}
+
+/// Publishes step `k`'s log record: the states of step k and the commands computed from them.
+#[inline]
+fn publish_log(
+    log_pub: &Publisher<ipc::Service, [LogEntry], LogHeader>,
+    k: u64,
+    states: &[RobotState],
+    cmds: &[Command],
+) -> Result<()> {
+    let n = states.len();
+    let mut rec = log_pub.loan_slice_uninit(n).map_err(iox::err("loan log"))?;
+    *rec.user_header_mut() = LogHeader {
+        step: k,
+        robots: n as u64,
+    };
+    let rec = rec.write_from_fn(|i| LogEntry {
+        state: states[i],
+        cmd: cmds[i],
+    });
+    rec.send().map_err(iox::err("send log"))?;
+    Ok(())
+}
+
+/// How the agents (and taps) learn of new states: the doorbell, else the states event.
+struct StatesWake<'a> {
+    bell: Option<&'a Doorbell>,
+    ev: &'a iox::EventService,
+    ntf: &'a Notifier<ipc::Service>,
+    agent_processes: usize,
+}
+
+/// Publishes the states of step `k` (`last`: the run's last step) and wakes their readers.
+#[inline]
+fn publish_states(
+    states_pub: &Publisher<ipc::Service, [RobotState], StatesHeader>,
+    wake: &StatesWake<'_>,
+    k: u64,
+    last: bool,
+    states: &[RobotState],
+) -> Result<()> {
+    let n = states.len();
+    let mut sample = states_pub
+        .loan_slice_uninit(n)
+        .map_err(iox::err("loan states"))?;
+    *sample.user_header_mut() = StatesHeader {
+        step: k,
+        robots: n as u64,
+        last: u64::from(last),
+    };
+    let sample = sample.write_from_fn(|i| states[i]);
+    sample.send().map_err(iox::err("send states"))?;
+    match wake.bell {
+        Some(b) => {
+            b.ring_states();
+            notify_taps(wake.ev, wake.ntf, wake.agent_processes);
+        }
+        None => {
+            wake.ntf.notify().map_err(iox::err("notify states"))?;
+        }
+    }
     Ok(())
 }
 

@@ -161,6 +161,7 @@ mod tests {
     type Row = (Option<u32>, f64, f64, Pose);
 
     #[test]
+    #[allow(clippy::too_many_lines)] // one table of cases, read top to bottom
     fn shipped_scenarios_match_the_tables_of_section_13a() {
         let h = PI / 2.0;
         let line = Path::Line {

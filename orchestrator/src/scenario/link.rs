@@ -427,6 +427,7 @@ stale = "predict"
     }
 
     #[test]
+    #[allow(clippy::too_many_lines)] // one table of cases, read top to bottom
     fn invalid_links_are_reported_at_the_field() {
         let net = |body: &str| two_followers("", "", &format!("[network]\n{body}\n"));
         // Each body starts on line 13, below `[network]`.

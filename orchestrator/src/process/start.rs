@@ -1,0 +1,240 @@
+//! Setting a multi-process run up: who hosts which robot, the run's shared memory (services,
+//! the orchestrator's ports, the doorbell), and the plant and agent processes with their jobs.
+
+use super::launch::{Launcher, Running, spawn};
+use super::{CpuPlan, ProcessOptions, Wake};
+use crate::run::{ProcessError, RunError, RunOptions};
+use crate::spec::RunSpec;
+use agents::AgentConfig;
+use agents::process::AgentJob;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use ipc_types::LogEntry;
+use ipc_types::doorbell::Doorbell;
+use ipc_types::iox::{self, Limits, Services};
+use ipc_types::plant_to_orchestrator::{LogHeader, Stall};
+use plant::process::PlantJob;
+use std::io::Write;
+use std::path::Path;
+
+/// Which robots each agent process hosts, and who else publishes commands.
+#[derive(Debug, Clone)]
+pub(super) struct Layout {
+    /// The robots' controllers of each agent process, in process order.
+    pub groups: Vec<Vec<AgentConfig>>,
+    /// Robots per agent process (the last may host fewer).
+    pub per_process: usize,
+    /// Commands publishers the plant waits for: one per agent process and one per external
+    /// robot.
+    pub publishers: usize,
+    /// How the processes wake each other.
+    pub wake: Wake,
+}
+
+impl Layout {
+    /// The layout of `spec` under `popts`.
+    pub fn of(spec: &RunSpec, popts: &ProcessOptions) -> Result<Self, RunError> {
+        let per_process = popts.agents_per_process.per_process(spec.robots());
+        let internal = super::live::internal_agents(spec, &popts.live)?;
+        let groups: Vec<Vec<AgentConfig>> =
+            internal.chunks(per_process).map(<[_]>::to_vec).collect();
+        Ok(Self {
+            publishers: groups.len() + popts.live.external.len(),
+            groups,
+            per_process,
+            wake: popts.live.wake(popts.wake),
+        })
+    }
+}
+
+/// Refuses a layout whose agent processes need more open files than the limit allows (about 7
+/// descriptors per agent process in the orchestrator, measured 6.5, plus slack).
+pub(super) fn check_open_files(processes: usize, limit: u64) -> Result<(), ProcessError> {
+    let need = 7 * processes as u64 + 64;
+    if limit < need {
+        return Err(ProcessError::OpenFiles {
+            processes,
+            need,
+            limit,
+        });
+    }
+    Ok(())
+}
+
+/// The orchestrator's side of the run's shared memory. Fields drop in order: its ports first,
+/// then the services, then the node.
+pub(super) struct Ipc {
+    /// Log records from the plant.
+    pub log_sub: Subscriber<ipc::Service, [LogEntry], LogHeader>,
+    /// Stall reports from the plant.
+    pub stall_sub: Subscriber<ipc::Service, Stall, ()>,
+    /// Every service of the run.
+    pub sv: Services,
+    _node: Node<ipc::Service>,
+}
+
+/// An iceoryx2 or doorbell error while setting up `what`.
+pub(super) fn ipc_err(what: &str, e: impl std::fmt::Debug) -> ProcessError {
+    ProcessError::Ipc {
+        what: what.into(),
+        detail: format!("{e:?}"),
+    }
+}
+
+impl Ipc {
+    /// Creates every service of a run of `n` robots under `prefix` with its limits, and the
+    /// orchestrator's subscribers.
+    pub fn create(
+        prefix: &str,
+        n: usize,
+        layout: &Layout,
+        popts: &ProcessOptions,
+    ) -> Result<Self, ProcessError> {
+        let ipc = |e: iox::IpcError| ipc_err("shared memory", e);
+        let cfg = iox::config(prefix).map_err(ipc)?;
+        let node = iox::node_without_signal_handling(&cfg, "orchestrator").map_err(ipc)?;
+        let entry_bytes = std::mem::size_of::<LogEntry>() * n.max(1);
+        let log_buffer = ((8usize << 20) / entry_bytes).clamp(16, 4096);
+        let limits = Limits {
+            agent_processes: layout.publishers,
+            log_buffer,
+            taps: popts.live.taps,
+        };
+        let sv = Services::create(&node, &limits).map_err(ipc)?;
+        let log_sub = sv
+            .log
+            .subscriber_builder()
+            .buffer_size(log_buffer)
+            .create()
+            .map_err(|e| ipc_err("log subscriber", e))?;
+        let stall_sub = sv
+            .stall
+            .subscriber_builder()
+            .create()
+            .map_err(|e| ipc_err("stall subscriber", e))?;
+        Ok(Self {
+            log_sub,
+            stall_sub,
+            sv,
+            _node: node,
+        })
+    }
+}
+
+/// The run's doorbell when it wakes by futex. Created before any child starts, so every child
+/// inherits it; closed (and gone) when the last process of the run exits.
+pub(super) fn doorbell(wake: Wake, prefix: &str) -> Result<Option<Doorbell>, ProcessError> {
+    match wake {
+        Wake::Futex => Ok(Some(
+            Doorbell::create(prefix).map_err(|e| ipc_err("doorbell", e))?,
+        )),
+        Wake::Events => Ok(None),
+    }
+}
+
+/// What the plant process is told on its standard input.
+pub(super) fn plant_job(
+    spec: &RunSpec,
+    opts: &RunOptions,
+    popts: &ProcessOptions,
+    layout: &Layout,
+    prefix: &str,
+    doorbell_fd: Option<i32>,
+) -> PlantJob {
+    PlantJob {
+        prefix: prefix.to_owned(),
+        plant: spec.plant.clone(),
+        steps: spec.steps,
+        agent_processes: layout.publishers,
+        stall_ms: (popts.step_deadline.as_millis() as u64 / 2).max(1),
+        // Longer than the orchestrator waits for external controllers, so that its message, which
+        // names the robots, is the one reported.
+        connect_timeout_ms: (30_000 + 20 * layout.groups.len() as u64)
+            .max(popts.live.external_timeout().as_millis() as u64 + 10_000),
+        spin_us: popts.spin_us,
+        doorbell_fd,
+        timing_path: popts
+            .timing_path
+            .as_ref()
+            .map(|p| p.to_string_lossy().into_owned()),
+        realtime: opts.realtime,
+        pacing_path: opts
+            .realtime
+            .map(|_| pacing_path(&opts.out).to_string_lossy().into_owned()),
+    }
+}
+
+/// Where the plant writes its pacing report (a hidden file of the run folder, read and removed
+/// at the end).
+pub(super) fn pacing_path(out: &Path) -> std::path::PathBuf {
+    out.join(".pacing.json")
+}
+
+/// Starts the plant with `job`; its standard input stays open (closing it lets the plant end).
+pub(super) fn start_plant(
+    bin: &Launcher,
+    job: &PlantJob,
+    cpu: Option<usize>,
+    running: &mut Running,
+) -> Result<(), RunError> {
+    let mut plant = spawn(bin, "plant".into(), cpu)?;
+    let mut stdin = plant.child.stdin.take().expect("piped stdin");
+    let job = serde_json::to_string(job).expect("a job always serialises");
+    running.procs.push(plant);
+    writeln!(stdin, "{job}").map_err(|source| ProcessError::Job {
+        what: "plant",
+        source,
+    })?;
+    running.plant_stdin = Some(stdin);
+    Ok(())
+}
+
+/// What every agent process shares: the run's prefix, wake-up and polling budget.
+pub(super) struct AgentCommon<'a> {
+    /// The run's iceoryx2 prefix.
+    pub prefix: &'a str,
+    /// Robots of the run.
+    pub robots: usize,
+    /// Poll before blocking [us].
+    pub spin_us: u64,
+    /// The doorbell's descriptor, when the run wakes by futex.
+    pub doorbell_fd: Option<i32>,
+}
+
+/// Starts one agent process per group of `layout`, each pinned as `cpus` says.
+pub(super) fn start_agents(
+    bin: &Launcher,
+    layout: &Layout,
+    common: &AgentCommon<'_>,
+    cpus: &CpuPlan,
+    running: &mut Running,
+) -> Result<(), RunError> {
+    for (i, g) in layout.groups.iter().enumerate() {
+        let ids: Vec<u32> = g.iter().map(|a| a.robot).collect();
+        let what = if ids.len() == 1 {
+            format!("agent of robot {}", ids[0])
+        } else {
+            format!("agent of robots {}..={}", ids[0], ids[ids.len() - 1])
+        };
+        let mut p = spawn(bin, what, cpus.agent(i))?;
+        let job = AgentJob {
+            prefix: common.prefix.to_owned(),
+            process: i,
+            robots: g.clone(),
+            n_robots: common.robots,
+            spin_us: common.spin_us,
+            doorbell_fd: common.doorbell_fd,
+            agent_processes: layout.groups.len(),
+        };
+        let mut stdin = p.child.stdin.take().expect("piped stdin");
+        running.procs.push(p);
+        // One write: serde_json straight into the pipe makes a system call per token, and the
+        // agent a read per call (N = 10,000 in 2 agent processes: 5.9 s of start-up).
+        let job = serde_json::to_vec(&job).expect("a job always serialises");
+        stdin.write_all(&job).map_err(|source| ProcessError::Job {
+            what: "agent",
+            source,
+        })?;
+    }
+    Ok(())
+}
