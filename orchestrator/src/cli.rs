@@ -54,6 +54,15 @@ pub enum Cmd {
         /// The run folder.
         dir: PathBuf,
     },
+    /// Draw a run folder's figures again from its scenario.toml and log.bin (after `--no-plots`,
+    /// or at another `--figure-size`).
+    Plot {
+        /// The run folder.
+        dir: PathBuf,
+        /// Printed size of the figures: screen (7 in wide) or column (3.5 in).
+        #[arg(long, value_enum, default_value_t)]
+        figure_size: crate::plot::FigureSize,
+    },
     /// Print a shell completion script: `formation completions bash > ~/.local/share/bash-completion/completions/formation`.
     Completions {
         /// The shell.
@@ -208,6 +217,29 @@ fn whole<T: TryFrom<i64> + Clone + Send + Sync + 'static>(
     min: i64,
 ) -> clap::builder::RangedI64ValueParser<T> {
     clap::builder::RangedI64ValueParser::new().range(min..=i64::MAX)
+}
+
+fn redraw(dir: &std::path::Path, size: crate::plot::FigureSize) -> ExitCode {
+    use crate::plot::run::PlotError;
+    match crate::plot::run::redraw(dir, size) {
+        Ok(files) => {
+            for f in files {
+                println!("{}", f.display());
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            let bad_input = matches!(
+                e,
+                PlotError::Scenario(_)
+                    | PlotError::Log { .. }
+                    | PlotError::RobotCount { .. }
+                    | PlotError::Empty
+            );
+            ExitCode::from(if bad_input { 2 } else { 1 })
+        }
+    }
 }
 
 fn summarize(dir: &std::path::Path) -> ExitCode {
@@ -462,6 +494,7 @@ pub fn main() -> ExitCode {
         }
         Cmd::Export(a) => export(&a),
         Cmd::Summarize { dir } => summarize(&dir),
+        Cmd::Plot { dir, figure_size } => redraw(&dir, figure_size),
         Cmd::Completions { shell } => {
             use clap::CommandFactory;
             clap_complete::generate(

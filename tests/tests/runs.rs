@@ -318,3 +318,47 @@ fn use_dbeta_true_reaches_the_agent_processes_and_changes_the_run() {
     let written = std::fs::read_to_string(d[1].join("scenario.toml")).unwrap();
     assert!(written.contains("use_dbeta = true"), "{written}");
 }
+
+/// Width of a PNG file [px], from its IHDR chunk.
+fn png_width(path: &Path) -> u32 {
+    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(&b[1..4], b"PNG", "{} is not a PNG", path.display());
+    u32::from_be_bytes(b[16..20].try_into().unwrap())
+}
+
+#[test]
+fn formation_plot_redraws_a_run_folders_figures_at_another_size() {
+    let tmp = temp_dir("redraw");
+    let dir = tmp.path().join("r");
+    assert_ok(&short_run(
+        &scenario("paper-line"),
+        &dir,
+        &["--duration", "2"],
+    ));
+    assert!(!dir.join("errors.png").exists(), "--no-plots drew figures");
+    let d = dir.to_str().unwrap();
+    assert_ok(&run(&["plot", d], Duration::from_mins(2)));
+    let screen = png_width(&dir.join("errors.png"));
+    for stem in ["trajectories", "errors", "estimates"] {
+        for ext in ["png", "svg"] {
+            assert!(dir.join(format!("{stem}.{ext}")).exists(), "{stem}.{ext}");
+        }
+    }
+    assert_ok(&run(
+        &["plot", d, "--figure-size", "column"],
+        Duration::from_mins(2),
+    ));
+    let column = png_width(&dir.join("errors.png"));
+    assert!(column < screen, "column {column} px, screen {screen} px");
+    // A folder without a run is bad input.
+    let o = run(
+        &["plot", tmp.path().to_str().unwrap()],
+        Duration::from_mins(1),
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

@@ -153,7 +153,7 @@ fn l_loss(s: &serde_json::Value) -> f64 {
 }
 
 #[test]
-fn a_sweep_with_bad_input_exits_2_before_any_run_and_an_unwritable_folder_exits_1() {
+fn a_sweep_with_bad_input_or_an_unusable_folder_exits_2_before_any_run() {
     let tmp = temp_dir("sweepexit");
     let out = tmp.path().join("sweep");
     for (what, args) in [
@@ -178,10 +178,12 @@ fn a_sweep_with_bad_input_exits_2_before_any_run_and_an_unwritable_folder_exits_
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(!out.exists(), "a sweep folder for an unknown scenario");
-    // A file where the folder should go: nothing can be written, the sweep fails with 1.
+    // A file where the folder should go: bad input, as for `formation run` (checked with the
+    // rest of the grid before any run starts).
     std::fs::write(&out, "a file").unwrap();
     let o = sweep(&out, &GRID);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains(out.to_str().unwrap()), "{err}");
+    assert!(err.contains("exists and is not a folder"), "{err}");
 }

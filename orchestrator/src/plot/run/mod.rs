@@ -72,6 +72,9 @@ pub enum PlotError {
         /// Robots in the scenario.
         spec: usize,
     },
+    /// The run folder's scenario cannot be loaded.
+    #[error(transparent)]
+    Scenario(#[from] crate::scenario::ScenarioError),
     /// The log holds a header but no step.
     #[error("the log holds no step")]
     Empty,
@@ -86,6 +89,16 @@ pub enum PlotError {
         /// What went wrong.
         message: String,
     },
+}
+
+/// Draws the figures of the run folder `dir` again, from its `scenario.toml` and `log.bin`, for
+/// a printed `size` (`formation plot DIR`): after a run made with `--no-plots`, or for a paper.
+pub fn redraw(dir: &Path, size: FigureSize) -> Result<Vec<PathBuf>, PlotError> {
+    let loaded = crate::scenario::load_file(
+        &dir.join("scenario.toml"),
+        &crate::scenario::Overrides::default(),
+    )?;
+    write_plots_sized(dir, &dir.join("log.bin"), &loaded.spec, size)
 }
 
 /// [`write_plots_sized`] at the default [`FigureSize::Screen`].
