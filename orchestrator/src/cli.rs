@@ -63,6 +63,9 @@ pub enum Cmd {
     /// Measure steps/s of the multi-process lockstep beside the in-process run and the plain
     /// iceoryx2 baseline.
     Bench(crate::bench::BenchArgs),
+    /// Serve runs of orchestrators on other machines: run the controllers of the robots they
+    /// place here (`formation run --hosts`; docs/remote.md).
+    Host(crate::remote::HostArgs),
 }
 
 /// Arguments of `formation run`.
@@ -163,6 +166,9 @@ pub struct RunArgs {
     /// Taps, `--iox-prefix` and external controllers (`crate::live`).
     #[command(flatten)]
     pub live: crate::live::LiveArgs,
+    /// Robots on other machines: `--hosts`, `--place`, `--secret-file` (`crate::remote`).
+    #[command(flatten)]
+    pub remote: crate::remote::RemoteArgs,
 }
 
 /// Arguments of `formation export`.
@@ -341,6 +347,13 @@ fn run(a: &RunArgs) -> ExitCode {
         realtime: a.realtime,
     };
     let n = loaded.spec.robots();
+    let remote = match crate::remote::plan(&a.remote, n, &a.live.external) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let agent_processes = (!a.in_process).then(|| n.div_ceil(a.agents_per_process.per_process(n)));
     if let Err(e) = crate::limits::check(&loaded.spec, &opts.out, a.log_every, agent_processes) {
         eprintln!("error: {e}");
@@ -385,6 +398,7 @@ fn run(a: &RunArgs) -> ExitCode {
             spin_us: a.spin_us,
             wake: a.wake,
             live: a.live.clone(),
+            remote,
             ..ProcessOptions::default()
         };
         run_multi_process(&loaded, &opts, &popts, &stop)
@@ -437,6 +451,7 @@ pub fn main() -> ExitCode {
     match std::env::args().nth(1).as_deref() {
         Some(PLANT_SUBCOMMAND) => return plant::process::main(),
         Some(AGENT_SUBCOMMAND) => return agents::process::main(),
+        Some(crate::remote::BRIDGE_SUBCOMMAND) => return crate::remote::bridge::main(),
         _ => {}
     }
     let cli = Cli::parse();
@@ -462,5 +477,6 @@ pub fn main() -> ExitCode {
         }
         Cmd::Bench(a) => crate::bench::main(&a),
         Cmd::Sweep(a) => crate::sweep::main(&a),
+        Cmd::Host(a) => crate::remote::host::main(&a),
     }
 }

@@ -14,6 +14,7 @@ pub mod metrics;
 pub mod multi;
 pub mod plot;
 pub mod provenance;
+pub mod remote;
 pub mod run;
 pub mod scenario;
 pub mod signals;

@@ -60,6 +60,20 @@ pub struct ProcessLayout {
     pub plant_cpu: Option<usize>,
     /// Agent process i was pinned to `agent_cpus[i % len]` (empty: not pinned).
     pub agent_cpus: Vec<usize>,
+    /// Robots whose controllers ran on other machines (`--hosts`); absent when none did.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub hosts: Vec<HostLayout>,
+}
+
+/// One other machine of a run (`formation host`) and the robots it ran.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct HostLayout {
+    /// `host1`, `host2`, ... in `--hosts` order.
+    pub name: String,
+    /// Its zenoh endpoint.
+    pub endpoint: String,
+    /// Robots whose controllers ran there.
+    pub robots: Vec<u32>,
 }
 
 /// What one link (parent state to follower) delivered over the run.

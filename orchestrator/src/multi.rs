@@ -38,6 +38,9 @@ pub struct ProcessOptions {
     pub wake: Wake,
     /// Taps, prefix and external controllers (`crate::live`).
     pub live: crate::live::LiveArgs,
+    /// Robots whose controllers run on other machines, one bridge process per host
+    /// (`crate::remote`).
+    pub remote: Option<crate::remote::RemotePlan>,
 }
 
 /// How the plant and the agent processes wake each other at every step (the data always travels
@@ -192,6 +195,7 @@ impl Default for ProcessOptions {
             spin_us: DEFAULT_SPIN_US,
             wake: Wake::default(),
             live: crate::live::LiveArgs::default(),
+            remote: None,
         }
     }
 }
@@ -466,11 +470,20 @@ pub fn run_multi_process(
     let spec = &loaded.spec;
     let n = spec.robots();
     let k = popts.agents_per_process.per_process(n);
-    let internal = crate::live::internal_agents(spec, &popts.live)?;
+    let remote = popts.remote.as_ref();
+    let mut internal = crate::live::internal_agents(spec, &popts.live)?;
+    internal.retain(|a| !remote.is_some_and(|r| r.is_remote(a.robot)));
     let groups: Vec<Vec<agents::AgentConfig>> = internal.chunks(k).map(<[_]>::to_vec).collect();
-    // Commands publishers the plant waits for: one per agent process and one per external robot.
-    let publishers = groups.len() + popts.live.external.len();
-    let wake = popts.live.wake(popts.wake);
+    let bridges = remote.map_or(0, |r| r.hosts.len());
+    // Commands publishers the plant waits for: one per agent process, one per external robot and
+    // one per bridge to another machine.
+    let publishers = groups.len() + popts.live.external.len() + bridges;
+    // A bridge, like an outside controller, wakes with iceoryx2 events.
+    let wake = if bridges > 0 {
+        Wake::Events
+    } else {
+        popts.live.wake(popts.wake)
+    };
     let dir = bin_dir(popts)?;
     // Only the `formation` binary can stand in for the others (a library test's executable
     // cannot), so the fallback is used only when no folder was given.
@@ -605,6 +618,9 @@ pub fn run_multi_process(
         drop(stdin);
     }
 
+    if let Some(r) = remote {
+        spawn_bridges(r, spec, &prefix, popts, &mut running)?;
+    }
     crate::signals::set_children(running.procs.iter().map(|p| p.child.id() as i32).collect());
     let mut resumed = crate::signals::resumed_count();
     let mut progress = Progress::new(spec.steps, spec.dt, opts.quiet);
@@ -782,8 +798,51 @@ pub fn run_multi_process(
         },
         plant_cpu: cpus.plant,
         agent_cpus: cpus.agents.clone(),
+        hosts: remote.map_or_else(Vec::new, crate::remote::layout),
     });
     close_run(loaded, opts, summary, divergence, wall)
+}
+
+/// Starts one bridge process per host (`formation __bridge`), each with its job on stdin.
+fn spawn_bridges(
+    r: &crate::remote::RemotePlan,
+    spec: &crate::spec::RunSpec,
+    prefix: &str,
+    popts: &ProcessOptions,
+    running: &mut Running,
+) -> Result<(), RunError> {
+    let bin = Launcher {
+        program: std::env::current_exe()
+            .map_err(|e| RunError::Process(format!("cannot locate the formation binary: {e}")))?,
+        arg: Some(crate::remote::BRIDGE_SUBCOMMAND),
+    };
+    for h in &r.hosts {
+        let what = format!(
+            "bridge to {} ({}) of robot(s) {}",
+            h.name,
+            h.endpoint,
+            h.robots
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        let mut p = spawn(&bin, prefix, what, None)?;
+        let job = crate::remote::bridge::job(
+            h,
+            spec,
+            prefix,
+            &r.secret,
+            popts.step_deadline,
+            popts.spin_us,
+        );
+        let mut stdin = p.child.stdin.take().expect("piped stdin");
+        running.procs.push(p);
+        stdin
+            .write_all(&serde_json::to_vec(&job).expect("a job always serialises"))
+            .map_err(|e| RunError::Process(format!("bridge job: {e}")))?;
+    }
+    Ok(())
 }
 
 /// Where the plant writes its pacing report (a hidden file of the run folder, read and removed

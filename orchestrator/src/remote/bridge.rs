@@ -1,0 +1,366 @@
+//! The bridge process (`formation __bridge`): one per host, started and supervised by the
+//! orchestrator like an agent process. Towards the run it is an agent process of the host's
+//! robots: it reads `formation/states` and publishes one `[Command]` slice per step on
+//! `formation/commands` (iceoryx2 events). Towards the host it is a zenoh client: per step one
+//! [`StatesMsg`] out, one [`CommandsMsg`] back.
+//!
+//! It fails (exit 1, naming host, robots and step) when the host refuses the run, when the
+//! host's liveliness token goes (its process or machine is gone), or when the host's commands of
+//! a step do not come within the bridge's deadline (a little shorter than the run's, so that its
+//! message, which names the host, is the one reported).
+
+use super::auth::Secret;
+use super::job::HostJob;
+use super::wire::{CommandsMsg, StatesMsg};
+use super::{Hello, StartReply, StartRequest, keys, zenoh_config};
+use anyhow::{Context, Result, anyhow, bail};
+use iceoryx2::port::listener::ListenerWaitError;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use ipc_types::agents_to_plant::Command;
+use ipc_types::iox::{self, Services};
+use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::sample::{Sample, SampleKind};
+use zenoh::{Session, Wait};
+
+/// What the orchestrator hands a bridge on its standard input.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BridgeJob {
+    /// The run's iceoryx2 prefix.
+    pub prefix: String,
+    /// The host's zenoh endpoint.
+    pub endpoint: String,
+    /// What the host is to run.
+    pub host: HostJob,
+    /// The shared secret, hex (a pipe from the orchestrator is private to the two processes).
+    pub secret: String,
+    /// Poll for the next states this long before blocking [us].
+    pub spin_us: u64,
+}
+
+/// How long the handshake with a host may take.
+const HANDSHAKE: Duration = Duration::from_secs(10);
+
+/// `formation __bridge`: the job from standard input, then the run.
+pub fn main() -> std::process::ExitCode {
+    iox::start_child();
+    let job = std::io::read_to_string(std::io::stdin())
+        .context("read the job from standard input")
+        .and_then(|s| serde_json::from_str::<BridgeJob>(&s).context("parse the job"));
+    let who = job.as_ref().map_or_else(
+        |_| "bridge".to_string(),
+        |j| format!("bridge to {} ({})", j.host.host, j.endpoint),
+    );
+    match job.and_then(|j| run(&j)) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{who}: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// The zenoh side of a bridge: a session with one host and a started run.
+struct Link {
+    states: Publisher<'static>,
+    commands: Subscriber<FifoChannelHandler<Sample>>,
+    host_alive: Subscriber<FifoChannelHandler<Sample>>,
+    robots: Vec<u32>,
+    name: String,
+    _token: zenoh::liveliness::LivelinessToken,
+    _session: Session,
+}
+
+fn z(what: &'static str) -> impl Fn(zenoh::Error) -> anyhow::Error {
+    move |e| anyhow!("{what}: {e}")
+}
+
+impl Link {
+    /// Connects, proves the secret, has the host start the run and waits until it is ready.
+    fn open(job: &BridgeJob) -> Result<Self> {
+        let session = zenoh::open(zenoh_config("client", None, Some(&job.endpoint)))
+            .wait()
+            .map_err(|e| anyhow!("cannot reach {}: {e}", job.endpoint))?;
+        let run = format!("{}/{}", job.host.run, job.host.host);
+        let token = session
+            .liveliness()
+            .declare_token(keys::run(&run, "bridge"))
+            .wait()
+            .map_err(z("liveliness token"))?;
+        let host_alive = session
+            .liveliness()
+            .declare_subscriber(keys::run(&run, "host"))
+            .history(true)
+            .wait()
+            .map_err(z("liveliness subscriber"))?;
+        let commands = session
+            .declare_subscriber(keys::run(&run, "commands"))
+            .wait()
+            .map_err(z("commands subscriber"))?;
+        let states = session
+            .declare_publisher(keys::run(&run, "states"))
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .express(true)
+            .wait()
+            .map_err(z("states publisher"))?;
+        start(&session, job)?;
+        let link = Self {
+            states,
+            commands,
+            host_alive,
+            robots: job.host.robots.iter().map(|a| a.robot).collect(),
+            name: format!("{} ({})", job.host.host, job.endpoint),
+            _token: token,
+            _session: session,
+        };
+        link.wait_ready()?;
+        Ok(link)
+    }
+
+    /// Until the host's token is seen and its states subscriber matches.
+    fn wait_ready(&self) -> Result<()> {
+        let until = Instant::now() + HANDSHAKE;
+        let mut alive = false;
+        while Instant::now() < until {
+            while let Ok(Some(s)) = self.host_alive.try_recv() {
+                alive = s.kind() == SampleKind::Put;
+            }
+            let matching = self
+                .states
+                .matching_status()
+                .wait()
+                .map_err(z("matching status"))?
+                .matching();
+            if alive && matching {
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        bail!(
+            "{} accepted the run but did not get ready within {HANDSHAKE:?}",
+            self.name
+        )
+    }
+
+    fn robots(&self) -> String {
+        self.robots
+            .iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// The host's commands of step `k`, within `deadline`.
+    fn commands(&self, k: u64, deadline: Duration) -> Result<CommandsMsg> {
+        let until = Instant::now() + deadline;
+        loop {
+            if let Some(s) = self
+                .commands
+                .recv_timeout(Duration::from_millis(5))
+                .map_err(z("receive commands"))?
+            {
+                let m = CommandsMsg::decode(&s.payload().to_bytes())?;
+                let ids: Vec<u32> = m.commands.iter().map(|c| c.robot).collect();
+                if m.step != k || ids != self.robots {
+                    bail!(
+                        "{} answered step {k} with commands of step {} for robots {ids:?}",
+                        self.name,
+                        m.step
+                    );
+                }
+                return Ok(m);
+            }
+            while let Ok(Some(s)) = self.host_alive.try_recv() {
+                if s.kind() == SampleKind::Delete {
+                    bail!(
+                        "host {} went away at step {k} (its zenoh liveliness token is gone): \
+                         robot(s) {} have no controller",
+                        self.name,
+                        self.robots()
+                    );
+                }
+            }
+            if Instant::now() > until {
+                bail!(
+                    "host {} sent no commands for step {k} within {deadline:?}: robot(s) {} \
+                     hang there",
+                    self.name,
+                    self.robots()
+                );
+            }
+        }
+    }
+}
+
+/// The handshake: a nonce from the host, then the job with its proof.
+fn start(session: &Session, job: &BridgeJob) -> Result<()> {
+    let hello: Hello = serde_json::from_slice(&query(session, keys::HELLO, None, job)?)
+        .context("the host's hello")?;
+    if hello.protocol != super::job::PROTOCOL {
+        bail!(
+            "the host speaks protocol {} (formation {}), this is {}: run the same version on both",
+            hello.protocol,
+            hello.version,
+            super::job::PROTOCOL
+        );
+    }
+    let secret = Secret::from_bytes(super::auth::unhex(&job.secret).unwrap_or_default());
+    let nonce = super::auth::unhex(&hello.nonce).ok_or_else(|| anyhow!("bad nonce"))?;
+    let text = serde_json::to_string(&job.host).expect("a job always serialises");
+    let req = StartRequest {
+        proof: secret.prove(&nonce, text.as_bytes()),
+        job: text,
+        nonce: hello.nonce,
+    };
+    let body = serde_json::to_vec(&req).expect("a request always serialises");
+    let reply: StartReply = serde_json::from_slice(&query(session, keys::START, Some(body), job)?)
+        .context("the host's answer")?;
+    if !reply.ok {
+        bail!("the host refused the run: {}", reply.message);
+    }
+    Ok(())
+}
+
+/// One query to the host; the payload of its one reply.
+fn query(session: &Session, key: &str, body: Option<Vec<u8>>, job: &BridgeJob) -> Result<Vec<u8>> {
+    let mut get = session.get(key).timeout(HANDSHAKE);
+    if let Some(b) = body {
+        get = get.payload(b);
+    }
+    let replies = get.wait().map_err(z("query"))?;
+    match replies.recv_timeout(HANDSHAKE + Duration::from_secs(1)) {
+        Ok(Some(r)) => match r.result() {
+            Ok(s) => Ok(s.payload().to_bytes().into_owned()),
+            Err(e) => bail!("{key}: {e:?}"),
+        },
+        _ => bail!(
+            "no `formation host` answered {key} at {} within {HANDSHAKE:?}",
+            job.endpoint
+        ),
+    }
+}
+
+/// The bridge's whole life: connect the host, join the run's iceoryx2 services, then bridge
+/// every step until the last.
+pub fn run(job: &BridgeJob) -> Result<()> {
+    let link = Link::open(job)?;
+    let cfg = iox::config(&job.prefix)?;
+    let node = iox::node(&cfg, &format!("bridge-{}", job.host.host))?;
+    let sv = Services::open(&node)?;
+    let sub = sv
+        .states
+        .subscriber_builder()
+        .create()
+        .map_err(iox::err("states subscriber"))?;
+    let lst = sv
+        .states_ev
+        .listener_builder()
+        .create()
+        .map_err(iox::err("states listener"))?;
+    let publ = sv
+        .commands
+        .publisher_builder()
+        .initial_max_slice_len(link.robots.len())
+        .create()
+        .map_err(iox::err("commands publisher"))?;
+    let ntf = sv
+        .commands_ev
+        .notifier_builder()
+        .create()
+        .map_err(iox::err("commands notifier"))?;
+    let ws = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(iox::err("waitset"))?;
+    let _guard = ws
+        .attach_notification(&lst)
+        .map_err(iox::err("attach the states listener"))?;
+    // A little shorter than the run's deadline, so that this message (naming the host) comes first.
+    let deadline = Duration::from_millis(job.host.step_deadline_ms * 9 / 10);
+    let needs = &job.host.needs;
+    let mut next = 0u64;
+    loop {
+        while let Some(s) = sub.receive().map_err(iox::err("receive states"))? {
+            let h = *s.user_header();
+            if h.step < next {
+                continue;
+            }
+            if h.step > next {
+                bail!("missed steps {next}..{}", h.step);
+            }
+            let states = s.payload();
+            let out = StatesMsg {
+                step: h.step,
+                last: h.last != 0,
+                states: needs.iter().map(|&r| (r, states[r as usize])).collect(),
+            };
+            drop(s);
+            link.states
+                .put(out.encode())
+                .wait()
+                .map_err(z("send states"))?;
+            if out.last {
+                // Let the host see the end before the session closes.
+                std::thread::sleep(Duration::from_millis(50));
+                return Ok(());
+            }
+            let m = link.commands(h.step, deadline)?;
+            let slice = publ
+                .loan_slice_uninit(m.commands.len())
+                .map_err(iox::err("loan commands"))?;
+            let slice = slice.write_from_fn(|i| -> Command { m.commands[i] });
+            slice.send().map_err(iox::err("send commands"))?;
+            ntf.notify().map_err(iox::err("notify commands"))?;
+            next = h.step + 1;
+        }
+        let spin_us = if next == 0 { 0 } else { job.spin_us };
+        if spin_us > 0 && iox::spin_until(spin_us, || sub.has_samples().unwrap_or(true)) {
+            continue;
+        }
+        match ws.wait_and_process_once_with_timeout(
+            |_| CallbackProgression::Continue,
+            Duration::from_millis(10),
+        ) {
+            Ok(WaitSetRunResult::TerminationRequest) => bail!("terminated at step {next}"),
+            Ok(_) => {}
+            Err(e) => bail!("waiting for step {next}: {e:?}"),
+        }
+        match lst.try_wait(|_| {}) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => bail!("draining the states listener: {e:?}"),
+        }
+    }
+}
+
+/// The job of the bridge to `host` in a run of `spec` under `prefix`.
+pub fn job(
+    host: &super::placement::HostPlan,
+    spec: &crate::spec::RunSpec,
+    prefix: &str,
+    secret: &Secret,
+    step_deadline: Duration,
+    spin_us: u64,
+) -> BridgeJob {
+    let robots: Vec<agents::AgentConfig> = host
+        .robots
+        .iter()
+        .map(|&r| spec.agents[r as usize].clone())
+        .collect();
+    BridgeJob {
+        prefix: prefix.to_string(),
+        endpoint: host.endpoint.clone(),
+        host: HostJob {
+            protocol: super::job::PROTOCOL,
+            run: prefix.trim_end_matches('_').to_string(),
+            host: host.name.clone(),
+            n_robots: spec.robots(),
+            needs: super::job::needs(&robots),
+            robots,
+            step_deadline_ms: step_deadline.as_millis() as u64,
+        },
+        secret: super::auth::hex(secret.bytes()),
+        spin_us,
+    }
+}

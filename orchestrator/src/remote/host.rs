@@ -1,0 +1,266 @@
+//! `formation host`: waits for runs, checks each (the secret's proof, then the job), runs the
+//! controllers of the robots placed on it and answers every step's states with their commands.
+//!
+//! One run at a time; between runs it only listens. The controllers are the project's own
+//! [`agents::Agent`], built from the job and stepped here on the states received (the same code
+//! the agent processes run, so the commands are bit-identical). When the orchestrator's bridge
+//! goes away (its zenoh liveliness token is gone) or stays silent far beyond the step deadline,
+//! the run is dropped and the host waits for the next one. It creates no shared memory and
+//! starts no process, so nothing of a run outlives it.
+
+use super::auth::{self, Secret};
+use super::job::HostJob;
+use super::wire::{CommandsMsg, StatesMsg};
+use super::{Hello, HostArgs, StartReply, StartRequest, keys, zenoh_config};
+use anyhow::{Context, Result, anyhow, bail};
+use ipc_types::plant_to_agents::RobotState;
+use std::collections::VecDeque;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+use zenoh::query::Query;
+use zenoh::sample::SampleKind;
+use zenoh::{Session, Wait};
+
+/// Nonces handed out and not yet used that a host remembers (older ones are forgotten).
+const NONCES: usize = 64;
+
+/// How long one wait for a query or a step's states lasts before the host looks around.
+const POLL: Duration = Duration::from_millis(10);
+
+/// `formation host`: serves runs until stopped (exit 0), or exits 2 on bad arguments and 1 when
+/// it cannot listen.
+pub fn main(a: &HostArgs) -> ExitCode {
+    if let Err(e) = crate::signals::install() {
+        eprintln!("warning: signal handlers not installed: {e}");
+    }
+    let secret = match Secret::read(&a.secret_file)
+        .map_err(anyhow::Error::from)
+        .and_then(|s| {
+            super::placement::check_endpoint(&a.listen)
+                .map(|()| s)
+                .map_err(Into::into)
+        }) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
+    match serve(a, &secret) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn stopped() -> bool {
+    crate::signals::stop_signal().is_some()
+}
+
+fn serve(a: &HostArgs, secret: &Secret) -> Result<()> {
+    let session = zenoh::open(zenoh_config("peer", Some(&a.listen), None))
+        .wait()
+        .map_err(|e| anyhow!("cannot listen on {}: {e}", a.listen))?;
+    let hello = session
+        .declare_queryable(keys::HELLO)
+        .wait()
+        .map_err(|e| anyhow!("declare {}: {e}", keys::HELLO))?;
+    let start = session
+        .declare_queryable(keys::START)
+        .wait()
+        .map_err(|e| anyhow!("declare {}: {e}", keys::START))?;
+    eprintln!("formation host: listening on {}", a.listen);
+    let mut nonces = VecDeque::new();
+    let mut served = 0u64;
+    while !stopped() && a.runs.is_none_or(|n| served < n) {
+        if let Ok(Some(q)) = hello.recv_timeout(POLL) {
+            answer_hello(&q, &mut nonces)?;
+        }
+        while let Ok(Some(q)) = start.try_recv() {
+            let Some((job, agents)) = accept(&q, secret, &mut nonces) else {
+                continue;
+            };
+            run(&session, q, &job, agents);
+            served += 1;
+        }
+    }
+    Ok(())
+}
+
+fn reply(q: &Query, bytes: Vec<u8>) {
+    if let Err(e) = q.reply(q.key_expr().clone(), bytes).wait() {
+        eprintln!("formation host: cannot answer {}: {e}", q.key_expr());
+    }
+}
+
+fn answer_hello(q: &Query, nonces: &mut VecDeque<Vec<u8>>) -> Result<()> {
+    let n = auth::nonce().context("read a nonce from /dev/urandom")?;
+    if nonces.len() == NONCES {
+        nonces.pop_front();
+    }
+    nonces.push_back(n.to_vec());
+    let h = Hello {
+        protocol: super::job::PROTOCOL,
+        nonce: auth::hex(&n),
+        version: env!("CARGO_PKG_VERSION").into(),
+    };
+    reply(
+        q,
+        serde_json::to_vec(&h).expect("a hello always serialises"),
+    );
+    Ok(())
+}
+
+fn refuse(q: &Query, message: String) {
+    eprintln!("formation host: refused a run: {message}");
+    let r = StartReply { ok: false, message };
+    reply(
+        q,
+        serde_json::to_vec(&r).expect("a reply always serialises"),
+    );
+}
+
+/// The job of a start request whose proof and content are good; otherwise the request is
+/// refused (answered and logged) and nothing is started.
+fn accept(
+    q: &Query,
+    secret: &Secret,
+    nonces: &mut VecDeque<Vec<u8>>,
+) -> Option<(HostJob, Vec<agents::Agent>)> {
+    let bytes = q
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default();
+    let req: StartRequest = match serde_json::from_slice(&bytes) {
+        Ok(r) => r,
+        Err(e) => {
+            refuse(q, format!("not a start request: {e}"));
+            return None;
+        }
+    };
+    let nonce = auth::unhex(&req.nonce).unwrap_or_default();
+    let Some(i) = nonces.iter().position(|n| *n == nonce) else {
+        refuse(q, "unknown or already used nonce (ask hello first)".into());
+        return None;
+    };
+    nonces.remove(i);
+    if !secret.verify(&nonce, req.job.as_bytes(), &req.proof) {
+        refuse(
+            q,
+            "wrong secret: the orchestrator's --secret-file does not match this host's".into(),
+        );
+        return None;
+    }
+    let job = serde_json::from_str::<HostJob>(&req.job)
+        .map_err(|e| format!("bad job: {e}"))
+        .and_then(|j| {
+            j.validate()
+                .map(|a| (j, a))
+                .map_err(|e| format!("bad job: {e}"))
+        });
+    match job {
+        Ok(j) => Some(j),
+        Err(m) => {
+            refuse(q, m);
+            None
+        }
+    }
+}
+
+/// Runs one accepted job to its end; whatever ends it is logged, and the host goes on.
+fn run(session: &Session, q: Query, job: &HostJob, agents: Vec<agents::Agent>) {
+    let ids: Vec<String> = job.robots.iter().map(|a| a.robot.to_string()).collect();
+    let what = format!(
+        "run {} as {} (robots {})",
+        job.run,
+        job.host,
+        ids.join(", ")
+    );
+    match step_loop(session, q, job, agents) {
+        Ok(steps) => eprintln!("formation host: {what}: finished after {steps} steps"),
+        Err(e) => eprintln!("formation host: {what}: stopped: {e:#}"),
+    }
+}
+
+fn step_loop(
+    session: &Session,
+    q: Query,
+    job: &HostJob,
+    mut agents: Vec<agents::Agent>,
+) -> Result<u64> {
+    let key = |w: &str| keys::run(&format!("{}/{}", job.run, job.host), w);
+    let z = |what: &'static str| move |e: zenoh::Error| anyhow!("{what}: {e}");
+    let states = session
+        .declare_subscriber(key("states"))
+        .wait()
+        .map_err(z("states subscriber"))?;
+    let commands = session
+        .declare_publisher(key("commands"))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(z("commands publisher"))?;
+    let bridge = session
+        .liveliness()
+        .declare_subscriber(key("bridge"))
+        .history(true)
+        .wait()
+        .map_err(z("liveliness subscriber"))?;
+    let _token = session
+        .liveliness()
+        .declare_token(key("host"))
+        .wait()
+        .map_err(z("token"))?;
+    let ok = StartReply {
+        ok: true,
+        message: String::new(),
+    };
+    reply(
+        &q,
+        serde_json::to_vec(&ok).expect("a reply always serialises"),
+    );
+    // Dropping the query sends the final reply.
+    drop(q);
+    eprintln!("formation host: started run {} as {}", job.run, job.host);
+    let idle = Duration::from_millis(job.step_deadline_ms.saturating_mul(10).max(10_000));
+    let mut all = vec![RobotState::default(); job.n_robots];
+    let mut next = 0u64;
+    let mut last = Instant::now();
+    while !stopped() {
+        let Some(sample) = states.recv_timeout(POLL).map_err(z("receive states"))? else {
+            while let Ok(Some(s)) = bridge.try_recv() {
+                if s.kind() == SampleKind::Delete {
+                    bail!("the orchestrator's bridge went away at step {next}");
+                }
+            }
+            if last.elapsed() > idle {
+                bail!("no states for {idle:?} at step {next}");
+            }
+            continue;
+        };
+        let m = StatesMsg::decode(&sample.payload().to_bytes())?;
+        if m.step != next {
+            bail!("states of step {} arrived when step {next} was due", m.step);
+        }
+        if m.last {
+            return Ok(next);
+        }
+        for (id, s) in m.states {
+            *all.get_mut(id as usize)
+                .ok_or_else(|| anyhow!("state of robot {id}"))? = s;
+        }
+        let out = CommandsMsg {
+            step: m.step,
+            commands: agents.iter_mut().map(|a| a.step(m.step, &all)).collect(),
+        };
+        commands
+            .put(out.encode())
+            .wait()
+            .map_err(z("send commands"))?;
+        next += 1;
+        last = Instant::now();
+    }
+    bail!("stopped by a signal at step {next}")
+}

@@ -1,0 +1,183 @@
+//! The run job an orchestrator's bridge sends a `formation host`, and the host's check of it.
+//!
+//! A job names only data: the robots' controller configurations (the project's own
+//! [`agents::AgentConfig`], exactly as the local agent processes get them) and the run's shape.
+//! There is no command, path or file name in it, so a host can only ever run the project's own
+//! controller code on it.
+
+use agents::{Agent, AgentConfig, Role};
+use serde::{Deserialize, Serialize};
+
+/// Version of the bridge-host protocol; a host refuses any other.
+pub const PROTOCOL: u32 = 1;
+
+/// Most robots a run may have, and a host may run.
+pub const MAX_ROBOTS: usize = 1_000_000;
+
+/// Longest run id (it is part of zenoh key expressions).
+pub const MAX_RUN_ID: usize = 96;
+
+/// What a host runs for one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HostJob {
+    /// [`PROTOCOL`].
+    pub protocol: u32,
+    /// The run's id: letters, digits, `_` and `-` (the run's iceoryx2 prefix and the host name).
+    pub run: String,
+    /// The host's name in the run (`host1`, ...), for its messages.
+    pub host: String,
+    /// Robots in the whole run.
+    pub n_robots: usize,
+    /// The controllers of the robots placed on the host, ascending by robot id.
+    pub robots: Vec<AgentConfig>,
+    /// The robots whose states the host receives every step: its own and their parents.
+    pub needs: Vec<u32>,
+    /// A step that takes longer is a hang [ms]; the host gives up after much longer silence.
+    pub step_deadline_ms: u64,
+}
+
+/// Why a host refuses a job.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum JobError {
+    /// Another protocol version.
+    #[error(
+        "protocol {got}, this host speaks {PROTOCOL}: run the same formation version on both machines"
+    )]
+    Protocol {
+        /// What the job says.
+        got: u32,
+    },
+    /// A run id that cannot be part of a key expression.
+    #[error("run id {0:?}: 1 to {MAX_RUN_ID} letters, digits, `_` or `-`")]
+    RunId(String),
+    /// No robot, too many, or ids out of range, repeated or unsorted.
+    #[error("robots: {0}")]
+    Robots(String),
+    /// A controller configuration the agents code refuses.
+    #[error(transparent)]
+    Agent(#[from] agents::AgentError),
+}
+
+/// The parent of a robot's controller, if it is a follower.
+pub fn parent_of(a: &AgentConfig) -> Option<u32> {
+    match a.role {
+        Role::Leader { .. } => None,
+        Role::Follower { parent, .. } => Some(parent),
+    }
+}
+
+/// The robots whose states `robots` read: themselves and their parents, ascending.
+pub fn needs(robots: &[AgentConfig]) -> Vec<u32> {
+    let mut v: Vec<u32> = robots
+        .iter()
+        .flat_map(|a| std::iter::once(a.robot).chain(parent_of(a)))
+        .collect();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
+impl HostJob {
+    /// Checks the job and builds its controllers.
+    pub fn validate(&self) -> Result<Vec<Agent>, JobError> {
+        if self.protocol != PROTOCOL {
+            return Err(JobError::Protocol { got: self.protocol });
+        }
+        let id_ok = |s: &str| {
+            !s.is_empty()
+                && s.len() <= MAX_RUN_ID
+                && s.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        };
+        if !id_ok(&self.run) || !id_ok(&self.host) {
+            return Err(JobError::RunId(format!("{}/{}", self.run, self.host)));
+        }
+        let bad = |m: String| Err(JobError::Robots(m));
+        if self.robots.is_empty() || self.n_robots > MAX_ROBOTS {
+            return bad(format!(
+                "{} placed of {} (1 or more placed, at most {MAX_ROBOTS} in a run)",
+                self.robots.len(),
+                self.n_robots
+            ));
+        }
+        for (i, a) in self.robots.iter().enumerate() {
+            if a.robot as usize >= self.n_robots
+                || parent_of(a).is_some_and(|p| p as usize >= self.n_robots || p == a.robot)
+            {
+                return bad(format!(
+                    "robot {} or its parent is not in 0..{}",
+                    a.robot, self.n_robots
+                ));
+            }
+            if i > 0 && self.robots[i - 1].robot >= a.robot {
+                return bad("robot ids must ascend without repeats".into());
+            }
+        }
+        if self.needs != needs(&self.robots) {
+            return bad("the states asked for are not the robots' own and their parents'".into());
+        }
+        Ok(self
+            .robots
+            .iter()
+            .map(Agent::new)
+            .collect::<Result<Vec<_>, _>>()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{HostJob, JobError, PROTOCOL, needs};
+    use crate::scenario::{Overrides, resolve};
+
+    fn job() -> HostJob {
+        let spec = resolve("paper-line", &Overrides::default()).unwrap().spec;
+        let robots = spec.agents[1..].to_vec();
+        HostJob {
+            protocol: PROTOCOL,
+            run: "fm_1_0_".into(),
+            host: "host1".into(),
+            n_robots: 3,
+            needs: needs(&robots),
+            robots,
+            step_deadline_ms: 1000,
+        }
+    }
+
+    #[test]
+    fn a_job_of_the_scenario_s_followers_is_accepted() {
+        let j = job();
+        assert_eq!(j.needs, vec![0, 1, 2]);
+        assert_eq!(j.validate().unwrap().len(), 2);
+    }
+
+    #[test]
+    fn jobs_with_bad_robots_or_ids_are_refused() {
+        let mut j = job();
+        j.protocol = 9;
+        assert!(matches!(j.validate(), Err(JobError::Protocol { got: 9 })));
+        let mut j = job();
+        j.run = "a/b".into();
+        assert!(matches!(j.validate(), Err(JobError::RunId(_))));
+        let mut j = job();
+        j.n_robots = 2;
+        assert!(matches!(j.validate(), Err(JobError::Robots(_))));
+        let mut j = job();
+        j.robots.reverse();
+        j.needs = needs(&j.robots);
+        assert!(matches!(j.validate(), Err(JobError::Robots(_))));
+        let mut j = job();
+        j.needs = vec![1, 2];
+        assert!(matches!(j.validate(), Err(JobError::Robots(_))));
+        let mut j = job();
+        j.robots.clear();
+        assert!(matches!(j.validate(), Err(JobError::Robots(_))));
+    }
+
+    #[test]
+    fn unknown_fields_are_refused() {
+        let mut v = serde_json::to_value(job()).unwrap();
+        v["command"] = "rm -rf /".into();
+        assert!(serde_json::from_value::<HostJob>(v).is_err());
+    }
+}

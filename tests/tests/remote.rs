@@ -1,0 +1,322 @@
+//! Robots on another machine (`formation host`, `formation run --hosts`; docs/remote.md). Each
+//! test makes its own two network namespaces joined by a veth pair, with addresses that exist
+//! only inside them (10.77.x.1 for the orchestrator's side, 10.77.x.2 for the hosts'), and removes
+//! them when it ends, also when it fails. Every process has a watchdog and every run its own
+//! iceoryx2 prefix. Needs root (CI runs as root).
+
+use formation_tests::{
+    assert_ok, bin_dir, log_bytes, scenario, temp_dir, wait_until, wait_with_watchdog,
+};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::Duration;
+
+const WATCHDOG: Duration = Duration::from_mins(4);
+
+/// Two network namespaces, `a` (the orchestrator's) and `b` (the hosts'), joined by a veth
+/// pair; removed (with the pair) on drop.
+struct Net {
+    a: String,
+    b: String,
+    /// The hosts' address, reachable only from `a`.
+    host_ip: String,
+}
+
+fn ip(args: &[&str]) {
+    let st = Command::new("ip").args(args).status().expect("run ip");
+    assert!(st.success(), "ip {args:?} failed");
+}
+
+impl Net {
+    fn new() -> Self {
+        static SEQ: AtomicU32 = AtomicU32::new(0);
+        let seq = SEQ.fetch_add(1, Ordering::Relaxed);
+        let pid = std::process::id();
+        let tag = format!("{}{seq}", pid % 100_000);
+        let net = Self {
+            a: format!("fmza{tag}"),
+            b: format!("fmzb{tag}"),
+            host_ip: format!("10.77.{}.2", (pid * 7 + seq) % 250 + 1),
+        };
+        let orch_ip = net.host_ip.replace(".2", ".1");
+        let (va, vb) = (format!("vza{tag}"), format!("vzb{tag}"));
+        ip(&["netns", "add", &net.a]);
+        ip(&["netns", "add", &net.b]);
+        ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb]);
+        ip(&["link", "set", &va, "netns", &net.a]);
+        ip(&["link", "set", &vb, "netns", &net.b]);
+        for (ns, dev, addr) in [(&net.a, &va, &orch_ip), (&net.b, &vb, &net.host_ip)] {
+            ip(&["-n", ns, "addr", "add", &format!("{addr}/24"), "dev", dev]);
+            ip(&["-n", ns, "link", "set", dev, "up"]);
+            ip(&["-n", ns, "link", "set", "lo", "up"]);
+        }
+        net
+    }
+
+    /// `formation ARGS` inside namespace `ns`.
+    fn formation(ns: &str, args: &[&str]) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns])
+            .arg(bin_dir().join("formation"))
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"));
+        c
+    }
+
+    fn endpoint(&self, port: u16) -> String {
+        format!("tcp/{}:{port}", self.host_ip)
+    }
+}
+
+impl Drop for Net {
+    fn drop(&mut self) {
+        for ns in [&self.a, &self.b] {
+            let _ = Command::new("ip").args(["netns", "del", ns]).status();
+        }
+    }
+}
+
+/// A `formation host` in namespace `b`, killed on drop; its stderr goes to a file.
+struct Host {
+    child: Child,
+    log: PathBuf,
+}
+
+impl Host {
+    fn start(net: &Net, port: u16, secret: &Path, dir: &Path) -> Self {
+        let log = dir.join(format!("host-{port}.log"));
+        let child = Net::formation(
+            &net.b,
+            &["host", "--listen", &net.endpoint(port), "--secret-file"],
+        )
+        .arg(secret)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .expect("start formation host");
+        let h = Self { child, log };
+        wait_until("formation host listening", WATCHDOG, || {
+            h.said("listening on")
+        });
+        h
+    }
+
+    fn said(&self, what: &str) -> bool {
+        std::fs::read_to_string(&self.log).is_ok_and(|s| s.contains(what))
+    }
+
+    fn text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    fn alive(&mut self) -> bool {
+        self.child.try_wait().unwrap().is_none()
+    }
+}
+
+impl Drop for Host {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn secret_file(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// A prefix of this test process and `tag`.
+fn prefix(tag: &str) -> String {
+    format!("remote_{}_{tag}_", std::process::id())
+}
+
+/// Starts `formation run SCEN ... --iox-prefix P EXTRA` in namespace `a`.
+fn start_run(net: &Net, scen: &str, out: &Path, tag: &str, extra: &[&str]) -> Child {
+    let out = out.to_str().unwrap();
+    let p = prefix(tag);
+    let mut args = vec![
+        "run",
+        scen,
+        "--quiet",
+        "--no-plots",
+        "--out",
+        out,
+        "--iox-prefix",
+        &p,
+    ];
+    args.extend_from_slice(extra);
+    Net::formation(&net.a, &args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start formation run")
+}
+
+fn in_process(scen: &str, out: &Path, extra: &[&str]) -> Vec<u8> {
+    let mut args = vec![
+        "run",
+        scen,
+        "--quiet",
+        "--no-plots",
+        "--in-process",
+        "--out",
+    ];
+    args.push(out.to_str().unwrap());
+    args.extend_from_slice(extra);
+    assert_ok(&formation_tests::run(&args, WATCHDOG));
+    log_bytes(out)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Files of the iceoryx2 prefix `p` left in /dev/shm or /tmp/iceoryx2 (any level).
+fn files_with_prefix(p: &str) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut todo = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                todo.push(e.path());
+            } else if e.file_name().to_string_lossy().starts_with(p) {
+                out.push(e.path());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn followers_on_other_hosts_log_the_same_bytes_as_the_in_process_run() {
+    let net = Net::new();
+    let dir = temp_dir("remote-bits");
+    let secret = secret_file(dir.path(), "secret", "a-shared-secret-of-the-test\n");
+    let sec = secret.to_str().unwrap();
+    let mut host1 = Host::start(&net, 7447, &secret, dir.path());
+    let host2 = Host::start(&net, 7448, &secret, dir.path());
+    let (e1, e2) = (net.endpoint(7447), net.endpoint(7448));
+    let both = format!("{e1},{e2}");
+    let cases: [(&str, &str, Vec<&str>); 3] = [
+        // Both followers on host1.
+        (
+            "paper-line",
+            "2",
+            vec!["--hosts", &e1, "--place", "host1=1-2"],
+        ),
+        // Automatic split over this machine and two hosts: 0-2 here, 3-5 on host1, 6-9 on host2.
+        ("chain-10", "1", vec!["--hosts", &both]),
+        // Link latency, jitter and loss stay simulated and seeded.
+        (
+            "triangle-lossy",
+            "2",
+            vec!["--hosts", &e2, "--place", "host2=1-2"],
+        ),
+    ];
+    for (i, (scen, secs, extra)) in cases.iter().enumerate() {
+        let reference = dir.path().join(format!("{scen}-in"));
+        let want = in_process(scen, &reference, &["--duration", secs]);
+        let out = dir.path().join(format!("{scen}-remote"));
+        let mut args = vec!["--duration", secs, "--secret-file", sec];
+        args.extend_from_slice(extra);
+        let run = start_run(&net, scen, &out, &format!("bits{i}"), &args);
+        let o = wait_with_watchdog(run, WATCHDOG);
+        assert_ok(&o);
+        assert!(
+            log_bytes(&out) == want,
+            "{scen}: the log differs from --in-process"
+        );
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        let hosts = summary["processes"]["hosts"]
+            .as_array()
+            .expect("hosts in summary.json");
+        assert!(!hosts.is_empty(), "{scen}: {hosts:?}");
+        assert!(files_with_prefix(&prefix(&format!("bits{i}"))).is_empty());
+    }
+    let summary = std::fs::read_to_string(dir.path().join("chain-10-remote/summary.json")).unwrap();
+    let s: serde_json::Value = serde_json::from_str(&summary).unwrap();
+    assert_eq!(
+        s["processes"]["hosts"][0]["robots"],
+        serde_json::json!([3, 4, 5])
+    );
+    assert_eq!(
+        s["processes"]["hosts"][1]["robots"],
+        serde_json::json!([6, 7, 8, 9])
+    );
+    assert_eq!(s["processes"]["agent_processes"], 3);
+    // One host served two runs and is still up.
+    assert!(host1.alive(), "host1 ended:\n{}", host1.text());
+    assert!(
+        host1.text().matches("finished after").count() == 2,
+        "{}",
+        host1.text()
+    );
+    drop(host2);
+}
+
+#[test]
+fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
+    let net = Net::new();
+    let dir = temp_dir("remote-sup");
+    let secret = secret_file(dir.path(), "secret", "the-right-secret-0123456789\n");
+    let wrong = secret_file(dir.path(), "wrong", "not-the-right-secret-987654\n");
+    let mut host = Host::start(&net, 7447, &secret, dir.path());
+    let ep = net.endpoint(7447);
+    let place = [
+        "--hosts",
+        ep.as_str(),
+        "--place",
+        "host1=1-2",
+        "--duration",
+        "600",
+    ];
+
+    // A wrong secret: refused on both sides, nothing started on the host.
+    let mut args = vec!["--secret-file", wrong.to_str().unwrap()];
+    args.extend_from_slice(&place);
+    let o = wait_with_watchdog(
+        start_run(&net, "paper-line", &dir.path().join("w"), "wrong", &args),
+        WATCHDOG,
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("wrong secret"), "{}", stderr(&o));
+    assert!(host.said("refused a run: wrong secret"), "{}", host.text());
+    assert!(!host.said("started run"), "{}", host.text());
+    assert!(files_with_prefix(&prefix("wrong")).is_empty());
+
+    // The orchestrator is killed with -9: the host drops the run and stays up.
+    let mut args = vec!["--secret-file", secret.to_str().unwrap()];
+    args.extend_from_slice(&place);
+    let mut run = start_run(&net, "paper-line", &dir.path().join("k"), "orch", &args);
+    wait_until("the run on the host", WATCHDOG, || host.said("started run"));
+    std::thread::sleep(Duration::from_millis(500));
+    run.kill().unwrap();
+    let _ = run.wait();
+    wait_until("the host to drop the run", WATCHDOG, || {
+        host.said("bridge went away")
+    });
+    assert!(host.alive(), "the host ended:\n{}", host.text());
+
+    // The host is killed with -9 mid-run: exit 1 naming host, robots and step.
+    let run = start_run(&net, "paper-line", &dir.path().join("h"), "host", &args);
+    wait_until("the second run on the host", WATCHDOG, || {
+        host.text().matches("started run").count() == 2
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    host.child.kill().unwrap();
+    let _ = host.child.wait();
+    let o = wait_with_watchdog(run, WATCHDOG);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("host host1 (") && err.contains("went away at step"),
+        "{err}"
+    );
+    assert!(err.contains("robot(s) 1, 2"), "{err}");
+    assert!(files_with_prefix(&prefix("host")).is_empty());
+}
