@@ -42,7 +42,7 @@ Examples:
 pub enum Cmd {
     /// Run a scenario (multi-process by default) and write its run folder: scenario.toml,
     /// log.bin, summary.json and plots.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// List the shipped scenarios.
     Scenarios,
     /// Export a run's log to CSV, Parquet (pandas) or MCAP (Foxglove).

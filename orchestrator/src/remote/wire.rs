@@ -94,11 +94,11 @@ impl Reader<'_> {
 fn check(
     bytes: &[u8],
     what: &'static str,
-    magic: &[u8; 4],
+    magic: [u8; 4],
     head: usize,
     each: usize,
 ) -> Result<usize, WireError> {
-    if bytes.len() < head || &bytes[..4] != magic {
+    if bytes.len() < head || bytes[..4] != magic {
         return Err(WireError::Magic(what));
     }
     let count_at = head - 4;
@@ -133,7 +133,7 @@ impl StatesMsg {
 
     /// The message in `bytes`.
     pub fn decode(bytes: &[u8]) -> Result<Self, WireError> {
-        let count = check(bytes, "states", STATES_MAGIC, Self::HEAD, STATE_BYTES)?;
+        let count = check(bytes, "states", *STATES_MAGIC, Self::HEAD, STATE_BYTES)?;
         let mut r = Reader { bytes, at: 4 };
         let step = r.u64();
         let last = r.take::<1>()[0] != 0;
@@ -184,7 +184,13 @@ impl CommandsMsg {
 
     /// The message in `bytes`.
     pub fn decode(bytes: &[u8]) -> Result<Self, WireError> {
-        let count = check(bytes, "commands", COMMANDS_MAGIC, Self::HEAD, COMMAND_BYTES)?;
+        let count = check(
+            bytes,
+            "commands",
+            *COMMANDS_MAGIC,
+            Self::HEAD,
+            COMMAND_BYTES,
+        )?;
         let mut r = Reader { bytes, at: 4 };
         let step = r.u64();
         r.at = Self::HEAD;
