@@ -4,9 +4,7 @@
 //! them when it ends, also when it fails. Every process has a watchdog and every run its own
 //! iceoryx2 prefix. Needs root (CI runs as root).
 
-use formation_tests::{
-    assert_ok, bin_dir, log_bytes, scenario, temp_dir, wait_until, wait_with_watchdog,
-};
+use formation_tests::{assert_ok, bin_dir, log_bytes, temp_dir, wait_until, wait_with_watchdog};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -34,12 +32,13 @@ impl Net {
         let seq = SEQ.fetch_add(1, Ordering::Relaxed);
         let pid = std::process::id();
         let tag = format!("{}{seq}", pid % 100_000);
+        let subnet = (pid * 7 + seq) % 250 + 1;
         let net = Self {
             a: format!("fmza{tag}"),
             b: format!("fmzb{tag}"),
-            host_ip: format!("10.77.{}.2", (pid * 7 + seq) % 250 + 1),
+            host_ip: format!("10.77.{subnet}.2"),
         };
-        let orch_ip = net.host_ip.replace(".2", ".1");
+        let orch_ip = format!("10.77.{subnet}.1");
         let (va, vb) = (format!("vza{tag}"), format!("vzb{tag}"));
         ip(&["netns", "add", &net.a]);
         ip(&["netns", "add", &net.b]);
@@ -198,8 +197,8 @@ fn followers_on_other_hosts_log_the_same_bytes_as_the_in_process_run() {
     let sec = secret.to_str().unwrap();
     let mut host1 = Host::start(&net, 7447, &secret, dir.path());
     let host2 = Host::start(&net, 7448, &secret, dir.path());
-    let (e1, e2) = (net.endpoint(7447), net.endpoint(7448));
-    let both = format!("{e1},{e2}");
+    let e1 = net.endpoint(7447);
+    let both = format!("{e1},{}", net.endpoint(7448));
     let cases: [(&str, &str, Vec<&str>); 3] = [
         // Both followers on host1.
         (
@@ -213,7 +212,7 @@ fn followers_on_other_hosts_log_the_same_bytes_as_the_in_process_run() {
         (
             "triangle-lossy",
             "2",
-            vec!["--hosts", &e2, "--place", "host2=1-2"],
+            vec!["--hosts", &both, "--place", "host2=1-2"],
         ),
     ];
     for (i, (scen, secs, extra)) in cases.iter().enumerate() {
