@@ -387,6 +387,14 @@ fn run(a: &RunArgs) -> ExitCode {
             opts.out.display()
         );
     }
+    if !a.quiet
+        && let Some(r) = &remote
+    {
+        for h in &r.hosts {
+            let ids: Vec<String> = h.robots.iter().map(ToString::to_string).collect();
+            eprintln!("robot(s) {} on {} ({})", ids.join(", "), h.name, h.endpoint);
+        }
+    }
     let result = if a.in_process {
         run_in_process(&loaded, &opts, &stop)
     } else {

@@ -293,7 +293,11 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
     args.extend_from_slice(&place);
     let mut run = start_run(&net, "paper-line", &dir.path().join("k"), "orch", &args);
     wait_until("the run on the host", WATCHDOG, || host.said("started run"));
-    std::thread::sleep(Duration::from_millis(500));
+    // A second orchestrator meanwhile is told the host is busy.
+    let other = start_run(&net, "paper-line", &dir.path().join("b"), "busy", &args);
+    let o = wait_with_watchdog(other, WATCHDOG);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("busy with run"), "{}", stderr(&o));
     run.kill().unwrap();
     let _ = run.wait();
     wait_until("the host to drop the run", WATCHDOG, || {

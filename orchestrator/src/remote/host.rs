@@ -82,7 +82,17 @@ fn serve(a: &HostArgs, secret: &Secret) -> Result<()> {
             let Some((job, agents)) = accept(&q, secret, &mut nonces) else {
                 continue;
             };
-            run(&session, q, &job, agents);
+            let what = format!("run {} as {}", job.run, job.host);
+            // While a run is on, other orchestrators are told the host is busy.
+            let mut busy = || {
+                while let Ok(Some(q)) = hello.try_recv() {
+                    let _ = answer_hello(&q, &mut nonces);
+                }
+                while let Ok(Some(q)) = start.try_recv() {
+                    refuse(&q, format!("busy with {what}; try again when it ends"));
+                }
+            };
+            run(&session, q, &job, agents, &mut busy);
             served += 1;
         }
     }
@@ -170,7 +180,13 @@ fn accept(
 }
 
 /// Runs one accepted job to its end; whatever ends it is logged, and the host goes on.
-fn run(session: &Session, q: Query, job: &HostJob, agents: Vec<agents::Agent>) {
+fn run(
+    session: &Session,
+    q: Query,
+    job: &HostJob,
+    agents: Vec<agents::Agent>,
+    busy: &mut dyn FnMut(),
+) {
     let ids: Vec<String> = job.robots.iter().map(|a| a.robot.to_string()).collect();
     let what = format!(
         "run {} as {} (robots {})",
@@ -178,7 +194,7 @@ fn run(session: &Session, q: Query, job: &HostJob, agents: Vec<agents::Agent>) {
         job.host,
         ids.join(", ")
     );
-    match step_loop(session, q, job, agents) {
+    match step_loop(session, q, job, agents, busy) {
         Ok(steps) => eprintln!("formation host: {what}: finished after {steps} steps"),
         Err(e) => eprintln!("formation host: {what}: stopped: {e:#}"),
     }
@@ -189,6 +205,7 @@ fn step_loop(
     q: Query,
     job: &HostJob,
     mut agents: Vec<agents::Agent>,
+    busy: &mut dyn FnMut(),
 ) -> Result<u64> {
     let key = |w: &str| keys::run(&format!("{}/{}", job.run, job.host), w);
     let z = |what: &'static str| move |e: zenoh::Error| anyhow!("{what}: {e}");
@@ -229,6 +246,7 @@ fn step_loop(
     let mut next = 0u64;
     let mut last = Instant::now();
     while !stopped() {
+        busy();
         let Some(sample) = states.recv_timeout(POLL).map_err(z("receive states"))? else {
             while let Ok(Some(s)) = bridge.try_recv() {
                 if s.kind() == SampleKind::Delete {
