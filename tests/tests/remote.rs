@@ -323,3 +323,62 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
     assert!(err.contains("robot(s) 1, 2"), "{err}");
     assert!(files_with_prefix(&prefix("host")).is_empty());
 }
+
+#[test]
+fn bad_remote_options_are_refused_with_exit_2() {
+    let dir = temp_dir("remote-bad");
+    let secret = secret_file(dir.path(), "secret", "a-shared-secret-of-the-test\n");
+    let short = secret_file(dir.path(), "short", "short\n");
+    let out = dir.path().join("r");
+    let (sec, out) = (secret.to_str().unwrap(), out.to_str().unwrap());
+    let base = ["run", "paper-line", "--quiet", "--no-plots", "--out", out];
+    let cases: [(&[&str], &str); 5] = [
+        (&["--hosts", "tcp/10.77.0.2:7447"], "--secret-file"),
+        (
+            &[
+                "--hosts",
+                "tcp/10.77.0.2:7447",
+                "--secret-file",
+                short.to_str().unwrap(),
+            ],
+            "at least 16",
+        ),
+        (
+            &["--hosts", "10.77.0.2:7447", "--secret-file", sec],
+            "tcp/ADDRESS:PORT",
+        ),
+        (
+            &[
+                "--hosts",
+                "tcp/10.77.0.2:7447",
+                "--place",
+                "host2=1",
+                "--secret-file",
+                sec,
+            ],
+            "host2",
+        ),
+        (
+            &[
+                "--hosts",
+                "tcp/10.77.0.2:7447",
+                "--place",
+                "host1=7",
+                "--secret-file",
+                sec,
+            ],
+            "robot 7",
+        ),
+    ];
+    for (extra, says) in cases {
+        let mut args = base.to_vec();
+        args.extend_from_slice(extra);
+        let o = formation_tests::run(&args, WATCHDOG);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{extra:?}: {}", stderr(&o));
+        assert!(
+            !Path::new(out).join("log.bin").exists(),
+            "{extra:?} started a run"
+        );
+    }
+}
