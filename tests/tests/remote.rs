@@ -305,10 +305,31 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
     });
     assert!(host.alive(), "the host ended:\n{}", host.text());
 
-    // The host is killed with -9 mid-run: exit 1 naming host, robots and step.
-    let run = start_run(&net, "paper-line", &dir.path().join("h"), "host", &args);
+    // The host hangs (SIGSTOP): the bridge's deadline names host, robots and step.
+    let run = start_run(&net, "paper-line", &dir.path().join("s"), "hang", &args);
     wait_until("the second run on the host", WATCHDOG, || {
         host.text().matches("started run").count() == 2
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let pid = host.child.id().to_string();
+    signal("-STOP", &pid);
+    let o = wait_with_watchdog(run, WATCHDOG);
+    signal("-CONT", &pid);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("host host1 (") && err.contains("sent no commands for step"),
+        "{err}"
+    );
+    assert!(files_with_prefix(&prefix("hang")).is_empty());
+    wait_until("the host to drop the hung run", WATCHDOG, || {
+        host.text().matches("bridge went away").count() == 2
+    });
+
+    // The host is killed with -9 mid-run: exit 1 naming host, robots and step.
+    let run = start_run(&net, "paper-line", &dir.path().join("h"), "host", &args);
+    wait_until("the third run on the host", WATCHDOG, || {
+        host.text().matches("started run").count() == 3
     });
     std::thread::sleep(Duration::from_millis(500));
     host.child.kill().unwrap();
@@ -381,4 +402,14 @@ fn bad_remote_options_are_refused_with_exit_2() {
             "{extra:?} started a run"
         );
     }
+}
+
+fn signal(sig: &str, pid: &str) {
+    assert!(
+        Command::new("kill")
+            .args([sig, pid])
+            .status()
+            .unwrap()
+            .success()
+    );
 }
