@@ -48,7 +48,7 @@ pub enum PlacementError {
     NoHosts,
     /// An endpoint that zenoh would not take.
     #[error(
-        "--hosts {0:?}: an endpoint is tcp/ADDRESS:PORT (e.g. tcp/192.0.2.7:7447 or tcp/[::1]:7447)"
+        "endpoint {0:?}: an endpoint is tcp/ADDRESS:PORT (e.g. tcp/192.0.2.7:7447 or tcp/[::1]:7447)"
     )]
     Endpoint(String),
 }
