@@ -43,7 +43,7 @@ Examples:
 pub enum Cmd {
     /// Run a scenario (multi-process by default) and write its run folder: scenario.toml,
     /// log.bin, summary.json and plots.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// List the shipped scenarios.
     Scenarios,
     /// Export a run's log to CSV, Parquet (pandas) or MCAP (Foxglove).
@@ -73,6 +73,9 @@ pub enum Cmd {
     /// Measure steps/s of the multi-process lockstep beside the in-process run and the plain
     /// iceoryx2 baseline.
     Bench(crate::bench::BenchArgs),
+    /// Serve runs of orchestrators on other machines: run the controllers of the robots they
+    /// place here (`formation run --hosts`; docs/remote.md).
+    Host(crate::process::remote::HostArgs),
 }
 
 /// Arguments of `formation run`.
@@ -173,6 +176,9 @@ pub struct RunArgs {
     /// Taps, `--iox-prefix` and external controllers (`crate::process::live`).
     #[command(flatten)]
     pub live: crate::process::live::LiveArgs,
+    /// Robots on other machines: `--hosts`, `--place`, `--secret-file` (`crate::process::remote`).
+    #[command(flatten)]
+    pub remote: crate::process::remote::RemoteArgs,
 }
 
 /// Arguments of `formation export`.
@@ -374,6 +380,13 @@ fn run(a: &RunArgs) -> ExitCode {
         realtime: a.realtime,
     };
     let n = loaded.spec.robots();
+    let remote = match crate::process::remote::plan(&a.remote, n, &a.live.external) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let agent_processes = (!a.in_process).then(|| n.div_ceil(a.agents_per_process.per_process(n)));
     if let Err(e) = crate::run::limits::check(&loaded.spec, &opts.out, a.log_every, agent_processes)
     {
@@ -408,6 +421,14 @@ fn run(a: &RunArgs) -> ExitCode {
             opts.out.display()
         );
     }
+    if !a.quiet
+        && let Some(r) = &remote
+    {
+        for h in &r.hosts {
+            let ids: Vec<String> = h.robots.iter().map(ToString::to_string).collect();
+            eprintln!("robot(s) {} on {} ({})", ids.join(", "), h.name, h.endpoint);
+        }
+    }
     let result = if a.in_process {
         run_in_process(&loaded, &opts, &stop)
     } else {
@@ -419,6 +440,7 @@ fn run(a: &RunArgs) -> ExitCode {
             spin_us: a.spin_us,
             wake: a.wake,
             live: a.live.clone(),
+            remote,
             ..ProcessOptions::default()
         };
         run_multi_process(&loaded, &opts, &popts, &stop)
@@ -481,6 +503,9 @@ pub fn main() -> ExitCode {
     match std::env::args().nth(1).as_deref() {
         Some(crate::process::PLANT_SUBCOMMAND) => return plant::process::main(),
         Some(crate::process::AGENT_SUBCOMMAND) => return agents::process::main(),
+        Some(crate::process::remote::BRIDGE_SUBCOMMAND) => {
+            return crate::process::remote::bridge::main();
+        }
         _ => {}
     }
     let cli = Cli::parse();
@@ -507,6 +532,7 @@ pub fn main() -> ExitCode {
         }
         Cmd::Bench(a) => crate::bench::main(&a),
         Cmd::Sweep(a) => crate::sweep::main(&a),
+        Cmd::Host(a) => crate::process::remote::host::main(&a),
     }
 }
 
@@ -521,7 +547,7 @@ mod tests {
 
     fn run_args(args: &[&str]) -> RunArgs {
         match parse(args).expect("valid").command {
-            Cmd::Run(a) => a,
+            Cmd::Run(a) => *a,
             other => panic!("not a run: {other:?}"),
         }
     }

@@ -67,6 +67,17 @@ pub(super) struct Launcher {
 }
 
 impl Launcher {
+    /// The running `formation` binary itself, with the hidden first argument `arg`.
+    pub(super) fn this_binary(arg: &'static str) -> Result<Self, RunError> {
+        let program = std::env::current_exe().map_err(|e| {
+            ProcessError::Binary(format!("cannot locate the formation binary: {e}"))
+        })?;
+        Ok(Self {
+            program,
+            arg: Some(arg),
+        })
+    }
+
     pub(super) fn find(
         dir: &std::path::Path,
         name: &'static str,

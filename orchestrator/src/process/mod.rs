@@ -17,6 +17,7 @@ mod cleanup;
 mod hosting;
 mod launch;
 pub mod live;
+pub mod remote;
 mod start;
 mod supervise;
 
@@ -55,6 +56,9 @@ pub struct ProcessOptions {
     pub wake: Wake,
     /// Taps, prefix and external controllers (`crate::process::live`).
     pub live: crate::process::live::LiveArgs,
+    /// Robots whose controllers run on other machines, one bridge process per host
+    /// (`crate::process::remote`).
+    pub remote: Option<remote::RemotePlan>,
 }
 
 impl Default for ProcessOptions {
@@ -68,6 +72,7 @@ impl Default for ProcessOptions {
             spin_us: DEFAULT_SPIN_US,
             wake: Wake::default(),
             live: crate::process::live::LiveArgs::default(),
+            remote: None,
         }
     }
 }
@@ -124,6 +129,9 @@ pub fn run_multi_process(
         doorbell_fd,
     };
     start::start_agents(&agent_bin, &layout, &common, &cpus, &mut running)?;
+    if let Some(r) = &popts.remote {
+        start::start_bridges(r, spec, &prefix, popts, &mut running)?;
+    }
 
     crate::run::signals::set_children(running.procs.iter().map(|p| p.child.id() as i32).collect());
     let mut progress = Progress::new(spec.steps, spec.dt, opts.quiet);
@@ -184,6 +192,7 @@ fn finish(
         },
         plant_cpu: cpus.plant,
         agent_cpus: cpus.agents.clone(),
+        hosts: popts.remote.as_ref().map_or_else(Vec::new, remote::layout),
     });
     close_run(loaded, opts, summary, divergence, wall)
 }

@@ -24,8 +24,8 @@ pub(super) struct Layout {
     pub groups: Vec<Vec<AgentConfig>>,
     /// Robots per agent process (the last may host fewer).
     pub per_process: usize,
-    /// Commands publishers the plant waits for: one per agent process and one per external
-    /// robot.
+    /// Commands publishers the plant waits for: one per agent process, one per external robot
+    /// and one per bridge to another machine.
     pub publishers: usize,
     /// How the processes wake each other.
     pub wake: Wake,
@@ -35,14 +35,23 @@ impl Layout {
     /// The layout of `spec` under `popts`.
     pub fn of(spec: &RunSpec, popts: &ProcessOptions) -> Result<Self, RunError> {
         let per_process = popts.agents_per_process.per_process(spec.robots());
-        let internal = super::live::internal_agents(spec, &popts.live)?;
+        let remote = popts.remote.as_ref();
+        let mut internal = super::live::internal_agents(spec, &popts.live)?;
+        internal.retain(|a| !remote.is_some_and(|r| r.is_remote(a.robot)));
         let groups: Vec<Vec<AgentConfig>> =
             internal.chunks(per_process).map(<[_]>::to_vec).collect();
+        let bridges = remote.map_or(0, |r| r.hosts.len());
         Ok(Self {
-            publishers: groups.len() + popts.live.external.len(),
+            // One per agent process, one per external robot and one per bridge to a host.
+            publishers: groups.len() + popts.live.external.len() + bridges,
             groups,
             per_process,
-            wake: popts.live.wake(popts.wake),
+            // A bridge, like an outside controller, wakes with iceoryx2 events.
+            wake: if bridges > 0 {
+                Wake::Events
+            } else {
+                popts.live.wake(popts.wake)
+            },
         })
     }
 }
@@ -233,6 +242,44 @@ pub(super) fn start_agents(
         let job = serde_json::to_vec(&job).expect("a job always serialises");
         stdin.write_all(&job).map_err(|source| ProcessError::Job {
             what: "agent",
+            source,
+        })?;
+    }
+    Ok(())
+}
+
+/// Starts one bridge process per host of `r` (`formation __bridge`), each with its job on
+/// standard input; supervised like an agent process.
+pub(super) fn start_bridges(
+    r: &super::remote::RemotePlan,
+    spec: &RunSpec,
+    prefix: &str,
+    popts: &ProcessOptions,
+    running: &mut Running,
+) -> Result<(), RunError> {
+    let bin = Launcher::this_binary(super::remote::BRIDGE_SUBCOMMAND)?;
+    for h in &r.hosts {
+        let robots: Vec<String> = h.robots.iter().map(ToString::to_string).collect();
+        let what = format!(
+            "bridge to {} ({}) of robot(s) {}",
+            h.name,
+            h.endpoint,
+            robots.join(", ")
+        );
+        let mut p = spawn(&bin, what, None)?;
+        let job = super::remote::bridge::job(
+            h,
+            spec,
+            prefix,
+            &r.secret,
+            popts.step_deadline,
+            popts.spin_us,
+        );
+        let mut stdin = p.child.stdin.take().expect("piped stdin");
+        running.procs.push(p);
+        let job = serde_json::to_vec(&job).expect("a job always serialises");
+        stdin.write_all(&job).map_err(|source| ProcessError::Job {
+            what: "bridge",
             source,
         })?;
     }

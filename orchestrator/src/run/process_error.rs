@@ -54,7 +54,7 @@ pub enum ProcessError {
     /// A job could not be handed to a process on its standard input.
     #[error("{what} job: {source}")]
     Job {
-        /// `plant` or `agent`.
+        /// `plant`, `agent` or `bridge`.
         what: &'static str,
         /// Why.
         #[source]
