@@ -304,6 +304,12 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
         host.said("bridge went away")
     });
     assert!(host.alive(), "the host ended:\n{}", host.text());
+    // A kill -9 leaves the run's shared-memory files (nothing removes them as it dies; the next
+    // run with that prefix does): the test removes its own.
+    for f in files_with_prefix(&prefix("orch")) {
+        let _ = std::fs::remove_file(f);
+    }
+    assert!(files_with_prefix(&prefix("orch")).is_empty());
 
     // The host hangs (SIGSTOP): the bridge's deadline names host, robots and step.
     let run = start_run(&net, "paper-line", &dir.path().join("s"), "hang", &args);
