@@ -68,27 +68,12 @@ pub fn run(job: &AgentJob) -> Result<()> {
         .iter()
         .map(Agent::new)
         .collect::<Result<Vec<_>, _>>()?;
-    let sub = sv
-        .states
-        .subscriber_builder()
-        .create()
-        .map_err(iox::err("states subscriber"))?;
-    let lst = sv
-        .states_ev
-        .listener_builder()
-        .create()
-        .map_err(iox::err("states listener"))?;
-    let publ = sv
-        .commands
-        .publisher_builder()
-        .initial_max_slice_len(agents.len().max(1))
-        .create()
-        .map_err(iox::err("commands publisher"))?;
-    let ntf = sv
-        .commands_ev
-        .notifier_builder()
-        .create()
-        .map_err(iox::err("commands notifier"))?;
+    let iox::AgentPorts {
+        states: sub,
+        states_lst: lst,
+        commands: publ,
+        commands_ntf: ntf,
+    } = iox::AgentPorts::open(&sv, agents.len())?;
     // A WaitSet (epoll) wait costs fewer system calls than a timed wait on the listener.
     let ws = WaitSetBuilder::new()
         .create::<ipc::Service>()

@@ -233,6 +233,48 @@ impl Services {
     }
 }
 
+/// The ports of a process on the agents' side of the lockstep (an agent process, or a bridge to
+/// another machine): it reads states and their event, and writes commands and their event.
+pub struct AgentPorts {
+    /// States of every robot, from the plant.
+    pub states: iceoryx2::port::subscriber::Subscriber<ipc::Service, [RobotState], StatesHeader>,
+    /// "States are published".
+    pub states_lst: iceoryx2::port::listener::Listener<ipc::Service>,
+    /// Commands of the robots this process drives, one slice per step.
+    pub commands: iceoryx2::port::publisher::Publisher<ipc::Service, [Command], ()>,
+    /// "Commands are published".
+    pub commands_ntf: iceoryx2::port::notifier::Notifier<ipc::Service>,
+}
+
+impl AgentPorts {
+    /// Opens the ports on `sv` for a process that publishes `robots` commands per step.
+    pub fn open(sv: &Services, robots: usize) -> Result<Self, IpcError> {
+        Ok(Self {
+            states: sv
+                .states
+                .subscriber_builder()
+                .create()
+                .map_err(err("states subscriber"))?,
+            states_lst: sv
+                .states_ev
+                .listener_builder()
+                .create()
+                .map_err(err("states listener"))?,
+            commands: sv
+                .commands
+                .publisher_builder()
+                .initial_max_slice_len(robots.max(1))
+                .create()
+                .map_err(err("commands publisher"))?,
+            commands_ntf: sv
+                .commands_ev
+                .notifier_builder()
+                .create()
+                .map_err(err("commands notifier"))?,
+        })
+    }
+}
+
 /// Makes this process die with its parent, so no process of a run outlives the orchestrator, not
 /// even after `kill -9` of the orchestrator. `parent` is the pid the orchestrator passed; if it is
 /// already gone, the process exits at once.

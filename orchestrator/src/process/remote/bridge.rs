@@ -250,27 +250,12 @@ pub fn run(job: &BridgeJob) -> Result<()> {
     let cfg = iox::config(&job.prefix)?;
     let node = iox::node(&cfg, &format!("bridge-{}", job.host.host))?;
     let sv = Services::open(&node)?;
-    let sub = sv
-        .states
-        .subscriber_builder()
-        .create()
-        .map_err(iox::err("states subscriber"))?;
-    let lst = sv
-        .states_ev
-        .listener_builder()
-        .create()
-        .map_err(iox::err("states listener"))?;
-    let publ = sv
-        .commands
-        .publisher_builder()
-        .initial_max_slice_len(link.robots.len())
-        .create()
-        .map_err(iox::err("commands publisher"))?;
-    let ntf = sv
-        .commands_ev
-        .notifier_builder()
-        .create()
-        .map_err(iox::err("commands notifier"))?;
+    let iox::AgentPorts {
+        states: sub,
+        states_lst: lst,
+        commands: publ,
+        commands_ntf: ntf,
+    } = iox::AgentPorts::open(&sv, link.robots.len())?;
     let ws = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(iox::err("waitset"))?;
