@@ -65,8 +65,11 @@ pub fn run_in_process(
         if k < spec.steps {
             plant.step(&cmds)?;
         }
-        if k % poll_every == 0 {
+        if k % 512 == 0 {
+            // The bar formats its message: not on every step, even of a paced run.
             progress.update(k);
+        }
+        if k % poll_every == 0 {
             if stop() {
                 interrupted = Some(k + 1);
                 break;
