@@ -69,11 +69,9 @@ pub fn run_in_process(
             // The bar formats its message: not on every step, even of a paced run.
             progress.update(k);
         }
-        if k % poll_every == 0 {
-            if stop() {
-                interrupted = Some(k + 1);
-                break;
-            }
+        if k % poll_every == 0 && stop() {
+            interrupted = Some(k + 1);
+            break;
         }
     }
     progress.finish();
