@@ -2,12 +2,12 @@
 //! saturation of section 11, and the inner loop for the level (a rate filter at the kinematic
 //! level, the adaptive torque law at the dynamic level).
 
-use crate::follower::{Follower, FollowerGains, Scheme, Slot, mode};
+use crate::follower::{Follower, FollowerGains, Scheme, Slot};
 use crate::leader::KanayamaGains;
 use crate::link::{BufferError, LinkModel, LinkReceiver, Stale, predict};
 use crate::reference::{Path, PathError, Sampler};
 use crate::torque::{Mrac, MracParams, RateFilter};
-use ipc_types::agents_to_plant::Command;
+use ipc_types::agents_to_plant::{Command, Mode};
 use ipc_types::plant_to_agents::RobotState;
 use ipc_types::{Level, Step};
 use serde::{Deserialize, Serialize};
@@ -193,19 +193,6 @@ impl Agent {
         })
     }
 
-    /// Robot index.
-    pub fn robot(&self) -> u32 {
-        self.robot
-    }
-
-    /// The parent's index, `None` for the leader.
-    pub fn parent(&self) -> Option<u32> {
-        match self.outer {
-            Outer::Leader { .. } => None,
-            Outer::Follower { parent, .. } => Some(parent),
-        }
-    }
-
     /// The command of step `k` from the states of step `k` as the plant published them.
     ///
     /// This is the whole per-step path of a controller in both the in-process and the
@@ -259,7 +246,7 @@ impl Agent {
             Outer::Leader { path, gains } => {
                 let r = path.at(t);
                 let (v, w) = gains.command(&r, own.x, own.y, own.theta);
-                (v, w, mode::LEADER, 0)
+                (v, w, Mode::Leader, 0)
             }
             Outer::Follower { law, .. } => {
                 let (p, age) = parent.expect("a follower needs its parent's state");
@@ -271,7 +258,7 @@ impl Agent {
         let mut cmd = Command {
             step: k,
             robot: self.robot,
-            mode,
+            mode: mode.code(),
             v_d,
             w_d,
             parent_age: age,

@@ -12,6 +12,7 @@
 //! transfer, section 7) and `unified` (law U, section 8, the default).
 
 use crate::wrap;
+use ipc_types::agents_to_plant::Mode;
 use ipc_types::plant_to_agents::RobotState;
 use serde::{Deserialize, Serialize};
 
@@ -404,28 +405,15 @@ pub struct FollowerGains {
     pub switching: SwitchParams,
 }
 
-/// Mode numbers reported in [`ipc_types::agents_to_plant::Command::mode`].
-pub mod mode {
-    /// The robot is the leader.
-    pub const LEADER: u32 = 0;
-    /// Turning case (eq 12).
-    pub const TURNING: u32 = 1;
-    /// Straight case (eq 14 or C2).
-    pub const STRAIGHT: u32 = 2;
-    /// Law U.
-    pub const UNIFIED: u32 = 3;
-}
-
 /// A follower's law with its state: mode, dwell timer, bumpless-transfer offset, held beta.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Follower {
-    slot: Slot,
     /// `(L_xd, L_yd)` of the slot, computed once [px].
     offset: (f64, f64),
     scheme: Scheme,
     gains: FollowerGains,
     dt: f64,
-    mode: u32,
+    mode: Mode,
     /// First step of the current uninterrupted run of the 2 -> 1 entry condition.
     dwell_since: Option<u64>,
     /// Bumpless transfer: offset (dv, dw) at the switch and the step it was taken.
@@ -439,26 +427,20 @@ impl Follower {
     /// A follower holding `slot` with `scheme`; `dt` [s] is the control period.
     pub fn new(slot: Slot, scheme: Scheme, gains: FollowerGains, dt: f64) -> Self {
         Self {
-            slot,
             offset: slot.offset(),
             scheme,
             gains,
             dt,
             mode: if scheme == Scheme::Unified {
-                mode::UNIFIED
+                Mode::Unified
             } else {
-                mode::STRAIGHT
+                Mode::Straight
             },
             dwell_since: None,
             bump: None,
             beta: (1.0, 0.0),
             started: false,
         }
-    }
-
-    /// The slot this follower holds.
-    pub fn slot(&self) -> Slot {
-        self.slot
     }
 
     fn case1(&self, e: &Errors) -> (f64, f64) {
@@ -475,8 +457,8 @@ impl Follower {
         }
     }
 
-    fn law(&self, m: u32, e: &Errors) -> (f64, f64) {
-        if m == mode::TURNING {
+    fn law(&self, m: Mode, e: &Errors) -> (f64, f64) {
+        if m == Mode::Turning {
             self.case1(e)
         } else {
             self.case2(e)
@@ -485,7 +467,7 @@ impl Follower {
 
     /// The commanded `(v_F, w_F)` and the mode, at step `k`, from the follower's own state and the
     /// parent state it holds. Mode logic (section 7) runs once per call.
-    pub fn command(&mut self, k: u64, own: &RobotState, parent: &RobotState) -> (f64, f64, u32) {
+    pub fn command(&mut self, k: u64, own: &RobotState, parent: &RobotState) -> (f64, f64, Mode) {
         let e = Slot::errors_at(self.offset, own, parent);
         if self.scheme == Scheme::Unified {
             if !self.started {
@@ -496,27 +478,27 @@ impl Follower {
                 }
             }
             let (v, w) = self.gains.unified.command(&e, &mut self.beta);
-            return (v, w, mode::UNIFIED);
+            return (v, w, Mode::Unified);
         }
         let sw = self.gains.switching;
         let (w_abs, a_abs) = (e.w_l.abs(), e.a_wl.abs());
         if self.started {
-            let next = if self.mode == mode::STRAIGHT {
+            let next = if self.mode == Mode::Straight {
                 if w_abs > sw.w_hi && a_abs < sw.dw_max {
                     let since = *self.dwell_since.get_or_insert(k);
                     if (k - since) as f64 * self.dt >= sw.t_dwell {
-                        mode::TURNING
+                        Mode::Turning
                     } else {
-                        mode::STRAIGHT
+                        Mode::Straight
                     }
                 } else {
                     self.dwell_since = None;
-                    mode::STRAIGHT
+                    Mode::Straight
                 }
             } else if w_abs < sw.w_lo || a_abs > 2.0 * sw.dw_max {
-                mode::STRAIGHT
+                Mode::Straight
             } else {
-                mode::TURNING
+                Mode::Turning
             };
             if next != self.mode {
                 let old = self.law(self.mode, &e);
@@ -532,9 +514,9 @@ impl Follower {
         } else {
             self.started = true;
             self.mode = if w_abs >= sw.w_hi {
-                mode::TURNING
+                Mode::Turning
             } else {
-                mode::STRAIGHT
+                Mode::Straight
             };
         }
         let (v, w) = self.law(self.mode, &e);
@@ -673,13 +655,13 @@ mod tests {
         let own = state(-100.0, 0.0, 0.0, 0.0, 0.0);
         let straight = state(0.0, 0.0, 0.0, 5.0, 0.0);
         let turning = state(0.0, 0.0, 0.0, 5.0, 0.05);
-        assert_eq!(f.command(0, &own, &straight).2, mode::STRAIGHT);
+        assert_eq!(f.command(0, &own, &straight).2, Mode::Straight);
         // 2 s of steady turning at dt = 0.01 is 200 steps: still straight at step 200.
         for k in 1..=200 {
-            assert_eq!(f.command(k, &own, &turning).2, mode::STRAIGHT, "step {k}");
+            assert_eq!(f.command(k, &own, &turning).2, Mode::Straight, "step {k}");
         }
         let before = f.command(201, &own, &turning);
-        assert_eq!(before.2, mode::TURNING);
+        assert_eq!(before.2, Mode::Turning);
         // Bumpless: the command right after the switch equals what the old law gave.
         let mut g = Follower::new(slot, Scheme::Corrected, FollowerGains::default(), dt);
         g.command(0, &own, &straight);
@@ -687,7 +669,7 @@ mod tests {
         assert_relative_eq!(before.0, old.0, epsilon = 1e-9);
         assert_relative_eq!(before.1, old.1, epsilon = 1e-9);
         // Back to straight immediately when the parent stops turning.
-        assert_eq!(f.command(202, &own, &straight).2, mode::STRAIGHT);
+        assert_eq!(f.command(202, &own, &straight).2, Mode::Straight);
     }
 
     /// One RK4 step of `h` [s] of the unicycle `x' = v cos(theta)`, `y' = v sin(theta)`,
@@ -784,7 +766,7 @@ mod tests {
         parent: RobotState,
         (xe, ye, the): (f64, f64, f64),
         dt: f64,
-        want_mode: u32,
+        want_mode: Mode,
         lyap: impl Fn(&Errors) -> f64,
         stop: impl Fn(&Errors) -> bool,
     ) -> Result<(), TestCaseError> {
@@ -837,7 +819,7 @@ mod tests {
             let parent = RobotState { a_v: avl, ..state(px, py, pth, vl, 0.0) };
             lyapunov_along_closed_loop(
                 Scheme::Corrected, gains, Slot { l_d, phi_d }, parent, (xe, ye, the), dt,
-                mode::STRAIGHT, |e| gains.c2.lyapunov(e.xe, e.ye, e.the), |_| false,
+                Mode::Straight, |e| gains.c2.lyapunov(e.xe, e.ye, e.the), |_| false,
             )?;
         }
 
@@ -858,7 +840,7 @@ mod tests {
             let parent = state(px, py, pth, vl, wl);
             lyapunov_along_closed_loop(
                 Scheme::Unified, gains, Slot { l_d, phi_d }, parent, (xe, ye, the), dt,
-                mode::UNIFIED, |e| unified_v(&g, e), |e| e.f1.hypot(e.f2) < 2.0 * g.v_rmin,
+                Mode::Unified, |e| unified_v(&g, e), |e| e.f1.hypot(e.f2) < 2.0 * g.v_rmin,
             )?;
         }
 
@@ -878,7 +860,7 @@ mod tests {
             let parent = RobotState { a_v: avl, a_w: awl, ..state(px, py, pth, vl, wl) };
             lyapunov_along_closed_loop(
                 Scheme::Unified, gains, Slot { l_d, phi_d }, parent, (xe, ye, the), dt,
-                mode::UNIFIED, |e| unified_v(&g, e), |e| e.f1.hypot(e.f2) < 2.0 * g.v_rmin,
+                Mode::Unified, |e| unified_v(&g, e), |e| e.f1.hypot(e.f2) < 2.0 * g.v_rmin,
             )?;
         }
 
@@ -905,7 +887,7 @@ mod tests {
             };
             lyapunov_along_closed_loop(
                 Scheme::Corrected, gains, Slot { l_d, phi_d }, parent, (xe, ye, 0.0), dt,
-                mode::TURNING, v, |_| false,
+                Mode::Turning, v, |_| false,
             )?;
         }
     }

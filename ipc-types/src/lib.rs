@@ -121,7 +121,9 @@ pub mod agents_to_plant {
         pub step: Step,
         /// Robot index (0 is the leader).
         pub robot: u32,
-        /// Follower mode: 0 leader, 1 turning case (eq 12), 2 straight case (eq 14 / C2), 3 law U.
+        /// The controller's [`Mode`] as its code: 0 leader, 1 turning case (eq 12), 2 straight
+        /// case (eq 14 / C2), 3 law U. A plain `u32` on the wire, since outside programs write
+        /// commands too; [`Mode::from_code`] reads it.
         pub mode: u32,
         /// Commanded linear velocity v_d [px/s], after saturation.
         pub v_d: f64,
@@ -144,6 +146,42 @@ pub mod agents_to_plant {
         /// Fate of the parent state sent on this follower's link at this step: the step it is
         /// delivered at, or `u64::MAX` when it is dropped (0 for the leader).
         pub link_fate: u64,
+    }
+
+    /// What a controller is doing at a step: the leader's law, or one of the follower's laws.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    #[repr(u32)]
+    pub enum Mode {
+        /// The robot is the leader (Kanayama law).
+        Leader = 0,
+        /// Follower, turning case (eq 12).
+        Turning = 1,
+        /// Follower, straight case (eq 14 or law C2).
+        Straight = 2,
+        /// Follower, law U (unified scheme, no switching).
+        Unified = 3,
+    }
+
+    impl Mode {
+        /// Every mode, in code order.
+        pub const ALL: [Self; 4] = [Self::Leader, Self::Turning, Self::Straight, Self::Unified];
+
+        /// The code [`Command::mode`] carries.
+        pub const fn code(self) -> u32 {
+            self as u32
+        }
+
+        /// The mode of a code, `None` for a code no controller sends.
+        pub const fn from_code(code: u32) -> Option<Self> {
+            match code {
+                0 => Some(Self::Leader),
+                1 => Some(Self::Turning),
+                2 => Some(Self::Straight),
+                3 => Some(Self::Unified),
+                _ => None,
+            }
+        }
     }
 
     impl Command {
@@ -258,5 +296,21 @@ mod wrap_tests {
         }
         assert_eq!(wrap(-PI), PI);
         assert_eq!(wrap(0.25), 0.25);
+    }
+}
+
+#[cfg(test)]
+mod mode_tests {
+    use super::agents_to_plant::Mode;
+
+    #[test]
+    fn mode_codes_round_trip_and_match_the_documented_numbers() {
+        let codes: Vec<u32> = Mode::ALL.iter().map(|m| m.code()).collect();
+        assert_eq!(codes, [0, 1, 2, 3]);
+        for m in Mode::ALL {
+            assert_eq!(Mode::from_code(m.code()), Some(m));
+        }
+        assert_eq!(Mode::from_code(4), None);
+        assert_eq!(Mode::from_code(u32::MAX), None);
     }
 }

@@ -8,7 +8,7 @@
 //! on these runs; the tolerances are stated next to each assertion.
 
 use agents::Scheme;
-use agents::follower::mode;
+use ipc_types::agents_to_plant::Mode;
 use ipc_types::{Level, LogEntry};
 use orchestrator::record::log::LogReader;
 use orchestrator::record::metrics::{FollowerSummary, Summary};
@@ -202,7 +202,11 @@ fn the_paper_scheme_drifts_off_its_slots_on_circle_line() {
         let f = r.follower(id);
         assert_eq!(f.settling_time_s, None, "F{id}");
         assert!(f.final_err_l > 10.0, "F{id} final e_l {}", f.final_err_l);
-        assert_eq!(r.last_cmd[id as usize].cmd.mode, mode::TURNING, "F{id}");
+        assert_eq!(
+            r.last_cmd[id as usize].cmd.mode,
+            Mode::Turning.code(),
+            "F{id}"
+        );
     }
 }
 
@@ -215,7 +219,11 @@ fn the_corrected_scheme_settles_on_paper_line() {
     for id in [1, 2] {
         let t = r.settling(id).expect("settles");
         assert!(t < 25.0, "F{id} settles at {t} s");
-        assert_eq!(r.last_cmd[id as usize].cmd.mode, mode::STRAIGHT, "F{id}");
+        assert_eq!(
+            r.last_cmd[id as usize].cmd.mode,
+            Mode::Straight.code(),
+            "F{id}"
+        );
     }
     assert_final_errors_below(&r, 1e-6);
 }
@@ -230,7 +238,11 @@ fn the_corrected_scheme_settles_on_circle_line_where_cos_phi_d_is_zero() {
     for id in [1, 2] {
         let t = r.settling(id).expect("settles");
         assert!(t < 10.0, "F{id} settles at {t} s");
-        assert_eq!(r.last_cmd[id as usize].cmd.mode, mode::TURNING, "F{id}");
+        assert_eq!(
+            r.last_cmd[id as usize].cmd.mode,
+            Mode::Turning.code(),
+            "F{id}"
+        );
     }
     assert_final_errors_below(&r, 1e-3);
 }
