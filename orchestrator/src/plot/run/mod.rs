@@ -81,6 +81,9 @@ pub enum PlotError {
     /// The bundled font could not be registered.
     #[error("the bundled font could not be loaded")]
     Font,
+    /// The thread drawing a figure panicked.
+    #[error("a figure's drawing thread panicked")]
+    Panicked,
     /// A figure could not be drawn or written.
     #[error("drawing {path}: {message}")]
     Draw {
@@ -128,17 +131,46 @@ pub fn write_plots_sized(
         serde_json::from_str::<Summary>(&text).ok()
     });
     let fig = Figure::new(spec, &header, traces, summary.as_ref(), size);
-    let mut files = Vec::new();
-    let st = size.style();
-    let mut draw = |stem: &str, kind: Kind| {
-        let px = fig.size_px(kind);
-        render_png_svg(dir, stem, px, st.size, &Shown(&fig, kind), &mut files)
-            .map_err(|(path, message)| PlotError::Draw { path, message })
-    };
-    draw("trajectories", Kind::Trajectories)?;
-    draw("errors", Kind::Errors)?;
+    let mut kinds = vec![
+        ("trajectories", Kind::Trajectories),
+        ("errors", Kind::Errors),
+    ];
     if spec.plant.level == Level::Dynamic {
-        draw("estimates", Kind::Estimates)?;
+        kinds.push(("estimates", Kind::Estimates));
+    }
+    render_all(dir, &fig, &kinds)
+}
+
+/// Renders the figures `kinds` of `fig` into `dir`, each on a thread of its own (they share
+/// only the read-only traces), and returns the files in the order of `kinds`.
+fn render_all(dir: &Path, fig: &Figure, kinds: &[(&str, Kind)]) -> Result<Vec<PathBuf>, PlotError> {
+    let size = fig.st.size;
+    let rendered: Vec<Result<Vec<PathBuf>, PlotError>> = std::thread::scope(|scope| {
+        let jobs: Vec<_> = kinds
+            .iter()
+            .map(|&(stem, kind)| {
+                scope.spawn(move || {
+                    let mut files = Vec::new();
+                    render_png_svg(
+                        dir,
+                        stem,
+                        fig.size_px(kind),
+                        size,
+                        &Shown(fig, kind),
+                        &mut files,
+                    )
+                    .map_err(|(path, message)| PlotError::Draw { path, message })?;
+                    Ok(files)
+                })
+            })
+            .collect();
+        jobs.into_iter()
+            .map(|j| j.join().unwrap_or(Err(PlotError::Panicked)))
+            .collect()
+    });
+    let mut files = Vec::new();
+    for r in rendered {
+        files.extend(r?);
     }
     Ok(files)
 }
@@ -313,7 +345,10 @@ impl Figure {
                 Stroke::CYCLE[(i - 1) % Stroke::CYCLE.len()],
             )
         } else {
-            Pen::new(self.colours[i], w, Stroke::Solid)
+            // A fleet drawn by colour map: hairlines, which show a thousand robots apart better
+            // than thick strokes (and the bitmap draws them as lines, not filled polygons: at
+            // N = 1,000 the wide strokes were most of the plotting time).
+            Pen::new(self.colours[i], 1, Stroke::Solid)
         }
     }
 

@@ -393,6 +393,30 @@ fn above_ten_followers_ten_lines_and_a_grey_envelope_stand_for_all() {
         "an envelope in each of the four panels: {envelopes}"
     );
     assert!(svg.text.contains("max |error|, all 14 followers"));
+    // A fleet drawn by colour map gets hairlines (wide strokes were most of the plotting time
+    // at N = 1,000): every follower's path is a 1 px line; only the leader and its reference are wider.
+    let svg = Svg::read(&dir.join("trajectories.svg"));
+    let frame = svg.frames()[0];
+    let paths: Vec<_> = svg
+        .lines()
+        .into_iter()
+        .filter(|l| frame.contains(l.points[0]) && l.stroke != hex(DARK) && l.stroke != hex(MID))
+        .collect();
+    let hair = paths.iter().filter(|l| l.width == 1).count();
+    assert!(
+        hair >= 14,
+        "a hairline per follower: {hair} of {}",
+        paths.len()
+    );
+    let wide: std::collections::BTreeSet<_> = paths
+        .iter()
+        .filter(|l| l.width > 1)
+        .map(|l| &l.stroke)
+        .collect();
+    assert!(
+        wide.len() <= 2,
+        "only the leader and the reference are wider: {wide:?}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
