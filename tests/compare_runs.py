@@ -13,6 +13,10 @@ LOGGED = ["step", "robot", "x", "y", "theta", "v", "w", "a_v", "a_w", "mode", "v
           "r_v", "r_w", "tau_l", "tau_a", "m_hat", "i_hat", "parent_age"]
 
 
+# How a run was made (its command line names its own folder), not what it computed.
+NOT_RESULTS = {".provenance"}
+
+
 def rows(path):
     with open(path, newline="") as f:
         reader = csv.reader(f)
@@ -35,6 +39,9 @@ def compare_logs(a, b):
 
 def compare_json(a, b, path, only):
     """Equal where both have a key; collects keys only one side has into `only`."""
+    if path in NOT_RESULTS:
+        only.append(f"{path} (not compared)")
+        return True
     if isinstance(a, dict) and isinstance(b, dict):
         ok = True
         for k in sorted(a.keys() | b.keys()):

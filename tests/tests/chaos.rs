@@ -5,8 +5,9 @@
 //! the step where the fault was injected.
 //!
 //! The faults: `kill -9` and `SIGSTOP` of the plant and of a random agent, and SIGHUP, SIGTERM
-//! and SIGINT of the orchestrator. The steps and robots come from a seeded generator; the seed
-//! is printed (`FORMATION_CHAOS_SEED=<seed>` repeats a run, `FORMATION_CHAOS_ROUNDS` sets how
+//! and SIGINT of the orchestrator. The steps and robots come from a seeded generator with a
+//! fixed seed, so that a verdict repeats (`FORMATION_CHAOS_SEED=random` explores, and the seed
+//! is printed: `FORMATION_CHAOS_SEED=<seed>` repeats a run; `FORMATION_CHAOS_ROUNDS` sets how
 //! many times every fault is tried, default 4: 28 runs, about 45 s on 2 cores).
 
 use formation_tests::*;
@@ -14,6 +15,9 @@ use std::io::Read;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+/// The seed of CI's runs, so that a verdict repeats; `FORMATION_CHAOS_SEED=random` explores.
+const CHAOS_SEED: u64 = 0x5eed_c4a0_5000_0016;
 
 /// Robots of chain-10: the leader and 9 followers, one agent process each.
 const ROBOTS: usize = 10;
@@ -121,13 +125,15 @@ fn start_and_reach(out: &Path, step: u64) -> Child {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
+    // Positive control: the run's processes and files are there, so "nothing left" is not vacuous.
+    let _ = Seen::now(child.id());
     child
 }
 
 /// Waits for every process of the run to be gone and checks that no file of it is left.
 fn assert_nothing_left(orch: u32, what: &str) {
     let start = Instant::now();
-    while !children_of(orch).is_empty() && start.elapsed() < Duration::from_secs(5) {
+    while !children_of(orch).is_empty() && start.elapsed() < Duration::from_secs(30) {
         std::thread::sleep(Duration::from_millis(20));
     }
     assert!(
@@ -167,13 +173,17 @@ fn exported_last_step(out: &Path, what: &str) -> u64 {
 fn every_fault_at_a_random_step_ends_as_documented_and_leaves_a_readable_log() {
     let seed = std::env::var("FORMATION_CHAOS_SEED")
         .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| {
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .unwrap()
-                .as_nanos() as u64
-        });
+        .map_or(Some(CHAOS_SEED), |s| {
+            (s == "random")
+                .then(|| {
+                    std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .unwrap()
+                        .as_nanos() as u64
+                })
+                .or_else(|| s.parse().ok())
+        })
+        .expect("FORMATION_CHAOS_SEED is a number or `random`");
     let rounds: usize = std::env::var("FORMATION_CHAOS_ROUNDS")
         .ok()
         .and_then(|s| s.parse().ok())

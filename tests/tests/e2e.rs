@@ -362,7 +362,8 @@ fn impaired_links_are_deterministic_across_runs_and_processes_and_seeds_differ()
         let loss = link["loss_rate"].as_f64().unwrap();
         assert!((0.17..0.23).contains(&loss), "loss rate {loss}");
         let delay = link["mean_delay_s"].as_f64().unwrap();
-        assert!((0.05..0.08).contains(&delay), "mean delay {delay}");
+        // Above the 50 ms of the latency alone: a link that dropped its jitter fails here.
+        assert!((0.055..0.08).contains(&delay), "mean delay {delay}");
     }
 }
 

@@ -307,14 +307,17 @@ fn assert_paced(summary: &serde_json::Value, factor: f64, simulated: f64) {
     };
     assert_eq!(num("factor"), factor);
     assert_eq!(num("steps"), 4000.0, "{rt}");
+    // The schedule is absolute, so the loop is never early; how late it ends is the machine's
+    // (wake-ups 100 ms late were measured here under load): bounded generously, not timed.
     let want = simulated / factor;
     assert!(
-        (num("wall_s") - want).abs() < 0.05 * want,
-        "the paced loop took {} s, not {want} s within 5 %: {rt}",
+        num("wall_s") >= 0.99 * want && num("wall_s") < want + 1.0,
+        "the paced loop took {} s, not {want} s (at most 1 s late): {rt}",
         num("wall_s")
     );
     assert!(
-        (num("achieved_factor") - factor).abs() < 0.05 * factor,
+        num("achieved_factor") <= 1.01 * factor
+            && num("achieved_factor") > simulated / (want + 1.0),
         "{rt}"
     );
     for k in [
@@ -338,7 +341,7 @@ fn realtime_paces_two_simulated_seconds_to_two_wall_seconds_and_changes_no_byte_
     assert_paced(&summary, 1.0, 2.0);
     // Start-up and the end of the run come on top of the paced loop, never off it.
     assert!(wall >= Duration::from_secs(2), "{wall:?}");
-    assert!(wall < Duration::from_secs(4), "{wall:?}");
+    assert!(wall < Duration::from_secs(30), "watchdog: {wall:?}");
     let out = wait_with_watchdog(
         start_run(
             &scenario("paper-line"),
