@@ -272,6 +272,64 @@ impl Figure {
         Ok(())
     }
 
+    /// Whether the estimates figure shows the followers as a band (their range at each sample)
+    /// with lines for the first [`ERROR_LINES`](super::ERROR_LINES) only: beyond [`LEGEND_ROBOTS`] robots, where a
+    /// line each is a blur (and at N = 1,000 most of the plotting time).
+    fn estimate_band(&self) -> bool {
+        self.traces.robots > LEGEND_ROBOTS
+    }
+
+    /// The robots drawn as estimate lines, with their pens: every robot, or for a large fleet
+    /// the leader and the followers the errors figure draws, in the same pens.
+    fn estimate_lines(&self) -> Vec<(usize, Pen)> {
+        let tr = &self.traces;
+        if !self.estimate_band() {
+            return (0..tr.robots).map(|i| (i, self.robot_pen(i))).collect();
+        }
+        let followers = (0..tr.err_lines).map(|j| (tr.followers[j].id, self.error_pen(j)));
+        std::iter::once((0, self.robot_pen(0)))
+            .chain(followers)
+            .collect()
+    }
+
+    /// The true mass (`c` 0) or inertia (`c` 1) of robot `i`.
+    fn truth_of(&self, c: usize, i: usize) -> f64 {
+        if c == 0 {
+            self.truth[i].0
+        } else {
+            self.truth[i].1
+        }
+    }
+
+    /// Whether every robot has the same true value `c`.
+    fn one_truth(&self, c: usize) -> bool {
+        (1..self.traces.robots).all(|i| self.truth_of(c, i) == self.truth_of(c, 0))
+    }
+
+    fn estimates_legend(&self) -> Legend {
+        let robots = self.traces.robots;
+        let mut entries: Vec<(String, Swatch)> = Vec::new();
+        if robots <= LEGEND_ROBOTS {
+            for i in 0..robots {
+                entries.push((Self::label(i), Swatch::Line(self.robot_pen(i))));
+            }
+        } else {
+            for (i, pen) in self.estimate_lines() {
+                entries.push((Self::label(i), Swatch::Line(pen)));
+            }
+            let text = format!("range of all {} followers", robots - 1);
+            entries.push((text, Swatch::Band(MID)));
+        }
+        let truth_pen = Pen::new(DARK, self.st.ipx(0.6), Stroke::Dashed);
+        let truth_label = if self.one_truth(0) && self.one_truth(1) {
+            "true value"
+        } else {
+            "true values (thin dashed)"
+        };
+        entries.push((truth_label.to_owned(), Swatch::Line(truth_pen)));
+        Legend { entries }
+    }
+
     pub(super) fn draw_estimates<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
@@ -280,60 +338,84 @@ impl Figure {
     where
         DB::ErrorType: 'static,
     {
-        let (tr, st) = (&self.traces, &self.st);
+        let st = &self.st;
         let area = self.titled(root, "mass and inertia estimates")?;
-        let truth = |c: usize, i: usize| {
-            if c == 0 {
-                self.truth[i].0
-            } else {
-                self.truth[i].1
-            }
-        };
-        let one_truth = |c: usize| (1..tr.robots).all(|i| truth(c, i) == truth(c, 0));
-        let mut entries = Vec::new();
-        for i in 0..tr.robots {
-            if tr.robots <= LEGEND_ROBOTS || i == 0 {
-                entries.push((Self::label(i), Swatch::Line(self.robot_pen(i))));
-            } else if i == 1 {
-                let text = format!("F1 to F{}, colour by index", tr.robots - 1);
-                entries.push((text, Swatch::ColourMap));
-            }
-        }
-        let truth_pen = Pen::new(DARK, st.ipx(0.6), Stroke::Dashed);
-        let truth_label = if one_truth(0) && one_truth(1) {
-            "true value"
-        } else {
-            "true values (thin dashed)"
-        };
-        entries.push((truth_label.to_owned(), Swatch::Line(truth_pen)));
-        let legend = Legend { entries };
+        let legend = self.estimates_legend();
         let lh = legend.height(&area, area.dim_in_pixel().0, st);
         let (top, body) = area.split_vertically(lh);
         legend.draw(&top, st)?;
         let panels = body.split_evenly((2, 1));
         let units = ["m_hat [kg]", "I_hat [kg px²]"];
         for (c, (panel_area, desc)) in panels.iter().zip(units).enumerate() {
-            let est =
-                |i: usize| (0..tr.samples()).map(move |k| (tr.t[k], tr.est[k * tr.robots + i][c]));
-            let values = (0..tr.robots).flat_map(|i| est(i).map(|p| p.1));
-            let (lo, hi) = value_range(values.chain((0..tr.robots).map(|i| truth(c, i))), false);
-            let x_desc = (c == 1).then_some("t [s]");
-            let y = Axis::auto(Scale::linear(lo, hi), 5);
-            let chart = panel(panel_area, self.time_axis(), y, x_desc, desc, st)?;
-            let (t0, t1) = self.time_span();
-            for i in 0..if one_truth(c) { 1 } else { tr.robots } {
-                let col = if one_truth(c) { DARK } else { self.colours[i] };
-                let pen = Pen::new(col, st.ipx(0.6), Stroke::Dashed);
-                trace(
-                    &chart,
-                    &[vec![(t0, truth(c, i)), (t1, truth(c, i))]],
-                    pen,
-                    joined,
-                )?;
-            }
-            for i in 0..tr.robots {
-                trace(&chart, &split_missing(est(i)), self.robot_pen(i), joined)?;
-            }
+            self.estimates_panel(panel_area, c, desc, joined)?;
+        }
+        Ok(())
+    }
+
+    /// The range `(lo, hi)` of the followers' estimates `c` at each sample (NaN-free; a sample
+    /// without any estimate has none).
+    fn estimate_range(&self, c: usize) -> Vec<(f64, f64, f64)> {
+        let tr = &self.traces;
+        (0..tr.samples())
+            .filter_map(|k| {
+                let row = &tr.est[k * tr.robots + 1..(k + 1) * tr.robots];
+                let (lo, hi) = row
+                    .iter()
+                    .map(|e| e[c])
+                    .filter(|v| v.is_finite())
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                        (lo.min(v), hi.max(v))
+                    });
+                (lo <= hi).then_some((tr.t[k], lo, hi))
+            })
+            .collect()
+    }
+
+    /// The estimates `c` (0: mass, 1: inertia) of every robot against time, the true values
+    /// dashed; for a large fleet, the followers' range as a band under the first lines.
+    fn estimates_panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        c: usize,
+        desc: &str,
+        joined: bool,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let tr = &self.traces;
+        let est =
+            |i: usize| (0..tr.samples()).map(move |k| (tr.t[k], tr.est[k * tr.robots + i][c]));
+        let values = (0..tr.robots).flat_map(|i| est(i).map(|p| p.1));
+        let truths = (0..tr.robots).map(|i| self.truth_of(c, i));
+        let (lo, hi) = value_range(values.chain(truths), false);
+        let x_desc = (c == 1).then_some("t [s]");
+        let y = Axis::auto(Scale::linear(lo, hi), 5);
+        let chart = panel(area, self.time_axis(), y, x_desc, desc, &self.st)?;
+        if self.estimate_band() {
+            let range = self.estimate_range(c);
+            let upper = range.iter().map(|&(t, _, hi)| (t, hi));
+            let lower = range.iter().rev().map(|&(t, lo, _)| (t, lo));
+            let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
+            chart
+                .plotting_area()
+                .draw(&Polygon::new(poly, MID.filled()))?;
+        }
+        let (t0, t1) = self.time_span();
+        let lines = self.estimate_lines();
+        let truth_lines = if self.one_truth(c) {
+            &lines[..1]
+        } else {
+            &lines[..]
+        };
+        for &(i, pen) in truth_lines {
+            let col = if self.one_truth(c) { DARK } else { pen.colour };
+            let pen = Pen::new(col, self.st.ipx(0.6), Stroke::Dashed);
+            let v = self.truth_of(c, i);
+            trace(&chart, &[vec![(t0, v), (t1, v)]], pen, joined)?;
+        }
+        for &(i, pen) in &lines {
+            trace(&chart, &split_missing(est(i)), pen, joined)?;
         }
         Ok(())
     }

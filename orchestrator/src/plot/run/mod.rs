@@ -13,7 +13,12 @@
 //!   it); beyond [`ERROR_LINES`] followers only the first ones are drawn, plus a grey band for
 //!   the largest |error| over all of them;
 //! * `estimates` (dynamic level only): the mass and inertia estimates `m_hat` [kg], `I_hat`
-//!   [kg px^2] of every robot against time, the true values dashed.
+//!   [kg px^2] of every robot against time, the true values dashed; beyond [`LEGEND_ROBOTS`]
+//!   robots, the leader and the followers the errors figure draws, over a grey band that spans
+//!   every follower's estimate at each instant.
+//!
+//! The three figures render on threads of their own. A fleet coloured by index is drawn in
+//! 1 px lines, which the bitmap backend draws as lines where it fills wider strokes as polygons.
 //!
 //! Followers differ by dash as well as by colour, so that coinciding curves stay apart; every
 //! legend sits above the axes. Sizes follow a [`FigureSize`] (default [`FigureSize::Screen`]).

@@ -233,7 +233,12 @@ fn write_errors_log(
         log_every: 1,
         parents: spec.parents(),
         slots: spec.slots(),
-        level: "kinematic".into(),
+        level: if spec.plant.level == Level::Dynamic {
+            "dynamic"
+        } else {
+            "kinematic"
+        }
+        .into(),
     };
     let slots = spec.slots();
     let mut w = LogWriter::create(path, &header).unwrap();
@@ -251,6 +256,11 @@ fn write_errors_log(
             e[i].state.x = p.x + l * a.cos();
             e[i].state.y = p.y + l * a.sin();
             e[i].state.theta = FRAC_PI_2;
+        }
+        // Estimates spread by robot, so that a band over the fleet has a height.
+        for (i, e) in e.iter_mut().enumerate() {
+            e.cmd.m_hat = 10.0 + i as f64 * (-t).exp();
+            e.cmd.i_hat = 2000.0 + 50.0 * i as f64 * (-t).exp();
         }
         w.write(&StepRecord {
             step: k,
@@ -519,4 +529,30 @@ fn a_wrapped_angle_at_pi_gets_the_angle_axis() {
     let a = Axis::angle();
     assert_eq!((a.scale.lo, a.scale.hi), (-PI, PI));
     assert_eq!(a.label(PI), "π");
+}
+
+#[test]
+fn above_twelve_robots_the_estimates_show_the_followers_range_and_the_first_ten_lines() {
+    let dir = temp_dir("estimate-band");
+    let mut spec = chain_spec(200, 15);
+    spec.plant.level = Level::Dynamic;
+    let log = dir.join("log.bin");
+    write_errors_log(&log, &spec, |_, _| 0.0, |_, _| 0.0);
+    write_plots(&dir, &log, &spec).unwrap();
+    let svg = Svg::read(&dir.join("estimates.svg"));
+    assert!(svg.text.contains("range of all 14 followers"));
+    let bands = svg.count("<polygon", &format!("fill=\"{}\"", hex(MID)));
+    assert_eq!(bands, 2, "a band in each panel");
+    let frames = svg.frames();
+    let drawn: std::collections::BTreeSet<String> = svg
+        .lines()
+        .into_iter()
+        .filter(|l| frames[0].contains(l.points[0]) && l.stroke != hex(DARK))
+        .map(|l| l.stroke)
+        .collect();
+    assert!(
+        (2..=11).contains(&drawn.len()),
+        "the leader and at most ten followers as lines: {drawn:?}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }
