@@ -282,6 +282,133 @@ impl Agent {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::follower::separation_bearing;
+    use std::f64::consts::FRAC_PI_2;
+
+    fn config(robot: u32, role: Role, level: Level) -> AgentConfig {
+        AgentConfig {
+            robot,
+            dt: 0.0005,
+            level,
+            role,
+            saturation: Saturation::default(),
+            mrac: MracParams::default(),
+            m_hat0: 15.0,
+            i_hat0: 3000.0,
+            link: LinkModel::default(),
+            stale: Stale::Hold,
+            seed: 0,
+        }
+    }
+
+    fn state(x: f64, y: f64, theta: f64) -> RobotState {
+        RobotState {
+            x,
+            y,
+            theta,
+            ..RobotState::default()
+        }
+    }
+
+    #[test]
+    fn the_leader_commands_the_kanayama_law_at_the_reference_of_step_k() {
+        let path = Path::Line {
+            x0: 0.0,
+            y0: 0.0,
+            theta0: 0.0,
+            v: 5.0,
+        };
+        let gains = KanayamaGains::default();
+        let role = Role::Leader {
+            path: path.clone(),
+            gains,
+        };
+        let mut a = Agent::new(&config(0, role, Level::Kinematic)).unwrap();
+        let own = state(1.0, 2.0, 0.1);
+        let k = 400; // t = 0.2 s: the reference is at x = 1 px
+        let c = a.step(k, &[own]);
+        let r = path.sampler().unwrap().at(k as f64 * 0.0005);
+        let (v, w) = gains.command(&r, own.x, own.y, own.theta);
+        assert_eq!((c.step, c.robot, c.mode), (k, 0, Mode::Leader.code()));
+        assert_eq!((c.v_d, c.w_d), (v, w));
+        assert!(
+            v != 0.0 && w != 0.0,
+            "a pose off the reference asks for a correction"
+        );
+        assert_eq!((c.parent_age, c.link_fate), (0, 0));
+    }
+
+    #[test]
+    fn a_follower_reads_its_parent_and_reports_its_mode_age_and_estimates() {
+        let role = Role::Follower {
+            parent: 0,
+            l_d: 100.0,
+            phi_d: FRAC_PI_2,
+            scheme: Scheme::Unified,
+            gains: FollowerGains::default(),
+        };
+        let mut a = Agent::new(&config(1, role, Level::Dynamic)).unwrap();
+        let mut parent = state(0.0, 0.0, 0.0);
+        parent.v = 5.0;
+        let own = state(-20.0, 80.0, 0.0);
+        let c = a.step(7, &[parent, own]);
+        assert_eq!((c.step, c.robot, c.mode), (7, 1, Mode::Unified.code()));
+        assert_eq!(
+            (c.parent_age, c.link_fate),
+            (0, 7),
+            "ideal link: fresh, delivered at once"
+        );
+        assert!(c.v_d > 0.0, "behind its slot, it speeds up: {c:?}");
+        assert_eq!(
+            (c.m_hat, c.i_hat),
+            (15.0, 3000.0),
+            "the estimates it computed with"
+        );
+        assert!(c.tau_l != 0.0, "the torque loop acts: {c:?}");
+        // The same follower in its slot, moving with its parent: the command is the parent's.
+        let mut b = Agent::new(&config(1, a_role(), Level::Kinematic)).unwrap();
+        let mut slot = state(0.0, 100.0, 0.0);
+        slot.v = 5.0;
+        let c = b.step(0, &[parent, slot]);
+        assert!((c.v_d - 5.0).abs() < 1e-9 && c.w_d.abs() < 1e-9, "{c:?}");
+    }
+
+    fn a_role() -> Role {
+        Role::Follower {
+            parent: 0,
+            l_d: 100.0,
+            phi_d: FRAC_PI_2,
+            scheme: Scheme::Unified,
+            gains: FollowerGains::default(),
+        }
+    }
+
+    #[test]
+    fn separation_and_bearing_are_in_the_parents_body_frame() {
+        // Parent at (10, 20) heading pi/2 (up the y axis); own at (0, 20): 10 px to its left.
+        let (l, phi) = separation_bearing(&state(0.0, 20.0, 0.0), &state(10.0, 20.0, FRAC_PI_2));
+        assert!(
+            (l - 10.0).abs() < 1e-12 && (phi - FRAC_PI_2).abs() < 1e-12,
+            "{l} {phi}"
+        );
+        // 3-4-5 behind and to the right of a parent heading 0.
+        let (l, phi) = separation_bearing(&state(-4.0, -3.0, 1.0), &state(0.0, 0.0, 0.0));
+        assert!((l - 5.0).abs() < 1e-12, "{l}");
+        assert!((phi - (-3.0_f64).atan2(-4.0)).abs() < 1e-12, "{phi}");
+    }
+
+    #[test]
+    fn schemes_parse_by_name_and_an_unknown_name_lists_the_allowed_ones() {
+        for (name, want) in [
+            ("paper", Scheme::Paper),
+            ("corrected", Scheme::Corrected),
+            ("unified", Scheme::Unified),
+        ] {
+            assert_eq!(name.parse::<Scheme>(), Ok(want));
+        }
+        let e = "tanh".parse::<Scheme>().unwrap_err();
+        assert!(e.contains("paper, corrected, unified"), "{e}");
+    }
 
     #[test]
     fn saturation_clamps_both_signs() {

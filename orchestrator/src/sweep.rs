@@ -312,11 +312,17 @@ pub fn main(a: &SweepArgs) -> ExitCode {
         eprintln!("error: {e}");
         return ExitCode::FAILURE;
     }
-    if points.iter().any(|p| p.status == "failed") {
+    if any_failed(&points) {
         ExitCode::FAILURE
     } else {
         ExitCode::SUCCESS
     }
+}
+
+/// Whether a run of the grid failed, which makes the sweep exit 1 (a diverged run is a result,
+/// not a failure).
+fn any_failed(points: &[Point]) -> bool {
+    points.iter().any(|p| p.status == "failed")
 }
 
 /// The grid as a JSON array, one object per run.
@@ -409,6 +415,58 @@ mod tests {
         let before = row.split(",\"").next().unwrap();
         assert_eq!(before.split(',').count(), head.len() - 1);
         assert!(lines.next().is_none());
+    }
+
+    /// A grid point with one follower summary per RMS separation error in `rms` (no summary
+    /// when `status` is `failed`).
+    fn point(latency_ms: f64, seed: u64, rms: &[f64], status: &'static str) -> Point {
+        let followers: Vec<serde_json::Value> = rms
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                serde_json::json!({
+                    "id": i + 1, "parent": i, "final_err_l": 0.0, "final_err_phi": 0.0,
+                    "peak_err_l": 0.0, "rms_err_l": r, "rms_err_phi": 0.0, "max_err_phi": 0.0,
+                    "settling_time_s": null, "within_band": false, "time_in_band": 0.0,
+                })
+            })
+            .collect();
+        let summary = serde_json::json!({
+            "scenario": "t", "dt": 0.0005, "steps": 10, "robots": [], "followers": followers,
+            "leader": {"final_tracking_err": 0.0, "max_tracking_err": 0.0}, "links": [],
+        });
+        Point {
+            latency_ms,
+            loss: 0.0,
+            seed,
+            summary: (status != "failed").then(|| serde_json::from_value(summary).unwrap()),
+            status,
+            reason: String::new(),
+            depth: vec![1; rms.len()],
+        }
+    }
+
+    #[test]
+    fn the_table_averages_over_seeds_and_followers_and_leaves_failed_runs_out() {
+        let points = [
+            point(0.0, 1, &[1.0, 3.0], "ok"),
+            point(0.0, 2, &[2.0], "ok"),
+            point(50.0, 1, &[10.0], "diverged"),
+            point(50.0, 2, &[], "failed"),
+        ];
+        let table = sweep_table(&points);
+        let rows: Vec<&str> = table.lines().collect();
+        assert_eq!(rows.len(), 4, "{table}");
+        assert!(
+            rows[2].trim_start().starts_with("0 ms") && rows[2].ends_with(" 2.00"),
+            "{table}"
+        );
+        assert!(
+            rows[3].trim_start().starts_with("50 ms") && rows[3].ends_with(" 10.00"),
+            "{table}"
+        );
+        assert!(any_failed(&points), "a failed run makes the sweep exit 1");
+        assert!(!any_failed(&points[..3]), "a diverged run is a result");
     }
 
     #[test]
