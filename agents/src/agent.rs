@@ -283,7 +283,7 @@ impl Agent {
 mod tests {
     use super::*;
     use crate::follower::separation_bearing;
-    use std::f64::consts::FRAC_PI_2;
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, SQRT_2};
 
     fn config(robot: u32, role: Role, level: Level) -> AgentConfig {
         AgentConfig {
@@ -391,6 +391,20 @@ mod tests {
             (l - 10.0).abs() < 1e-12 && (phi - FRAC_PI_2).abs() < 1e-12,
             "{l} {phi}"
         );
+        // A parent heading pi/4: (1, 1) from it lies dead ahead, (-1, 1) on its left, (1, -1) on
+        // its right (both components of the offset and of the heading count).
+        let p = state(2.0, 3.0, FRAC_PI_4);
+        for ((dx, dy), want) in [
+            ((1.0, 1.0), 0.0),
+            ((-1.0, 1.0), FRAC_PI_2),
+            ((1.0, -1.0), -FRAC_PI_2),
+        ] {
+            let (l, phi) = separation_bearing(&state(2.0 + dx, 3.0 + dy, 0.0), &p);
+            assert!(
+                (l - SQRT_2).abs() < 1e-12 && (phi - want).abs() < 1e-12,
+                "{dx} {dy}: {l} {phi}"
+            );
+        }
         // 3-4-5 behind and to the right of a parent heading 0.
         let (l, phi) = separation_bearing(&state(-4.0, -3.0, 1.0), &state(0.0, 0.0, 0.0));
         assert!((l - 5.0).abs() < 1e-12, "{l}");
