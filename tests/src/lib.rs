@@ -284,6 +284,44 @@ pub fn log_bytes(dir: &Path) -> Vec<u8> {
     std::fs::read(dir.join("log.bin")).expect("log.bin")
 }
 
+/// Exports the log to CSV; the last step it holds.
+pub fn exported_last_step(out: &Path, what: &str) -> u64 {
+    let o = run(
+        &["export", out.to_str().unwrap(), "--format", "csv"],
+        Duration::from_mins(1),
+    );
+    assert!(
+        o.status.success(),
+        "{what}: export failed ({:?}): {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let csv = std::fs::read_to_string(out.join("log.csv")).expect("log.csv");
+    let last = csv.lines().last().expect("a row");
+    last.split(',')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap_or_else(|_| panic!("{what}: last row {last:?}"))
+}
+
+/// Checks that the log in `out` reads back up to the step the error message `err` says it holds
+/// ("the log holds steps 0 to K"): exported to CSV, its last row is step K.
+pub fn assert_log_holds_what_stderr_says(out: &Path, err: &str) {
+    let k: u64 = err
+        .split("the log holds steps 0 to ")
+        .nth(1)
+        .and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no 'the log holds steps 0 to K' in: {err}"));
+    assert!(k > 0, "the run had finished steps: {err}");
+    assert_eq!(
+        exported_last_step(out, "the stopped run"),
+        k,
+        "stderr: {err}"
+    );
+}
+
 /// Runs a scenario quietly, without plots, into `out`.
 pub fn short_run(scen: &str, out: &Path, extra: &[&str]) -> Output {
     let mut args = vec![

@@ -148,27 +148,6 @@ fn assert_nothing_left(orch: u32, what: &str) {
     );
 }
 
-/// Exports the log to CSV; the last step it holds.
-fn exported_last_step(out: &Path, what: &str) -> u64 {
-    let o = run(
-        &["export", out.to_str().unwrap(), "--format", "csv"],
-        Duration::from_mins(1),
-    );
-    assert!(
-        o.status.success(),
-        "{what}: export failed ({:?}): {}",
-        o.status,
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let csv = std::fs::read_to_string(out.join("log.csv")).expect("log.csv");
-    let last = csv.lines().last().expect("a row");
-    last.split(',')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap_or_else(|_| panic!("{what}: last row {last:?}"))
-}
-
 #[test]
 fn every_fault_at_a_random_step_ends_as_documented_and_leaves_a_readable_log() {
     let seed = std::env::var("FORMATION_CHAOS_SEED")

@@ -165,7 +165,7 @@ fn kill_9_of_an_agent_is_reported_with_its_robot_and_step_and_leaves_nothing() {
     );
     seen.assert_all_gone();
     // The log holds every finished step and reads back.
-    assert!(log_bytes(&out).len() > 1000);
+    assert_log_holds_what_stderr_says(&out, &err);
 }
 
 #[test]
@@ -188,7 +188,7 @@ fn kill_9_of_the_plant_is_reported_with_the_plant_and_step_and_leaves_nothing() 
         "stderr: {err}"
     );
     seen.assert_all_gone();
-    assert!(log_bytes(&out).len() > 1000);
+    assert_log_holds_what_stderr_says(&out, &err);
 }
 
 #[test]
@@ -206,7 +206,7 @@ fn ctrl_c_stops_everything_keeps_the_log_and_leaves_nothing() {
         "stderr: {err}"
     );
     seen.assert_all_gone();
-    assert!(log_bytes(&out).len() > 1000);
+    assert_log_holds_what_stderr_says(&out, &err);
 }
 
 #[test]
@@ -483,7 +483,7 @@ fn a_hung_plant_is_named_within_the_step_deadline_and_leaves_nothing() {
         "stderr: {err}"
     );
     seen.assert_all_gone();
-    assert!(log_bytes(&out).len() > 1000);
+    assert_log_holds_what_stderr_says(&out, &err);
 }
 
 #[test]
