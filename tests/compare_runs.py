@@ -13,8 +13,10 @@ LOGGED = ["step", "robot", "x", "y", "theta", "v", "w", "a_v", "a_w", "mode", "v
           "r_v", "r_w", "tau_l", "tau_a", "m_hat", "i_hat", "parent_age"]
 
 
-# How a run was made (its command line names its own folder), not what it computed.
-NOT_RESULTS = {".provenance"}
+# How a run was made, not what it computed: its command line (which names its own folder) and
+# its process layout (builds may host robots differently: since issue 15, 100 robots run in 2
+# agent processes by default, not 100).
+NOT_RESULTS = {".provenance", ".processes"}
 
 
 def rows(path):
