@@ -373,6 +373,21 @@ mod tests {
         assert!((c.v_d - 5.0).abs() < 1e-9 && c.w_d.abs() < 1e-9, "{c:?}");
     }
 
+    #[test]
+    fn a_follower_behind_a_delayed_link_reports_the_age_and_fate_of_its_parent_state() {
+        let mut cfg = config(1, a_role(), Level::Kinematic);
+        cfg.link.delay = 10; // steps
+        cfg.link.max_delay = 10;
+        let mut a = Agent::new(&cfg).unwrap();
+        let (parent, own) = (state(0.0, 0.0, 0.0), state(0.0, 100.0, 0.0));
+        let mut c = Command::default();
+        for k in 0..=5 {
+            c = a.step(k, &[parent, own]);
+        }
+        assert_eq!(c.parent_age, 5, "still the state of step 0: {c:?}");
+        assert_eq!(c.link_fate, 15, "step 5's state arrives at step 15: {c:?}");
+    }
+
     fn a_role() -> Role {
         Role::Follower {
             parent: 0,
