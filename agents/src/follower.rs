@@ -644,6 +644,58 @@ mod tests {
         assert_eq!(w, 0.0);
     }
 
+    /// Errors with every field distinct and non-zero, so that a swapped or dropped term shows.
+    fn turning_errors() -> Errors {
+        Errors {
+            xe: 3.0,
+            ye: -2.0,
+            the: 0.1,
+            f1: 5.0,
+            f2: 1.5,
+            df2: 0.2,
+            w_l: 0.5,
+            a_wl: 0.05,
+            ..Errors::default()
+        }
+    }
+
+    #[test]
+    fn the_turning_laws_give_their_equations_values_at_a_point() {
+        // Worked by hand from the equations in the doc comments (default gains k1 = 0.05,
+        // k2 = 0.5, k3 = 1): corrected z = 3 - 1.4/0.5 = 0.2, v = 5 + 0.11 - 0.01 + 0.28 - 0.4;
+        // printed (1/w_L)' = -0.2, v = 1.5 - 0.03 - 0.05 + 5 + 0.3 - 1.5 - 0.4.
+        let (g, e) = (Case1Gains::default(), turning_errors());
+        let (v, w) = case1_corrected(&g, &e);
+        assert_relative_eq!(v, 4.98, epsilon = 1e-12);
+        assert_relative_eq!(w, 0.4, epsilon = 1e-12);
+        let (v, w) = case1_printed(&g, &e);
+        assert_relative_eq!(v, 4.82, epsilon = 1e-12);
+        assert_relative_eq!(w, 0.4, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn the_slot_velocity_terms_come_from_the_parents_motion_and_the_slot_offset() {
+        let parent = RobotState {
+            x: 1.0,
+            y: 2.0,
+            theta: 0.3,
+            v: 5.0,
+            w: 0.5,
+            a_v: 0.3,
+            a_w: 0.05,
+        };
+        let e = Slot::errors_at((-30.0, 40.0), &parent, &parent);
+        // f1 = v - w L_yd, f2 = w L_xd, f1' = a_v - a_w L_yd, f2' = a_w L_xd.
+        assert_relative_eq!(e.f1, -15.0, epsilon = 1e-12);
+        assert_relative_eq!(e.f2, -15.0, epsilon = 1e-12);
+        assert_relative_eq!(e.df1, -1.7, epsilon = 1e-12);
+        assert_relative_eq!(e.df2, -1.5, epsilon = 1e-12);
+        // Sitting on the parent, the errors are the slot offset itself.
+        assert_relative_eq!(e.xe, -30.0, epsilon = 1e-12);
+        assert_relative_eq!(e.ye, 40.0, epsilon = 1e-12);
+        assert_eq!((e.w_l, e.a_wl), (0.5, 0.05));
+    }
+
     #[test]
     fn mode_switches_to_turning_after_dwell_and_back_at_once() {
         let slot = Slot {
