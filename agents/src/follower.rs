@@ -674,6 +674,29 @@ mod tests {
     }
 
     #[test]
+    fn the_straight_law_as_printed_gives_its_equations_value_at_a_point() {
+        // Eq 14-16 of the doc comment evaluated in an independent script (Python's math) at
+        // x_e = 1, y_e = -0.5, theta_e = 0.3, f1 = 5, f2 = 1.5, w_L = 0.5 with rho = 2 px (not 1,
+        // so that a divide swapped for a multiply shows) and the other default gains.
+        let g = PaperTanhGains {
+            rho: 2.0,
+            ..PaperTanhGains::default()
+        };
+        let e = Errors {
+            xe: 1.0,
+            ye: -0.5,
+            the: 0.3,
+            f1: 5.0,
+            f2: 1.5,
+            w_l: 0.5,
+            ..Errors::default()
+        };
+        let (v, w) = case2_printed(&g, &e);
+        assert_relative_eq!(v, 7.739_141_742_076_5, epsilon = 1e-12);
+        assert_relative_eq!(w, 0.110_022_273_209_566_95, epsilon = 1e-12);
+    }
+
+    #[test]
     fn the_slot_velocity_terms_come_from_the_parents_motion_and_the_slot_offset() {
         let parent = RobotState {
             x: 1.0,
