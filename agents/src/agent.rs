@@ -340,14 +340,7 @@ mod tests {
 
     #[test]
     fn a_follower_reads_its_parent_and_reports_its_mode_age_and_estimates() {
-        let role = Role::Follower {
-            parent: 0,
-            l_d: 100.0,
-            phi_d: FRAC_PI_2,
-            scheme: Scheme::Unified,
-            gains: FollowerGains::default(),
-        };
-        let mut a = Agent::new(&config(1, role, Level::Dynamic)).unwrap();
+        let mut a = Agent::new(&config(1, a_role(), Level::Dynamic)).unwrap();
         let mut parent = state(0.0, 0.0, 0.0);
         parent.v = 5.0;
         let own = state(-20.0, 80.0, 0.0);
@@ -388,6 +381,7 @@ mod tests {
         assert_eq!(c.link_fate, 15, "step 5's state arrives at step 15: {c:?}");
     }
 
+    /// A unified-law follower of robot 0 holding a slot 100 px to its left.
     fn a_role() -> Role {
         Role::Follower {
             parent: 0,

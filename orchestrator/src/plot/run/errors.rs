@@ -403,13 +403,10 @@ impl Figure {
         }
         let (t0, t1) = self.time_span();
         let lines = self.estimate_lines();
-        let truth_lines = if self.one_truth(c) {
-            &lines[..1]
-        } else {
-            &lines[..]
-        };
+        let one = self.one_truth(c);
+        let truth_lines = if one { &lines[..1] } else { &lines[..] };
         for &(i, pen) in truth_lines {
-            let col = if self.one_truth(c) { DARK } else { pen.colour };
+            let col = if one { DARK } else { pen.colour };
             let pen = Pen::new(col, self.st.ipx(0.6), Stroke::Dashed);
             let v = self.truth_of(c, i);
             trace(&chart, &[vec![(t0, v), (t1, v)]], pen, joined)?;
