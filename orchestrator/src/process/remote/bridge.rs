@@ -11,7 +11,7 @@
 
 use super::auth::Secret;
 use super::job::HostJob;
-use super::wire::{CommandsMsg, StatesMsg};
+use super::wire::{CommandsMsg, FailureMsg, StatesMsg};
 use super::{Hello, StartReply, StartRequest, keys, zenoh_config};
 use anyhow::{Context, Result, anyhow, bail};
 use iceoryx2::port::listener::ListenerWaitError;
@@ -162,7 +162,11 @@ impl Link {
                 .recv_timeout(Duration::from_millis(5))
                 .map_err(z("receive commands"))?
             {
-                let m = CommandsMsg::decode(&s.payload().to_bytes())?;
+                let bytes = s.payload().to_bytes();
+                if let Ok(f) = FailureMsg::decode(&bytes) {
+                    bail!("host {}: {}", self.name, f.message);
+                }
+                let m = CommandsMsg::decode(&bytes)?;
                 let ids: Vec<u32> = m.commands.iter().map(|c| c.robot).collect();
                 if m.step != k || ids != self.robots {
                     bail!(

@@ -1,19 +1,19 @@
-//! `formation host`: waits for runs, checks each (the secret's proof, then the job), runs the
-//! controllers of the robots placed on it and answers every step's states with their commands.
+//! `formation host`: waits for runs, checks each (the secret's proof, then the job), starts the
+//! agent processes of the robots placed on it ([`super::stand_in`]) and answers every step's
+//! states with their commands.
 //!
-//! One run at a time; between runs it only listens. The controllers are the project's own
-//! [`agents::Agent`], built from the job and stepped here on the states received (the same code
-//! the agent processes run, so the commands are bit-identical). When the orchestrator's bridge
-//! goes away (its zenoh liveliness token is gone) or stays silent far beyond the step deadline,
-//! the run is dropped and the host waits for the next one. It creates no shared memory and
-//! starts no process, so nothing of a run outlives it.
+//! One run at a time; between runs it only listens. When an agent process dies or hangs, the
+//! host answers the step with a [`FailureMsg`] naming the robots, and drops the run. When the
+//! orchestrator's bridge goes away (its zenoh liveliness token is gone) or stays silent far
+//! beyond the step deadline, the run is dropped too. Dropping a run kills its agent processes and
+//! removes its shared memory; the host then waits for the next one.
 
 use super::auth::{self, Secret};
 use super::job::HostJob;
-use super::wire::{CommandsMsg, StatesMsg};
+use super::stand_in::LocalRun;
+use super::wire::{CommandsMsg, FailureMsg, StatesMsg};
 use super::{Hello, HostArgs, StartReply, StartRequest, keys, zenoh_config};
 use anyhow::{Context, Result, anyhow, bail};
-use ipc_types::plant_to_agents::RobotState;
 use std::collections::VecDeque;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -71,6 +71,8 @@ fn serve(a: &HostArgs, secret: &Secret) -> Result<()> {
         .declare_queryable(keys::START)
         .wait()
         .map_err(|e| anyhow!("declare {}: {e}", keys::START))?;
+    // What an earlier host on this machine left when it was killed with -9.
+    crate::process::remove_stale_runs();
     eprintln!("formation host: listening on {}", a.listen);
     let mut nonces = VecDeque::new();
     let mut served = 0u64;
@@ -79,7 +81,7 @@ fn serve(a: &HostArgs, secret: &Secret) -> Result<()> {
             answer_hello(&q, &mut nonces)?;
         }
         while let Ok(Some(q)) = start.try_recv() {
-            let Some((job, agents)) = accept(&q, secret, &mut nonces) else {
+            let Some(job) = accept(&q, secret, &mut nonces) else {
                 continue;
             };
             let what = format!("run {} as {}", job.run, job.host);
@@ -92,7 +94,7 @@ fn serve(a: &HostArgs, secret: &Secret) -> Result<()> {
                     refuse(&q, format!("busy with {what}; try again when it ends"));
                 }
             };
-            run(&session, q, &job, agents, &mut busy);
+            run(&session, q, &job, &mut busy);
             served += 1;
         }
     }
@@ -138,7 +140,7 @@ fn accept(
     q: &Query,
     secret: &Secret,
     nonces: &mut VecDeque<Vec<u8>>,
-) -> Option<(HostJob, Vec<agents::Agent>)> {
+) -> Option<HostJob> {
     let bytes = q
         .payload()
         .map(|p| p.to_bytes().into_owned())
@@ -167,7 +169,7 @@ fn accept(
         .map_err(|e| format!("bad job: {e}"))
         .and_then(|j| {
             j.validate()
-                .map(|a| (j, a))
+                .map(|_| j)
                 .map_err(|e| format!("bad job: {e}"))
         });
     match job {
@@ -180,13 +182,7 @@ fn accept(
 }
 
 /// Runs one accepted job to its end; whatever ends it is logged, and the host goes on.
-fn run(
-    session: &Session,
-    q: Query,
-    job: &HostJob,
-    agents: Vec<agents::Agent>,
-    busy: &mut dyn FnMut(),
-) {
+fn run(session: &Session, q: Query, job: &HostJob, busy: &mut dyn FnMut()) {
     let ids: Vec<String> = job.robots.iter().map(|a| a.robot.to_string()).collect();
     let what = format!(
         "run {} as {} (robots {})",
@@ -194,7 +190,14 @@ fn run(
         job.host,
         ids.join(", ")
     );
-    match step_loop(session, q, job, agents, busy) {
+    let local = match LocalRun::start(job) {
+        Ok(l) => l,
+        Err(e) => {
+            refuse(&q, format!("cannot start the agent processes: {e:#}"));
+            return;
+        }
+    };
+    match step_loop(session, q, job, local, busy) {
         Ok(steps) => eprintln!("formation host: {what}: finished after {steps} steps"),
         Err(e) => eprintln!("formation host: {what}: stopped: {e:#}"),
     }
@@ -204,7 +207,7 @@ fn step_loop(
     session: &Session,
     q: Query,
     job: &HostJob,
-    mut agents: Vec<agents::Agent>,
+    mut local: LocalRun,
     busy: &mut dyn FnMut(),
 ) -> Result<u64> {
     let key = |w: &str| keys::run(&format!("{}/{}", job.run, job.host), w);
@@ -240,9 +243,17 @@ fn step_loop(
     );
     // Dropping the query sends the final reply.
     drop(q);
-    eprintln!("formation host: started run {} as {}", job.run, job.host);
+    let pids: Vec<String> = local.pids().iter().map(ToString::to_string).collect();
+    eprintln!(
+        "formation host: started run {} as {} (agent processes {})",
+        job.run,
+        job.host,
+        pids.join(", ")
+    );
     let idle = Duration::from_millis(job.step_deadline_ms.saturating_mul(10).max(10_000));
-    let mut all = vec![RobotState::default(); job.n_robots];
+    // A little shorter than the bridge's deadline (9/10 of the run's), so that this host's
+    // message, which names the robots, is the one reported.
+    let deadline = Duration::from_millis(job.step_deadline_ms * 8 / 10);
     let mut next = 0u64;
     let mut last = Instant::now();
     while !stopped() {
@@ -262,21 +273,28 @@ fn step_loop(
         if m.step != next {
             bail!("states of step {} arrived when step {next} was due", m.step);
         }
+        let answer = local.step(m.step, m.last, &m.states, deadline);
         if m.last {
+            answer?;
+            local.finish(Duration::from_secs(5))?;
             return Ok(next);
         }
-        for (id, s) in m.states {
-            *all.get_mut(id as usize)
-                .ok_or_else(|| anyhow!("state of robot {id}"))? = s;
-        }
-        let out = CommandsMsg {
-            step: m.step,
-            commands: agents.iter_mut().map(|a| a.step(m.step, &all)).collect(),
+        let bytes = match answer {
+            Ok(cmds) => CommandsMsg {
+                step: m.step,
+                commands: cmds.to_vec(),
+            }
+            .encode(),
+            Err(e) => {
+                let f = FailureMsg {
+                    step: m.step,
+                    message: format!("{e:#}"),
+                };
+                let _ = commands.put(f.encode()).wait();
+                return Err(e);
+            }
         };
-        commands
-            .put(out.encode())
-            .wait()
-            .map_err(z("send commands"))?;
+        commands.put(bytes).wait().map_err(z("send commands"))?;
         next += 1;
         last = Instant::now();
     }

@@ -9,7 +9,7 @@ use agents::{Agent, AgentConfig, Role};
 use serde::{Deserialize, Serialize};
 
 /// Version of the bridge-host protocol; a host refuses any other.
-pub const PROTOCOL: u32 = 1;
+pub const PROTOCOL: u32 = 2;
 
 /// Most robots a run may have, and a host may run.
 pub const MAX_ROBOTS: usize = 1_000_000;

@@ -1,5 +1,5 @@
-//! Agents on other machines: `formation host` runs the controllers of the robots placed on it,
-//! and a bridge process on the orchestrator's machine carries their share of the lockstep over
+//! Agents on other machines: `formation host` runs the agent processes of the robots placed on
+//! it, and a bridge process on the orchestrator's machine carries their share of the lockstep over
 //! zenoh (docs/remote.md is the protocol).
 //!
 //! * [`placement`]: `--hosts` and `--place`, checked, and the automatic split;
@@ -8,13 +8,15 @@
 //! * [`job`]: what a host is asked to run, and its check;
 //! * [`bridge`]: the bridge process (`formation __bridge`), an external controller of the run's
 //!   iceoryx2 services on one side and a zenoh client of one host on the other;
-//! * [`host`]: `formation host`.
+//! * [`host`]: `formation host`;
+//! * [`stand_in`]: the host's agent processes, to which it stands in for the plant.
 
 pub mod auth;
 pub mod bridge;
 pub mod host;
 pub mod job;
 pub mod placement;
+pub mod stand_in;
 pub mod wire;
 
 use serde::{Deserialize, Serialize};

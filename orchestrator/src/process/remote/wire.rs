@@ -10,13 +10,18 @@
 //! StatesMsg   "FMS1" | step u64 | last u8 | count u32 | count x (robot u32, x y theta v w a_v a_w: 7 x f64)
 //! CommandsMsg "FMC1" | step u64 | count u32 | count x Command (step u64, robot u32, mode u32,
 //!             v_d w_d r_v r_w tau_l tau_a m_hat i_hat: 8 x f64, parent_age u64, link_fate u64)
+//! FailureMsg "FMF1" | step u64 | len u32 | len bytes of UTF-8 text
 //! ```
+//!
+//! A host sends a [`FailureMsg`] instead of the commands of a step when its share of the run
+//! has failed there (an agent process died or hung); the bridge reports its text and stops.
 
 use ipc_types::agents_to_plant::Command;
 use ipc_types::plant_to_agents::RobotState;
 
 const STATES_MAGIC: &[u8; 4] = b"FMS1";
 const COMMANDS_MAGIC: &[u8; 4] = b"FMC1";
+const FAILURE_MAGIC: &[u8; 4] = b"FMF1";
 /// Bytes of one robot's entry in a [`StatesMsg`].
 pub const STATE_BYTES: usize = 4 + 7 * 8;
 /// Bytes of one [`Command`] in a [`CommandsMsg`].
@@ -58,6 +63,38 @@ pub struct CommandsMsg {
     pub step: u64,
     /// One command per hosted robot.
     pub commands: Vec<Command>,
+}
+
+/// Why a host's share of the run stopped at a step: its answer instead of that step's commands.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FailureMsg {
+    /// The step the host could not answer.
+    pub step: u64,
+    /// What happened, for the user (it names the robots).
+    pub message: String,
+}
+
+impl FailureMsg {
+    const HEAD: usize = 4 + 8 + 4;
+
+    /// The message's bytes.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(Self::HEAD + self.message.len());
+        out.extend_from_slice(FAILURE_MAGIC);
+        out.extend_from_slice(&self.step.to_le_bytes());
+        out.extend_from_slice(&(self.message.len() as u32).to_le_bytes());
+        out.extend_from_slice(self.message.as_bytes());
+        out
+    }
+
+    /// The message in `bytes` (text that is not UTF-8 is read lossily).
+    pub fn decode(bytes: &[u8]) -> Result<Self, WireError> {
+        check(bytes, "failure", *FAILURE_MAGIC, Self::HEAD, 1)?;
+        let mut r = Reader { bytes, at: 4 };
+        let step = r.u64();
+        let message = String::from_utf8_lossy(&bytes[Self::HEAD..]).into_owned();
+        Ok(Self { step, message })
+    }
 }
 
 fn put_f64s(out: &mut Vec<u8>, xs: &[f64]) {
@@ -217,7 +254,7 @@ impl CommandsMsg {
 
 #[cfg(test)]
 mod tests {
-    use super::{CommandsMsg, StatesMsg, WireError};
+    use super::{CommandsMsg, FailureMsg, StatesMsg, WireError};
     use ipc_types::agents_to_plant::Command;
     use ipc_types::plant_to_agents::RobotState;
 
@@ -276,6 +313,26 @@ mod tests {
         let back = CommandsMsg::decode(&m.encode()).unwrap();
         assert_eq!(back, m);
         assert_eq!(back.commands[0].w_d.to_bits(), (-0.0f64).to_bits());
+    }
+
+    #[test]
+    fn a_failure_round_trips_and_is_no_commands_message() {
+        let f = FailureMsg {
+            step: 523,
+            message: "the agent process of robot 2 was killed by signal 9 (SIGKILL)".into(),
+        };
+        let bytes = f.encode();
+        assert_eq!(FailureMsg::decode(&bytes), Ok(f));
+        assert_eq!(
+            CommandsMsg::decode(&bytes),
+            Err(WireError::Magic("commands"))
+        );
+        let mut cut = bytes.clone();
+        cut.pop();
+        assert!(matches!(
+            FailureMsg::decode(&cut),
+            Err(WireError::Length { .. })
+        ));
     }
 
     #[test]
