@@ -4,7 +4,10 @@
 //! them when it ends, also when it fails. Every process has a watchdog and every run its own
 //! iceoryx2 prefix. Needs root (CI runs as root).
 
-use formation_tests::{assert_ok, bin_dir, log_bytes, temp_dir, wait_until, wait_with_watchdog};
+use formation_tests::{
+    Role, Seen, assert_log_holds_what_stderr_says, assert_ok, bin_dir, iox_files_of, is_gone,
+    log_bytes, processes_of, temp_dir, wait_until, wait_with_watchdog,
+};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -111,6 +114,22 @@ impl Host {
 
     fn alive(&mut self) -> bool {
         self.child.try_wait().unwrap().is_none()
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Waits until the host has started its `nth` run (counting from 1) and returns what that
+    /// run has on the host: its agent processes and their shared memory (both checked to exist).
+    fn nth_run(&self, nth: usize) -> Seen {
+        wait_until("a run on the host", WATCHDOG, || {
+            self.text().matches("started run").count() == nth
+        });
+        wait_until("the host's agent processes", WATCHDOG, || {
+            !processes_of(self.pid(), Role::Agent).is_empty()
+        });
+        Seen::now(self.pid())
     }
 }
 
@@ -292,7 +311,14 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
     let mut args = vec!["--secret-file", secret.to_str().unwrap()];
     args.extend_from_slice(&place);
     let mut run = start_run(&net, "paper-line", &dir.path().join("k"), "orch", &args);
-    wait_until("the run on the host", WATCHDOG, || host.said("started run"));
+    let seen = host.nth_run(1);
+    // The two followers placed there run in agent processes of the host's own, one per robot.
+    assert_eq!(
+        processes_of(host.pid(), Role::Agent).len(),
+        2,
+        "{}",
+        host.text()
+    );
     // A second orchestrator meanwhile is told the host is busy.
     let other = start_run(&net, "paper-line", &dir.path().join("b"), "busy", &args);
     let o = wait_with_watchdog(other, WATCHDOG);
@@ -303,6 +329,8 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
     wait_until("the host to drop the run", WATCHDOG, || {
         host.said("bridge went away")
     });
+    // Nothing of the run is left on the host: no agent process, no shared memory.
+    seen.assert_all_gone();
     assert!(host.alive(), "the host ended:\n{}", host.text());
     // A kill -9 leaves the run's shared-memory files (nothing removes them as it dies; the next
     // run with that prefix does): the test removes its own.
@@ -313,9 +341,7 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
 
     // The host hangs (SIGSTOP): the bridge's deadline names host, robots and step.
     let run = start_run(&net, "paper-line", &dir.path().join("s"), "hang", &args);
-    wait_until("the second run on the host", WATCHDOG, || {
-        host.text().matches("started run").count() == 2
-    });
+    let _ = host.nth_run(2);
     std::thread::sleep(Duration::from_millis(300));
     let pid = host.child.id().to_string();
     signal("-STOP", &pid);
@@ -334,9 +360,7 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
 
     // The host is killed with -9 mid-run: exit 1 naming host, robots and step.
     let run = start_run(&net, "paper-line", &dir.path().join("h"), "host", &args);
-    wait_until("the third run on the host", WATCHDOG, || {
-        host.text().matches("started run").count() == 3
-    });
+    let seen = host.nth_run(3);
     std::thread::sleep(Duration::from_millis(500));
     host.child.kill().unwrap();
     let _ = host.child.wait();
@@ -349,6 +373,56 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
     );
     assert!(err.contains("robot(s) 1, 2"), "{err}");
     assert!(files_with_prefix(&prefix("host")).is_empty());
+    // Its agent processes died with it (parent death signal); its files stay until the next
+    // `formation host` on the machine starts and removes them.
+    wait_until("the dead host's agent processes to end", WATCHDOG, || {
+        seen.procs.iter().all(|&p| is_gone(p))
+    });
+    let dead = host.pid();
+    assert!(!iox_files_of(dead).is_empty(), "the dead host's files");
+    let _next = Host::start(&net, 7449, &secret, dir.path());
+    assert_eq!(iox_files_of(dead), Vec::<String>::new());
+}
+
+#[test]
+fn a_remote_agent_killed_mid_run_is_reported_with_robot_host_and_step() {
+    let net = Net::new();
+    let dir = temp_dir("remote-agent");
+    let secret = secret_file(dir.path(), "secret", "the-right-secret-0123456789\n");
+    let mut host = Host::start(&net, 7447, &secret, dir.path());
+    let ep = net.endpoint(7447);
+    let args = [
+        "--secret-file",
+        secret.to_str().unwrap(),
+        "--hosts",
+        ep.as_str(),
+        "--place",
+        "host1=1-2",
+        "--duration",
+        "600",
+    ];
+    let out = dir.path().join("a");
+    let run = start_run(&net, "paper-line", &out, "agent", &args);
+    let seen = host.nth_run(1);
+    std::thread::sleep(Duration::from_millis(500));
+    let agents = processes_of(host.pid(), Role::Agent);
+    assert_eq!(agents.len(), 2, "{}", host.text());
+    // The host starts its agent processes in robot order: the second is robot 2's.
+    signal("-9", &agents[1].to_string());
+    let o = wait_with_watchdog(run, WATCHDOG);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("host host1 (")
+            && err.contains("the agent of robot 2 was killed by signal 9 (SIGKILL) at step"),
+        "{err}"
+    );
+    assert_log_holds_what_stderr_says(&out, &err);
+    assert!(files_with_prefix(&prefix("agent")).is_empty());
+    // The host dropped the run, left nothing of it and waits for the next.
+    seen.assert_all_gone();
+    assert!(host.said("was killed by signal 9"), "{}", host.text());
+    assert!(host.alive(), "the host ended:\n{}", host.text());
 }
 
 #[test]

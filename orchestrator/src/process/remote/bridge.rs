@@ -266,8 +266,8 @@ pub fn run(job: &BridgeJob) -> Result<()> {
     let _guard = ws
         .attach_notification(&lst)
         .map_err(iox::err("attach the states listener"))?;
-    // A little shorter than the run's deadline, so that this message (naming the host) comes first.
-    let deadline = Duration::from_millis(job.host.step_deadline_ms * 9 / 10);
+    // Shorter than the run's deadline, so that this message (naming the host) comes first.
+    let deadline = Duration::from_millis(job.host.step_deadline_ms * 3 / 4);
     let needs = &job.host.needs;
     let mut next = 0u64;
     loop {

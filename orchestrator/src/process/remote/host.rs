@@ -251,9 +251,10 @@ fn step_loop(
         pids.join(", ")
     );
     let idle = Duration::from_millis(job.step_deadline_ms.saturating_mul(10).max(10_000));
-    // A little shorter than the bridge's deadline (9/10 of the run's), so that this host's
-    // message, which names the robots, is the one reported.
-    let deadline = Duration::from_millis(job.step_deadline_ms * 8 / 10);
+    // Shorter than the bridge's deadline (3/4 of the run's), so that this host's message, which
+    // names the robots, is the one reported; the margins (a quarter of the deadline each) leave
+    // room for a loaded machine to deliver it.
+    let deadline = Duration::from_millis(job.step_deadline_ms / 2);
     let mut next = 0u64;
     let mut last = Instant::now();
     while !stopped() {
