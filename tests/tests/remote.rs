@@ -282,7 +282,6 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
     let net = Net::new();
     let dir = temp_dir("remote-sup");
     let secret = secret_file(dir.path(), "secret", "the-right-secret-0123456789\n");
-    let wrong = secret_file(dir.path(), "wrong", "not-the-right-secret-987654\n");
     let mut host = Host::start(&net, 7447, &secret, dir.path());
     let ep = net.endpoint(7447);
     let place = [
@@ -293,19 +292,6 @@ fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
         "--duration",
         "600",
     ];
-
-    // A wrong secret: refused on both sides, nothing started on the host.
-    let mut args = vec!["--secret-file", wrong.to_str().unwrap()];
-    args.extend_from_slice(&place);
-    let o = wait_with_watchdog(
-        start_run(&net, "paper-line", &dir.path().join("w"), "wrong", &args),
-        WATCHDOG,
-    );
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    assert!(stderr(&o).contains("wrong secret"), "{}", stderr(&o));
-    assert!(host.said("refused a run: wrong secret"), "{}", host.text());
-    assert!(!host.said("started run"), "{}", host.text());
-    assert!(files_with_prefix(&prefix("wrong")).is_empty());
 
     // The orchestrator is killed with -9: the host drops the run and stays up.
     let mut args = vec!["--secret-file", secret.to_str().unwrap()];
@@ -423,6 +409,56 @@ fn a_remote_agent_killed_mid_run_is_reported_with_robot_host_and_step() {
     seen.assert_all_gone();
     assert!(host.said("was killed by signal 9"), "{}", host.text());
     assert!(host.alive(), "the host ended:\n{}", host.text());
+}
+
+#[test]
+fn a_wrong_secret_or_an_unreachable_host_is_refused_before_anything_starts() {
+    let net = Net::new();
+    let dir = temp_dir("remote-refused");
+    let secret = secret_file(dir.path(), "secret", "the-right-secret-0123456789\n");
+    let wrong = secret_file(dir.path(), "wrong", "not-the-right-secret-987654\n");
+    let host = Host::start(&net, 7447, &secret, dir.path());
+    let ep = net.endpoint(7447);
+    let place = ["--hosts", ep.as_str(), "--place", "host1=1-2"];
+
+    // A wrong secret: refused on both sides, nothing started on the host.
+    let mut args = vec!["--secret-file", wrong.to_str().unwrap()];
+    args.extend_from_slice(&place);
+    let o = wait_with_watchdog(
+        start_run(&net, "paper-line", &dir.path().join("w"), "wrong", &args),
+        WATCHDOG,
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("wrong secret"), "{}", stderr(&o));
+    assert!(host.said("refused a run: wrong secret"), "{}", host.text());
+    assert!(!host.said("started run"), "{}", host.text());
+    assert!(files_with_prefix(&prefix("wrong")).is_empty());
+    // Found by the pre-flight check, before any process or file of the run.
+    assert!(stderr(&o).contains("nothing was started"), "{}", stderr(&o));
+    assert!(
+        !dir.path().join("w").exists(),
+        "the refused run made its folder"
+    );
+
+    // An endpoint where nothing listens: exit 1 naming it, nothing started.
+    let mut args = vec!["--secret-file", secret.to_str().unwrap()];
+    let nobody = net.endpoint(7999);
+    args.extend_from_slice(&["--hosts", &nobody, "--place", "host1=1-2"]);
+    let o = wait_with_watchdog(
+        start_run(&net, "paper-line", &dir.path().join("u"), "unreach", &args),
+        WATCHDOG,
+    );
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!("cannot reach host1 ({nobody})"))
+            && err.contains("nothing was started"),
+        "{err}"
+    );
+    assert!(
+        !dir.path().join("u").exists(),
+        "the unreachable run made its folder"
+    );
 }
 
 #[test]

@@ -92,6 +92,9 @@ pub fn run_multi_process(
     let fallback = popts.bin_dir.is_none();
     let plant_bin = Launcher::find(&dir, "plant", fallback)?;
     let agent_bin = Launcher::find(&dir, "agent", fallback)?;
+    if let Some(r) = &popts.remote {
+        remote::handshake::preflight(r).map_err(|e| ProcessError::Host(format!("{e:#}")))?;
+    }
     remove_stale_runs();
     start::check_open_files(layout.groups.len(), raise_nofile_limit())?;
     let prefix = match &popts.live.iox_prefix {

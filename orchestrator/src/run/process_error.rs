@@ -60,6 +60,10 @@ pub enum ProcessError {
         #[source]
         source: std::io::Error,
     },
+    /// A host of `--hosts` cannot be reached, speaks another protocol, refuses the secret or is
+    /// busy: found by the pre-flight check, before anything started.
+    #[error("{0}; nothing was started")]
+    Host(String),
     /// Bad `--iox-prefix` or `--external` use, found before anything started.
     #[error("{0}")]
     Live(String),

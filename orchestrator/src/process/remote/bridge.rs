@@ -10,9 +10,10 @@
 //! message, which names the host, is the one reported).
 
 use super::auth::Secret;
+use super::handshake::HANDSHAKE;
 use super::job::HostJob;
 use super::wire::{CommandsMsg, FailureMsg, StatesMsg};
-use super::{Hello, StartReply, StartRequest, keys, zenoh_config};
+use super::{keys, zenoh_config};
 use anyhow::{Context, Result, anyhow, bail};
 use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::*;
@@ -40,9 +41,6 @@ pub struct BridgeJob {
     /// Poll for the next states this long before blocking [us].
     pub spin_us: u64,
 }
-
-/// How long the handshake with a host may take.
-const HANDSHAKE: Duration = Duration::from_secs(10);
 
 /// `formation __bridge`: the job from standard input, then the run.
 pub fn main() -> std::process::ExitCode {
@@ -83,7 +81,10 @@ impl Link {
     fn open(job: &BridgeJob) -> Result<Self> {
         let session = zenoh::open(zenoh_config("client", None, Some(&job.endpoint)))
             .wait()
-            .map_err(|e| anyhow!("cannot reach {}: {e}", job.endpoint))?;
+            .map_err(|e| {
+                let why = super::handshake::zenoh_reason(&e);
+                anyhow!("cannot reach {}: {why}", job.endpoint)
+            })?;
         let run = format!("{}/{}", job.host.run, job.host.host);
         let token = session
             .liveliness()
@@ -106,7 +107,7 @@ impl Link {
             .express(true)
             .wait()
             .map_err(z("states publisher"))?;
-        start(&session, job)?;
+        super::handshake::start(&session, job)?;
         let link = Self {
             states,
             commands,
@@ -196,54 +197,6 @@ impl Link {
                 );
             }
         }
-    }
-}
-
-/// The handshake: a nonce from the host, then the job with its proof.
-fn start(session: &Session, job: &BridgeJob) -> Result<()> {
-    let hello: Hello = serde_json::from_slice(&query(session, keys::HELLO, None, job)?)
-        .context("the host's hello")?;
-    if hello.protocol != super::job::PROTOCOL {
-        bail!(
-            "the host speaks protocol {} (formation {}), this is {}: run the same version on both",
-            hello.protocol,
-            hello.version,
-            super::job::PROTOCOL
-        );
-    }
-    let secret = Secret::from_bytes(super::auth::unhex(&job.secret).unwrap_or_default());
-    let nonce = super::auth::unhex(&hello.nonce).ok_or_else(|| anyhow!("bad nonce"))?;
-    let text = serde_json::to_string(&job.host).expect("a job always serialises");
-    let req = StartRequest {
-        proof: secret.prove(&nonce, text.as_bytes()),
-        job: text,
-        nonce: hello.nonce,
-    };
-    let body = serde_json::to_vec(&req).expect("a request always serialises");
-    let reply: StartReply = serde_json::from_slice(&query(session, keys::START, Some(body), job)?)
-        .context("the host's answer")?;
-    if !reply.ok {
-        bail!("the host refused the run: {}", reply.message);
-    }
-    Ok(())
-}
-
-/// One query to the host; the payload of its one reply.
-fn query(session: &Session, key: &str, body: Option<Vec<u8>>, job: &BridgeJob) -> Result<Vec<u8>> {
-    let mut get = session.get(key).timeout(HANDSHAKE);
-    if let Some(b) = body {
-        get = get.payload(b);
-    }
-    let replies = get.wait().map_err(z("query"))?;
-    match replies.recv_timeout(HANDSHAKE + Duration::from_secs(1)) {
-        Ok(Some(r)) => match r.result() {
-            Ok(s) => Ok(s.payload().to_bytes().into_owned()),
-            Err(e) => bail!("{key}: {e:?}"),
-        },
-        _ => bail!(
-            "no `formation host` answered {key} at {} within {HANDSHAKE:?}",
-            job.endpoint
-        ),
     }
 }
 

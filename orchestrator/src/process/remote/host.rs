@@ -71,6 +71,10 @@ fn serve(a: &HostArgs, secret: &Secret) -> Result<()> {
         .declare_queryable(keys::START)
         .wait()
         .map_err(|e| anyhow!("declare {}: {e}", keys::START))?;
+    let check = session
+        .declare_queryable(keys::CHECK)
+        .wait()
+        .map_err(|e| anyhow!("declare {}: {e}", keys::CHECK))?;
     // What an earlier host on this machine left when it was killed with -9.
     crate::process::remove_stale_runs();
     eprintln!("formation host: listening on {}", a.listen);
@@ -79,6 +83,9 @@ fn serve(a: &HostArgs, secret: &Secret) -> Result<()> {
     while !stopped() && a.runs.is_none_or(|n| served < n) {
         if let Ok(Some(q)) = hello.recv_timeout(POLL) {
             answer_hello(&q, &mut nonces)?;
+        }
+        while let Ok(Some(q)) = check.try_recv() {
+            answer_check(&q, secret, &mut nonces, None);
         }
         while let Ok(Some(q)) = start.try_recv() {
             let Some(job) = accept(&q, secret, &mut nonces) else {
@@ -90,8 +97,11 @@ fn serve(a: &HostArgs, secret: &Secret) -> Result<()> {
                 while let Ok(Some(q)) = hello.try_recv() {
                     let _ = answer_hello(&q, &mut nonces);
                 }
+                while let Ok(Some(q)) = check.try_recv() {
+                    answer_check(&q, secret, &mut nonces, Some(&what));
+                }
                 while let Ok(Some(q)) = start.try_recv() {
-                    refuse(&q, format!("busy with {what}; try again when it ends"));
+                    refuse(&q, busy_with(&what));
                 }
             };
             run(&session, q, &job, &mut busy);
@@ -134,13 +144,14 @@ fn refuse(q: &Query, message: String) {
     );
 }
 
-/// The job of a start request whose proof and content are good; otherwise the request is
-/// refused (answered and logged) and nothing is started.
-fn accept(
-    q: &Query,
-    secret: &Secret,
-    nonces: &mut VecDeque<Vec<u8>>,
-) -> Option<HostJob> {
+/// What a host busy with the run `what` answers.
+fn busy_with(what: &str) -> String {
+    format!("busy with {what}; try again when it ends")
+}
+
+/// The request in `q` if it is one, its nonce was handed out and not used, and its proof is
+/// good; otherwise it is refused (answered and logged).
+fn proven(q: &Query, secret: &Secret, nonces: &mut VecDeque<Vec<u8>>) -> Option<StartRequest> {
     let bytes = q
         .payload()
         .map(|p| p.to_bytes().into_owned())
@@ -165,13 +176,38 @@ fn accept(
         );
         return None;
     }
+    Some(req)
+}
+
+/// Answers an orchestrator's pre-flight check: the secret is right and the host is free (`busy`:
+/// the run it is busy with).
+fn answer_check(q: &Query, secret: &Secret, nonces: &mut VecDeque<Vec<u8>>, busy: Option<&str>) {
+    let Some(req) = proven(q, secret, nonces) else {
+        return;
+    };
+    if req.job != super::handshake::CHECK_JOB {
+        return refuse(q, "a check request proves the check text".into());
+    }
+    if let Some(what) = busy {
+        return refuse(q, busy_with(what));
+    }
+    let ok = StartReply {
+        ok: true,
+        message: String::new(),
+    };
+    reply(
+        q,
+        serde_json::to_vec(&ok).expect("a reply always serialises"),
+    );
+}
+
+/// The job of a start request whose proof and content are good; otherwise the request is
+/// refused (answered and logged) and nothing is started.
+fn accept(q: &Query, secret: &Secret, nonces: &mut VecDeque<Vec<u8>>) -> Option<HostJob> {
+    let req = proven(q, secret, nonces)?;
     let job = serde_json::from_str::<HostJob>(&req.job)
         .map_err(|e| format!("bad job: {e}"))
-        .and_then(|j| {
-            j.validate()
-                .map(|_| j)
-                .map_err(|e| format!("bad job: {e}"))
-        });
+        .and_then(|j| j.validate().map(|_| j).map_err(|e| format!("bad job: {e}")));
     match job {
         Ok(j) => Some(j),
         Err(m) => {

@@ -8,11 +8,13 @@
 //! * [`job`]: what a host is asked to run, and its check;
 //! * [`bridge`]: the bridge process (`formation __bridge`), an external controller of the run's
 //!   iceoryx2 services on one side and a zenoh client of one host on the other;
+//! * [`handshake`]: the queries before the first step (and the pre-flight check of the hosts);
 //! * [`host`]: `formation host`;
 //! * [`stand_in`]: the host's agent processes, to which it stands in for the plant.
 
 pub mod auth;
 pub mod bridge;
+pub mod handshake;
 pub mod host;
 pub mod job;
 pub mod placement;
@@ -113,6 +115,8 @@ pub mod keys {
     pub const HELLO: &str = "formation/host/hello";
     /// The host's queryable: a run job with its proof.
     pub const START: &str = "formation/host/start";
+    /// The host's queryable: a proof alone (is the secret right and the host free?).
+    pub const CHECK: &str = "formation/host/check";
 
     /// `formation/run/<run>/<what>`.
     pub fn run(run: &str, what: &str) -> String {

@@ -73,11 +73,7 @@ impl LocalRun {
             prefix: prefix.clone(),
         };
         let per_process = Hosting::Auto.per_process(job.robots.len());
-        let groups: Vec<_> = job
-            .robots
-            .chunks(per_process)
-            .map(<[_]>::to_vec)
-            .collect();
+        let groups: Vec<_> = job.robots.chunks(per_process).map(<[_]>::to_vec).collect();
         let m = groups.len();
         let cfg = iox::config(&prefix)?;
         let node = iox::node_without_signal_handling(&cfg, "host")?;
@@ -126,7 +122,7 @@ impl LocalRun {
         let mut run = Self {
             states_pub,
             cmd_sub,
-            sv: sv,
+            sv,
             _node: node,
             running,
             bell,
@@ -165,9 +161,7 @@ impl LocalRun {
             }
             self.check_children("before step 0")?;
             if t0.elapsed() > CONNECT {
-                bail!(
-                    "only {publishers} of {p} agent processes connected within {CONNECT:?}"
-                );
+                bail!("only {publishers} of {p} agent processes connected within {CONNECT:?}");
             }
             std::thread::sleep(Duration::from_millis(1));
         }
