@@ -278,7 +278,7 @@ fn followers_on_other_hosts_log_the_same_bytes_as_the_in_process_run() {
 }
 
 #[test]
-fn a_killed_host_a_killed_orchestrator_and_a_wrong_secret_are_handled() {
+fn a_killed_orchestrator_a_hung_host_and_a_killed_host_are_handled() {
     let net = Net::new();
     let dir = temp_dir("remote-sup");
     let secret = secret_file(dir.path(), "secret", "the-right-secret-0123456789\n");
