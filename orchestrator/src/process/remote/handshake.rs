@@ -80,7 +80,8 @@ pub fn start(session: &Session, job: &super::bridge::BridgeJob) -> Result<()> {
     prove(session, keys::START, text, &secret, &job.endpoint)
 }
 
-/// zenoh's account of an error without the source location it appends (`... at /path/file.rs:447.`).
+/// zenoh's account of an error without the source location it appends
+/// (`... at /path/file.rs:447.`).
 pub(super) fn zenoh_reason(e: &zenoh::Error) -> String {
     let text = e.to_string();
     match text.find(" at /") {

@@ -3,11 +3,15 @@
 //!
 //! The agent processes are the very ones of a run on one machine (the `agent` binary beside
 //! `formation`, or `formation __agent`), with the same job, the same iceoryx2 services and the
-//! same futex doorbell, under a prefix of the host's own (`fm_<host pid>_<seq>_`), grouped as
-//! `--agents-per-process auto` groups them (one process per robot up to 64 robots). Per step the
-//! host publishes the states it received from the bridge on `formation/states`, rings the
-//! doorbell, waits until every agent process is done, and takes their commands in placement
-//! order: exactly what the plant would do, so the commands are bit-identical.
+//! same futex doorbell, under a prefix of the host's own (`fm_<host pid>_<seq>_`): one agent
+//! process per CPU of the host (fewer when fewer robots are placed there), each with a contiguous
+//! block of robots, blocking at once on the doorbell instead of polling. A remote step waits on
+//! the network far longer than its controllers compute, so more processes, or polling ones, only
+//! take the cores from the host's zenoh threads (`scripts/remote-bench`, chain-10 with five robots
+//! on the host: 4,900-5,200 steps/s against 4,000-4,700 with one polling process per robot).
+//! Per step the host publishes the states it received from the bridge on `formation/states`,
+//! rings the doorbell, waits until every agent process is done, and takes their commands in
+//! placement order: exactly what the plant would do, so the commands are bit-identical.
 //!
 //! Dropping a [`LocalRun`] kills and reaps its agent processes and removes its shared memory,
 //! however the run ended. The agent processes die with the host (`PR_SET_PDEATHSIG`); the files of
@@ -18,7 +22,7 @@ use super::job::HostJob;
 use crate::process::cleanup::unique_prefix;
 use crate::process::launch::{Launcher, Running, describe_exit};
 use crate::process::start::{AgentCommon, Layout, start_agents};
-use crate::process::{CpuPlan, DEFAULT_SPIN_US, Hosting, Wake};
+use crate::process::{CpuPlan, DEFAULT_SPIN_US, Wake};
 use anyhow::{Context, Result, anyhow, bail};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -72,7 +76,9 @@ impl LocalRun {
             plant_stdin: None,
             prefix: prefix.clone(),
         };
-        let per_process = Hosting::Auto.per_process(job.robots.len());
+        // One agent process per CPU of the host (see the module's documentation).
+        let cpus = crate::process::allowed_cpus().len().max(1);
+        let per_process = job.robots.len().div_ceil(cpus).max(1);
         let groups: Vec<_> = job.robots.chunks(per_process).map(<[_]>::to_vec).collect();
         let m = groups.len();
         let cfg = iox::config(&prefix)?;
@@ -104,7 +110,8 @@ impl LocalRun {
         let common = AgentCommon {
             prefix: &prefix,
             robots: n,
-            spin_us: DEFAULT_SPIN_US,
+            // Block at once: the host's zenoh threads need the cores while a step is away.
+            spin_us: 0,
             doorbell_fd: Some(bell.fd()),
         };
         let exe = std::env::current_exe().context("locate the formation binary")?;
