@@ -298,10 +298,11 @@ fn a_killed_orchestrator_a_hung_host_and_a_killed_host_are_handled() {
     args.extend_from_slice(&place);
     let mut run = start_run(&net, "paper-line", &dir.path().join("k"), "orch", &args);
     let seen = host.nth_run(1);
-    // The two followers placed there run in agent processes of the host's own, one per robot.
+    // The two followers placed there run in agent processes of the host's own: one per CPU of
+    // the host, here one per robot.
     assert_eq!(
         processes_of(host.pid(), Role::Agent).len(),
-        2,
+        host_processes(2),
         "{}",
         host.text()
     );
@@ -392,15 +393,18 @@ fn a_remote_agent_killed_mid_run_is_reported_with_robot_host_and_step() {
     let seen = host.nth_run(1);
     std::thread::sleep(Duration::from_millis(500));
     let agents = processes_of(host.pid(), Role::Agent);
-    assert_eq!(agents.len(), 2, "{}", host.text());
-    // The host starts its agent processes in robot order: the second is robot 2's.
-    signal("-9", &agents[1].to_string());
+    assert_eq!(agents.len(), host_processes(2), "{}", host.text());
+    // The host starts its agent processes in robot order: the last one has robot 2.
+    signal("-9", &agents[agents.len() - 1].to_string());
     let o = wait_with_watchdog(run, WATCHDOG);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(
         err.contains("host host1 (")
-            && err.contains("the agent of robot 2 was killed by signal 9 (SIGKILL) at step"),
+            && (err.contains("the agent of robot 2 was killed by signal 9 (SIGKILL) at step")
+                || err.contains(
+                    "the agent of robots 1..=2 was killed by signal 9 (SIGKILL) at step"
+                )),
         "{err}"
     );
     assert_log_holds_what_stderr_says(&out, &err);
@@ -518,6 +522,11 @@ fn bad_remote_options_are_refused_with_exit_2() {
             "{extra:?} started a run"
         );
     }
+}
+
+/// Agent processes a host starts for `robots` robots: one per CPU, at most one per robot.
+fn host_processes(robots: usize) -> usize {
+    robots.min(formation_tests::allowed_cpus().len().max(1))
 }
 
 fn signal(sig: &str, pid: &str) {
