@@ -326,6 +326,23 @@ fn mrac_with_fifty_percent_wrong_mass_and_inertia_still_tracks() {
                 "{name} robot {i}: I^ = {j} (I^0 = {})",
                 a.i_hat0
             );
+            // The adaptation works: every follower's estimates end at least 10 % closer to the
+            // true mass and inertia than they started (measured, error left of the initial one:
+            // m^ 0-84 %, I^ 4-82 %). Not held to it: a leader (on a line or circle it is not
+            // excited enough to learn both), and I^ on paper-triangle, whose followers drive
+            // straight beside the leader and never turn (their I^ stays at I^0).
+            let turns = name != "paper-triangle";
+            if matches!(a.role, agents::Role::Follower { .. }) {
+                let inertia = turns.then_some(("I^", j, a.i_hat0, body.inertia));
+                for (what, est, est0, truth) in
+                    std::iter::once(("m^", m, a.m_hat0, body.mass)).chain(inertia)
+                {
+                    assert!(
+                        (est - truth).abs() < 0.9 * (est0 - truth).abs(),
+                        "{name} robot {i}: {what} = {est} from {est0}, true {truth}"
+                    );
+                }
+            }
         }
     }
 }

@@ -372,7 +372,7 @@ fn a_killed_orchestrator_a_hung_host_and_a_killed_host_are_handled() {
 }
 
 #[test]
-fn a_remote_agent_killed_mid_run_is_reported_with_robot_host_and_step() {
+fn a_remote_agent_killed_or_hung_mid_run_is_reported_with_robot_host_and_step() {
     let net = Net::new();
     let dir = temp_dir("remote-agent");
     let secret = secret_file(dir.path(), "secret", "the-right-secret-0123456789\n");
@@ -412,6 +412,28 @@ fn a_remote_agent_killed_mid_run_is_reported_with_robot_host_and_step() {
     // The host dropped the run, left nothing of it and waits for the next.
     seen.assert_all_gone();
     assert!(host.said("was killed by signal 9"), "{}", host.text());
+    assert!(host.alive(), "the host ended:\n{}", host.text());
+
+    // A remote agent process that hangs (SIGSTOP): the host's deadline, half the run's, names
+    // the robot; then the host kills it (a stopped process dies of SIGKILL too).
+    let out = dir.path().join("s");
+    let run = start_run(&net, "paper-line", &out, "stopped", &args);
+    let seen = host.nth_run(2);
+    std::thread::sleep(Duration::from_millis(500));
+    let agents = processes_of(host.pid(), Role::Agent);
+    signal("-STOP", &agents[0].to_string());
+    let o = wait_with_watchdog(run, WATCHDOG);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("host host1 (")
+            && err.contains("the agent process(es) of robot(s) 1")
+            && err.contains("sent no command for step")
+            && err.contains("within 500ms"),
+        "{err}"
+    );
+    assert_log_holds_what_stderr_says(&out, &err);
+    seen.assert_all_gone();
     assert!(host.alive(), "the host ended:\n{}", host.text());
 }
 
