@@ -1,12 +1,11 @@
 //! Every shipped scenario, run multi-process, gives the in-process log and metrics bit for bit.
 //!
-//! In release mode (what CI runs) each scenario runs its whole duration, except chain-100: its
-//! 100 agent processes step at about 2,500 steps/s on 2 cores, so its 150 s (300,000 steps) would
-//! take two minutes and more of CI's time; it runs its first `CHAIN_100_SECONDS` s (60,000 steps).
-//! In a dev build every scenario runs only its first 3 s, so that iterating stays quick. The logs hold every `LOG_EVERY`-th step (a full log
-//! of chain-100 over 150 s would be 6 GB); the metrics in summary.json come from every step, and
-//! a difference in any bit of any state would carry on into the later logged steps, so the
-//! comparison of both covers every step.
+//! In release mode (what CI runs) each scenario runs its whole duration: chain-100 too, 150 s or
+//! 300,000 steps, about 8 s multi-process (two agent processes by default) and 8 s in process on
+//! 2 cores. In a dev build every scenario runs only its first 3 s, so that iterating stays quick.
+//! The logs hold every `LOG_EVERY`-th step (a full log of chain-100 over 150 s would be 6 GB);
+//! the metrics in summary.json come from every step, and a difference in any bit of any state
+//! would carry on into the later logged steps, so the comparison of both covers every step.
 //!
 //! Each run has its own folder and its own iceoryx2 prefix, the runs go one after another (two at
 //! once would share the 2 CPUs and only take longer), and every run has a watchdog.
@@ -14,9 +13,6 @@
 use formation_tests::*;
 use std::path::Path;
 use std::time::Duration;
-
-/// How much of chain-100 runs in release mode [s] (its whole duration is 150 s).
-const CHAIN_100_SECONDS: f64 = 30.0;
 
 /// One logged step in this many.
 const LOG_EVERY: &str = "50";
@@ -71,7 +67,6 @@ fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit_over_its_whole_du
             .unwrap();
         let duration = match (release, name.as_str()) {
             (false, _) => 3.0,
-            (true, "chain-100") => CHAIN_100_SECONDS,
             (true, _) => whole,
         };
         let d = duration.to_string();
