@@ -73,8 +73,8 @@ pub enum Cmd {
     /// Measure steps/s of the multi-process lockstep beside the in-process run and the plain
     /// iceoryx2 baseline.
     Bench(crate::bench::BenchArgs),
-    /// Serve runs of orchestrators on other machines: run the controllers of the robots they
-    /// place here (`formation run --hosts`; docs/remote.md).
+    /// Serve runs of orchestrators on other machines: start the agent processes of the robots
+    /// they place here, one run at a time (`formation run --hosts`; docs/remote.md).
     Host(crate::process::remote::HostArgs),
 }
 

@@ -675,3 +675,50 @@ fn a_too_low_open_file_limit_or_a_robot_that_does_not_exist_is_bad_input() {
         "{err}"
     );
 }
+
+/// The CPU of each of `m` agent processes under the default placement `spread`, written out from
+/// its documented rule (not from the orchestrator's code): a CPU of its own after the plant's when
+/// there are more CPUs than processes, else contiguous blocks over every CPU, the smaller first.
+fn spread(m: usize, cpus: &[usize]) -> Vec<usize> {
+    let n = cpus.len();
+    if n > m {
+        return cpus[1..=m].to_vec();
+    }
+    let (base, extra) = (m / n, m % n);
+    (0..n)
+        .flat_map(|c| std::iter::repeat_n(cpus[c], base + usize::from(c >= n - extra)))
+        .collect()
+}
+
+#[test]
+fn the_running_processes_are_pinned_where_the_default_placement_says() {
+    let cpus = allowed_cpus();
+    let tmp = temp_dir("affinity");
+    let out = tmp.path().join("run");
+    let LongRun { child, seen } = start_long_run(&out);
+    let of = |p: u32| cpus_allowed_of(&p.to_string()).expect("a process of the running run");
+    let plant = of(processes_of(seen.orch, Role::Plant)[0]);
+    // In start order, which is robot order: agent process i hosts robot i.
+    let agents: Vec<Vec<usize>> = processes_of(seen.orch, Role::Agent)
+        .into_iter()
+        .map(of)
+        .collect();
+    signal(seen.orch, "-INT");
+    let o = wait_with_watchdog(child, Duration::from_mins(1));
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    seen.assert_all_gone();
+    if cpus.len() < 2 {
+        // One CPU: nothing is pinned.
+        assert_eq!(plant, cpus);
+        assert!(agents.iter().all(|a| *a == cpus), "{agents:?}");
+        return;
+    }
+    assert_eq!(plant, vec![cpus[0]], "the plant's CPUs");
+    let want: Vec<Vec<usize>> = spread(10, &cpus).into_iter().map(|c| vec![c]).collect();
+    assert_eq!(agents, want, "the agent processes' CPUs, robot by robot");
+}

@@ -140,6 +140,48 @@ impl Drop for Host {
     }
 }
 
+/// A test's network, folder and secret, with one `formation host` on port 7447 of namespace `b`.
+struct OneHost {
+    net: Net,
+    dir: tempfile::TempDir,
+    secret: PathBuf,
+    endpoint: String,
+}
+
+impl OneHost {
+    fn new(tag: &str) -> Self {
+        let net = Net::new();
+        let dir = temp_dir(tag);
+        let secret = secret_file(dir.path(), "secret", "the-right-secret-0123456789\n");
+        let endpoint = net.endpoint(7447);
+        Self {
+            net,
+            dir,
+            secret,
+            endpoint,
+        }
+    }
+
+    /// Starts the host (dropped, it is killed: before the network goes).
+    fn host(&self) -> Host {
+        Host::start(&self.net, 7447, &self.secret, self.dir.path())
+    }
+
+    /// `formation run` options of a long paper-line with both followers on the host.
+    fn args(&self) -> Vec<&str> {
+        vec![
+            "--secret-file",
+            self.secret.to_str().unwrap(),
+            "--hosts",
+            &self.endpoint,
+            "--place",
+            "host1=1-2",
+            "--duration",
+            "600",
+        ]
+    }
+}
+
 fn secret_file(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
@@ -279,24 +321,13 @@ fn followers_on_other_hosts_log_the_same_bytes_as_the_in_process_run() {
 
 #[test]
 fn a_killed_orchestrator_a_hung_host_and_a_killed_host_are_handled() {
-    let net = Net::new();
-    let dir = temp_dir("remote-sup");
-    let secret = secret_file(dir.path(), "secret", "the-right-secret-0123456789\n");
-    let mut host = Host::start(&net, 7447, &secret, dir.path());
-    let ep = net.endpoint(7447);
-    let place = [
-        "--hosts",
-        ep.as_str(),
-        "--place",
-        "host1=1-2",
-        "--duration",
-        "600",
-    ];
+    let one = OneHost::new("remote-sup");
+    let (net, dir, secret) = (&one.net, &one.dir, &one.secret);
+    let mut host = one.host();
+    let args = one.args();
 
     // The orchestrator is killed with -9: the host drops the run and stays up.
-    let mut args = vec!["--secret-file", secret.to_str().unwrap()];
-    args.extend_from_slice(&place);
-    let mut run = start_run(&net, "paper-line", &dir.path().join("k"), "orch", &args);
+    let mut run = start_run(net, "paper-line", &dir.path().join("k"), "orch", &args);
     let seen = host.nth_run(1);
     // The two followers placed there run in agent processes of the host's own: one per CPU of
     // the host, here one per robot.
@@ -307,7 +338,7 @@ fn a_killed_orchestrator_a_hung_host_and_a_killed_host_are_handled() {
         host.text()
     );
     // A second orchestrator meanwhile is told the host is busy.
-    let other = start_run(&net, "paper-line", &dir.path().join("b"), "busy", &args);
+    let other = start_run(net, "paper-line", &dir.path().join("b"), "busy", &args);
     let o = wait_with_watchdog(other, WATCHDOG);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("busy with run"), "{}", stderr(&o));
@@ -327,7 +358,7 @@ fn a_killed_orchestrator_a_hung_host_and_a_killed_host_are_handled() {
     assert!(files_with_prefix(&prefix("orch")).is_empty());
 
     // The host hangs (SIGSTOP): the bridge's deadline names host, robots and step.
-    let run = start_run(&net, "paper-line", &dir.path().join("s"), "hang", &args);
+    let run = start_run(net, "paper-line", &dir.path().join("s"), "hang", &args);
     let _ = host.nth_run(2);
     std::thread::sleep(Duration::from_millis(300));
     let pid = host.child.id().to_string();
@@ -346,7 +377,7 @@ fn a_killed_orchestrator_a_hung_host_and_a_killed_host_are_handled() {
     });
 
     // The host is killed with -9 mid-run: exit 1 naming host, robots and step.
-    let run = start_run(&net, "paper-line", &dir.path().join("h"), "host", &args);
+    let run = start_run(net, "paper-line", &dir.path().join("h"), "host", &args);
     let seen = host.nth_run(3);
     std::thread::sleep(Duration::from_millis(500));
     host.child.kill().unwrap();
@@ -367,29 +398,18 @@ fn a_killed_orchestrator_a_hung_host_and_a_killed_host_are_handled() {
     });
     let dead = host.pid();
     assert!(!iox_files_of(dead).is_empty(), "the dead host's files");
-    let _next = Host::start(&net, 7449, &secret, dir.path());
+    let _next = Host::start(net, 7449, secret, dir.path());
     assert_eq!(iox_files_of(dead), Vec::<String>::new());
 }
 
 #[test]
 fn a_remote_agent_killed_or_hung_mid_run_is_reported_with_robot_host_and_step() {
-    let net = Net::new();
-    let dir = temp_dir("remote-agent");
-    let secret = secret_file(dir.path(), "secret", "the-right-secret-0123456789\n");
-    let mut host = Host::start(&net, 7447, &secret, dir.path());
-    let ep = net.endpoint(7447);
-    let args = [
-        "--secret-file",
-        secret.to_str().unwrap(),
-        "--hosts",
-        ep.as_str(),
-        "--place",
-        "host1=1-2",
-        "--duration",
-        "600",
-    ];
+    let one = OneHost::new("remote-agent");
+    let (net, dir) = (&one.net, &one.dir);
+    let mut host = one.host();
+    let args = one.args();
     let out = dir.path().join("a");
-    let run = start_run(&net, "paper-line", &out, "agent", &args);
+    let run = start_run(net, "paper-line", &out, "agent", &args);
     let seen = host.nth_run(1);
     std::thread::sleep(Duration::from_millis(500));
     let agents = processes_of(host.pid(), Role::Agent);
@@ -417,7 +437,7 @@ fn a_remote_agent_killed_or_hung_mid_run_is_reported_with_robot_host_and_step() 
     // A remote agent process that hangs (SIGSTOP): the host's deadline, half the run's, names
     // the robot; then the host kills it (a stopped process dies of SIGKILL too).
     let out = dir.path().join("s");
-    let run = start_run(&net, "paper-line", &out, "stopped", &args);
+    let run = start_run(net, "paper-line", &out, "stopped", &args);
     let seen = host.nth_run(2);
     std::thread::sleep(Duration::from_millis(500));
     let agents = processes_of(host.pid(), Role::Agent);
