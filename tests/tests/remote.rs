@@ -392,12 +392,13 @@ fn a_killed_orchestrator_a_hung_host_and_a_killed_host_are_handled() {
     assert!(err.contains("robot(s) 1, 2"), "{err}");
     assert!(files_with_prefix(&prefix("host")).is_empty());
     // Its agent processes died with it (parent death signal); its files stay until the next
-    // `formation host` on the machine starts and removes them.
+    // `formation host` (or `formation run`) on the machine starts and removes them. Whether they
+    // are still there at this point is not asserted: the other tests' runs in parallel remove
+    // the files of dead pids too (seen in CI).
     wait_until("the dead host's agent processes to end", WATCHDOG, || {
         seen.procs.iter().all(|&p| is_gone(p))
     });
     let dead = host.pid();
-    assert!(!iox_files_of(dead).is_empty(), "the dead host's files");
     let _next = Host::start(net, 7449, secret, dir.path());
     assert_eq!(iox_files_of(dead), Vec::<String>::new());
 }
