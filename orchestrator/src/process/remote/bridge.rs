@@ -180,6 +180,13 @@ impl Link {
             }
             while let Ok(Some(s)) = self.host_alive.try_recv() {
                 if s.kind() == SampleKind::Delete {
+                    // A host whose share failed sends a FailureMsg, then drops the run's token:
+                    // the two travel apart, so the message is looked for a little longer first.
+                    if let Ok(Some(s)) = self.commands.recv_timeout(Duration::from_millis(300))
+                        && let Ok(f) = FailureMsg::decode(&s.payload().to_bytes())
+                    {
+                        bail!("host {}: {}", self.name, f.message);
+                    }
                     bail!(
                         "host {} went away at step {k} (its zenoh liveliness token is gone): \
                          robot(s) {} have no controller",

@@ -328,6 +328,8 @@ fn step_loop(
                     message: format!("{e:#}"),
                 };
                 let _ = commands.put(f.encode()).wait();
+                // Let the message leave before the run's token goes (they travel apart).
+                std::thread::sleep(Duration::from_millis(50));
                 return Err(e);
             }
         };
