@@ -16,8 +16,10 @@ use std::time::Duration;
 /// Arguments of `formation bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// Team sizes to measure (robots, leader included).
-    #[arg(long, value_delimiter = ',', default_value = "3,10,50")]
+    /// Team sizes to measure (robots, leader included). The default covers every speed target
+    /// of the README: a small team and 50 robots with one process per robot (against the
+    /// baseline), 1,000 and 10,000 robots hosted (against the in-process run).
+    #[arg(long, value_delimiter = ',', default_value = "3,50,1000,10000")]
     pub robots: Vec<usize>,
     /// Simulated seconds per measurement (at dt = 0.5 ms: 2000 steps per second).
     #[arg(long, default_value_t = 5.0)]
@@ -32,8 +34,9 @@ pub struct BenchArgs {
     /// Source of the baseline, built with cargo when its binary is missing.
     #[arg(long, default_value = "../shared/ipc-baseline")]
     pub baseline_src: PathBuf,
-    /// Robots hosted per agent process: a count or `auto`.
-    #[arg(long, default_value = "1")]
+    /// Robots hosted per agent process: a count or `auto` (one process per robot up to 64
+    /// robots, then one agent process per CPU, as `formation run` does).
+    #[arg(long, default_value = "auto")]
     pub agents_per_process: crate::process::Hosting,
     /// Where the processes run.
     #[arg(long, value_enum, default_value_t = Placement::Spread)]
@@ -44,9 +47,16 @@ pub struct BenchArgs {
     /// How processes wake each other every step.
     #[arg(long, value_enum, default_value_t = crate::process::Wake::Futex)]
     pub wake: crate::process::Wake,
-    /// Write every K-th step to the log (1 = full-rate logging; metrics always see every step).
-    #[arg(long, default_value_t = 1)]
-    pub log_every: u64,
+    /// Write every K-th step to the log (1 = full-rate logging; metrics always see every step)
+    /// [default: 1 up to 64 robots, 100 above: full-rate logging of 1,000 robots would write
+    /// 152 kB per step, about 0.8 GB/s, to the disk].
+    #[arg(long)]
+    pub log_every: Option<u64>,
+}
+
+/// The bench's `--log-every` for `n` robots when none is given.
+fn default_log_every(n: usize) -> u64 {
+    if n <= 64 { 1 } else { 100 }
 }
 
 fn chain_toml(n: usize, seconds: f64) -> String {
@@ -157,6 +167,10 @@ fn run_baseline_within(
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Row {
     n: usize,
+    /// Agent processes of the multi-process run.
+    processes: usize,
+    /// Its `--log-every`.
+    log_every: u64,
     multi: f64,
     p50_us: f64,
     p99_us: f64,
@@ -169,9 +183,10 @@ struct Row {
 fn table(rows: &[Row]) -> String {
     use std::fmt::Write as _;
     let mut t = String::from(
-        "| robots | multi-process steps/s | us/step p50 | us/step p99 | in-process steps/s | \
-         baseline steps/s | multi / baseline | multi / in-process |\n\
-         |---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| robots | agent processes | log every | multi-process steps/s | M robot-steps/s | \
+         us/step p50 | us/step p99 | in-process steps/s | baseline steps/s | multi / baseline | \
+         multi / in-process |\n\
+         |---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in rows {
         // The baseline cannot run every size (it starts one process per robot): say so.
@@ -185,9 +200,12 @@ fn table(rows: &[Row]) -> String {
         };
         let _ = writeln!(
             t,
-            "| {} | {:.0} | {:.1} | {:.1} | {:.0} | {b} | {ratio} | {:.4} |",
+            "| {} | {} | {} | {:.0} | {:.2} | {:.1} | {:.1} | {:.0} | {b} | {ratio} | {:.4} |",
             r.n,
+            r.processes,
+            r.log_every,
             r.multi,
+            r.multi * r.n as f64 / 1e6,
             r.p50_us,
             r.p99_us,
             r.in_process,
@@ -228,81 +246,109 @@ pub fn main(a: &BenchArgs) -> ExitCode {
     let tmp = tmp_guard.path();
     let mut rows = Vec::new();
     for &n in &a.robots {
-        let text = chain_toml(n, a.seconds);
-        let loaded = match scenario::load_str("bench", &text, &Overrides::default()) {
-            Ok(l) => l,
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(2);
-            }
-        };
-        let steps = loaded.spec.steps;
-        let opts = RunOptions {
-            out: tmp.join(format!("n{n}")),
-            log_every: a.log_every.max(1),
-            quiet: true,
-            plots: false,
-            figure_size: crate::plot::FigureSize::default(),
-            realtime: None,
-        };
-        let (mut multi, mut p50, mut p99, mut inproc, mut baseline) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        for rep in 0..a.reps {
-            eprintln!("N = {n}: repetition {} of {}", rep + 1, a.reps);
-            let timing = tmp.join(format!("timing-{n}.json"));
-            let popts = ProcessOptions {
-                agents_per_process: a.agents_per_process,
-                timing_path: Some(timing.clone()),
-                step_deadline: Duration::from_secs(5),
-                placement: a.placement,
-                spin_us: a.spin_us,
-                wake: a.wake,
-                ..ProcessOptions::default()
-            };
-            match run_multi_process(&loaded, &opts, &popts, &|| false) {
-                Ok(_) => {
-                    if let Some(t) = std::fs::read_to_string(&timing)
-                        .ok()
-                        .and_then(|s| serde_json::from_str::<StepTiming>(&s).ok())
-                    {
-                        multi.push(t.steps_per_s);
-                        p50.push(t.p50_us);
-                        p99.push(t.p99_us);
-                    }
-                }
-                Err(e) => {
-                    eprintln!("error: multi-process run of N = {n}: {e}");
-                    return ExitCode::FAILURE;
-                }
-            }
-            match run_in_process(&loaded, &opts, &|| false) {
-                Ok(r) => inproc.push(steps as f64 / r.wall.as_secs_f64()),
-                Err(e) => {
-                    eprintln!("error: in-process run of N = {n}: {e}");
-                    return ExitCode::FAILURE;
-                }
-            }
-            // The baseline starts one process per robot and cannot host several: it is only
-            // comparable (and only feasible) with one process per robot.
-            if a.agents_per_process == crate::process::Hosting::Fixed(1)
-                && let Some(b) = &base
-                && let Some(s) = run_baseline(b, n, steps)
-            {
-                baseline.push(s);
-            }
+        match measure(a, n, base.as_ref(), tmp) {
+            Ok(r) => rows.push(r),
+            Err(code) => return code,
         }
-        rows.push(Row {
-            n,
-            multi: median(&mut multi),
-            p50_us: median(&mut p50),
-            p99_us: median(&mut p99),
-            in_process: median(&mut inproc),
-            baseline: median(&mut baseline),
-        });
     }
     drop(tmp_guard);
     print!("{}", table(&rows));
     ExitCode::SUCCESS
+}
+
+/// Measures one team size: `a.reps` repetitions of the multi-process run, the in-process run and
+/// (with one process per robot) the baseline, interleaved; their medians.
+fn measure(
+    a: &BenchArgs,
+    n: usize,
+    base: Option<&PathBuf>,
+    tmp: &std::path::Path,
+) -> Result<Row, ExitCode> {
+    let text = chain_toml(n, a.seconds);
+    let loaded = scenario::load_str("bench", &text, &Overrides::default()).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    })?;
+    let steps = loaded.spec.steps;
+    let log_every = a.log_every.unwrap_or_else(|| default_log_every(n)).max(1);
+    let opts = RunOptions {
+        out: tmp.join(format!("n{n}")),
+        log_every,
+        quiet: true,
+        plots: false,
+        figure_size: crate::plot::FigureSize::default(),
+        realtime: None,
+    };
+    let per_process = a.agents_per_process.per_process(n);
+    let (mut multi, mut p50, mut p99, mut inproc, mut baseline) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for rep in 0..a.reps {
+        eprintln!("N = {n}: repetition {} of {}", rep + 1, a.reps);
+        let t = multi_process(a, &loaded, &opts, &tmp.join(format!("timing-{n}.json")))?;
+        multi.push(t.steps_per_s);
+        p50.push(t.p50_us);
+        p99.push(t.p99_us);
+        match run_in_process(&loaded, &opts, &|| false) {
+            Ok(r) => inproc.push(steps as f64 / r.wall.as_secs_f64()),
+            Err(e) => {
+                eprintln!("error: in-process run of N = {n}: {e}");
+                return Err(ExitCode::FAILURE);
+            }
+        }
+        // The baseline starts one process per robot and cannot host several: it is only
+        // comparable (and only feasible) with one process per robot.
+        if per_process == 1
+            && let Some(b) = base
+            && let Some(s) = run_baseline(b, n, steps)
+        {
+            baseline.push(s);
+        }
+    }
+    Ok(Row {
+        n,
+        processes: n.div_ceil(per_process),
+        log_every,
+        multi: median(&mut multi),
+        p50_us: median(&mut p50),
+        p99_us: median(&mut p99),
+        in_process: median(&mut inproc),
+        baseline: median(&mut baseline),
+    })
+}
+
+/// One multi-process run with the plant's step timing written to `timing`, and that timing.
+fn multi_process(
+    a: &BenchArgs,
+    loaded: &scenario::Loaded,
+    opts: &RunOptions,
+    timing: &std::path::Path,
+) -> Result<StepTiming, ExitCode> {
+    let popts = ProcessOptions {
+        agents_per_process: a.agents_per_process,
+        timing_path: Some(timing.to_path_buf()),
+        step_deadline: Duration::from_secs(5),
+        placement: a.placement,
+        spin_us: a.spin_us,
+        wake: a.wake,
+        ..ProcessOptions::default()
+    };
+    if let Err(e) = run_multi_process(loaded, opts, &popts, &|| false) {
+        eprintln!(
+            "error: multi-process run of N = {}: {e}",
+            loaded.spec.robots()
+        );
+        return Err(ExitCode::FAILURE);
+    }
+    std::fs::read_to_string(timing)
+        .ok()
+        .and_then(|s| serde_json::from_str::<StepTiming>(&s).ok())
+        .ok_or_else(|| {
+            eprintln!(
+                "error: the plant wrote no step timing to {}",
+                timing.display()
+            );
+            ExitCode::FAILURE
+        })
 }
 
 #[cfg(test)]
@@ -318,29 +364,40 @@ mod tests {
 
     #[test]
     fn the_table_gives_the_ratios_and_says_n_a_without_a_baseline() {
-        let row = |n, baseline| Row {
+        let row = |n, processes, baseline| Row {
             n,
+            processes,
+            log_every: if n > 64 { 100 } else { 1 },
             multi: 5200.0,
             p50_us: 180.04,
             p99_us: 420.0,
             in_process: 52000.0,
             baseline,
         };
-        let t = table(&[row(50, 1625.0), row(1000, f64::NAN)]);
+        let t = table(&[row(50, 50, 1625.0), row(1000, 2, f64::NAN)]);
         let lines: Vec<&str> = t.lines().collect();
         assert_eq!(lines.len(), 4, "{t}");
         assert!(
-            lines[0].starts_with("| robots | multi-process steps/s |"),
+            lines[0]
+                .starts_with("| robots | agent processes | log every | multi-process steps/s |"),
             "{t}"
         );
         assert_eq!(
             lines[2],
-            "| 50 | 5200 | 180.0 | 420.0 | 52000 | 1625 | 3.20 | 0.1000 |"
+            "| 50 | 50 | 1 | 5200 | 0.26 | 180.0 | 420.0 | 52000 | 1625 | 3.20 | 0.1000 |"
         );
         assert_eq!(
             lines[3],
-            "| 1000 | 5200 | 180.0 | 420.0 | 52000 | n/a | n/a | 0.1000 |"
+            "| 1000 | 2 | 100 | 5200 | 5.20 | 180.0 | 420.0 | 52000 | n/a | n/a | 0.1000 |"
         );
+    }
+
+    #[test]
+    fn the_log_is_full_rate_up_to_64_robots_and_every_100th_step_above() {
+        assert_eq!(super::default_log_every(3), 1);
+        assert_eq!(super::default_log_every(64), 1);
+        assert_eq!(super::default_log_every(65), 100);
+        assert_eq!(super::default_log_every(10_000), 100);
     }
     use std::time::{Duration, Instant};
 

@@ -313,18 +313,30 @@ fn overrides(a: &RunArgs) -> Overrides {
 }
 
 /// The one line that says how the robots are hosted, e.g. "multi-process (2 agent processes of
-/// up to 500 robots, auto)".
-fn hosting_line(h: crate::process::Hosting, n: usize) -> String {
+/// up to 500 robots, auto; the plant on 2 threads)".
+fn hosting_line(
+    h: crate::process::Hosting,
+    placement: crate::process::Placement,
+    n: usize,
+) -> String {
     let k = h.per_process(n);
     let procs = n.div_ceil(k);
     let how = match h {
         crate::process::Hosting::Auto => "auto",
         crate::process::Hosting::Fixed(_) => "--agents-per-process",
     };
-    if k == 1 {
-        format!("multi-process (one agent process per robot, {how})")
+    let threads = placement
+        .plant_threads(&crate::process::allowed_cpus(), n)
+        .threads;
+    let plant = if threads > 1 {
+        format!("; the plant on {threads} threads")
     } else {
-        format!("multi-process ({procs} agent processes of up to {k} robots, {how})")
+        String::new()
+    };
+    if k == 1 {
+        format!("multi-process (one agent process per robot, {how}{plant})")
+    } else {
+        format!("multi-process ({procs} agent processes of up to {k} robots, {how}{plant})")
     }
 }
 
@@ -416,7 +428,7 @@ fn run(a: &RunArgs) -> ExitCode {
             if a.in_process {
                 "in-process".to_string()
             } else {
-                hosting_line(a.agents_per_process, loaded.spec.robots())
+                hosting_line(a.agents_per_process, a.placement, loaded.spec.robots())
             },
             opts.out.display()
         );

@@ -16,6 +16,8 @@ pub mod pacing;
 #[cfg(feature = "process")]
 pub mod process;
 pub mod rk4;
+#[cfg(feature = "process")]
+pub mod split;
 
 pub use dynamics::{BodyParams, WheelTorques, body_forces, wheel_torques};
 use ipc_types::agents_to_plant::Command;
@@ -133,6 +135,23 @@ impl Plant {
     /// The states of the current step, one per robot.
     pub fn states(&self) -> &[RobotState] {
         &self.states
+    }
+
+    /// Splits the plant in two, as `Vec::split_off` does: `self` keeps robots `0..at`, the
+    /// returned plant holds robots `at..` (its robot 0 is robot `at` here). Every robot moves on
+    /// its own, so stepping the two parts with their commands gives, bit for bit, the states that
+    /// stepping the whole plant gives; the plant process steps them on two threads.
+    ///
+    /// # Panics
+    /// When `at > self.len()`.
+    #[must_use = "the robots split off are gone from this plant"]
+    pub fn split_off(&mut self, at: usize) -> Plant {
+        Plant {
+            dt: self.dt,
+            level: self.level,
+            bodies: self.bodies.split_off(at),
+            states: self.states.split_off(at),
+        }
     }
 
     /// Number of robots.
@@ -352,6 +371,49 @@ mod tests {
         assert_relative_eq!(s.w, 0.2, epsilon = 1e-9);
         assert_relative_eq!(s.a_v, 2.0, epsilon = 1e-12);
         assert_relative_eq!(s.theta, wrap(PI / 2.0 + 0.1), epsilon = 1e-9);
+    }
+
+    #[test]
+    fn the_two_parts_of_a_split_plant_step_bit_for_bit_like_the_whole() {
+        let n = 7;
+        let cfg = PlantConfig {
+            dt: 0.0005,
+            level: Level::Dynamic,
+            bodies: (0..n)
+                .map(|i| BodyParams {
+                    mass: 5.0 + f64::from(i),
+                    ..BodyParams::default()
+                })
+                .collect(),
+            initial: (0..n)
+                .map(|i| Pose {
+                    x: 10.0 * f64::from(i),
+                    y: -3.0 * f64::from(i),
+                    theta: 0.4 * f64::from(i),
+                })
+                .collect(),
+        };
+        let mut whole = Plant::new(&cfg).unwrap();
+        let mut head = Plant::new(&cfg).unwrap();
+        let tail = head.split_off(3);
+        let mut tail = tail;
+        assert_eq!((head.len(), tail.len()), (3, 4));
+        for k in 0..500 {
+            let cmds: Vec<Command> = (0..n)
+                .map(|i| Command {
+                    tau_l: f64::from(i) - 2.0 + f64::from(k % 7),
+                    tau_a: 100.0 * f64::from(i % 3) - 50.0,
+                    ..Command::default()
+                })
+                .collect();
+            whole.step(&cmds).unwrap();
+            head.step(&cmds[..3]).unwrap();
+            tail.step(&cmds[3..]).unwrap();
+        }
+        let parts: Vec<RobotState> = head.states().iter().chain(tail.states()).copied().collect();
+        assert_eq!(parts, whole.states());
+        // The parts differ from each other, so the comparison above is not vacuous.
+        assert_ne!(parts[0], parts[5]);
     }
 
     #[test]

@@ -10,6 +10,7 @@
 //! After the last step's states it waits for its standard input to close: the orchestrator closes
 //! it once it has read the whole log, so no sample is lost with the publisher.
 
+use crate::split::SplitPlant;
 use crate::{Plant, PlantConfig};
 use anyhow::{Context, Result, bail};
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
@@ -64,6 +65,17 @@ pub struct PlantJob {
     /// Where the pacing report goes (with `realtime`).
     #[serde(default)]
     pub pacing_path: Option<String>,
+    /// Threads that step the robots ([`crate::split::SplitPlant`]): 2 splits the plant in two
+    /// halves stepped at once; 1 (the default) steps every robot on the main thread.
+    #[serde(default = "one")]
+    pub threads: usize,
+    /// The CPU of the second thread, if pinned.
+    #[serde(default)]
+    pub worker_cpu: Option<usize>,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// Wall-clock timing of the plant's stepping loop, written for `formation bench`.
@@ -226,7 +238,12 @@ pub fn run(job: &PlantJob) -> Result<()> {
     let _guard = ws
         .attach_notification(&cmd_lst)
         .map_err(iox::err("attach the commands listener"))?;
-    let mut plant = Plant::new(&job.plant)?;
+    let mut plant = SplitPlant::new(
+        Plant::new(&job.plant)?,
+        job.threads,
+        job.worker_cpu,
+        job.spin_us,
+    )?;
     let mut cmds = vec![Command::default(); n];
     let mut got = vec![u64::MAX; n];
     let stall = Duration::from_millis(job.stall_ms.max(1));
@@ -237,10 +254,6 @@ pub fn run(job: &PlantJob) -> Result<()> {
     });
     let loop_start = Instant::now();
     let mut t_prev = loop_start;
-    // The states of the step whose log record is still to be published.
-    let mut prev = plant.states().to_vec();
-    let publish_log =
-        |k, states: &[RobotState], cmds: &[Command]| publish_log(&log_pub, k, states, cmds);
     let mut pacer = job
         .realtime
         .map(|f| crate::pacing::Pacer::new(job.plant.dt, f, job.steps));
@@ -249,24 +262,18 @@ pub fn run(job: &PlantJob) -> Result<()> {
         if let Some(p) = &mut pacer {
             std::thread::sleep(p.ready(k, loop_start.elapsed()));
         }
-        let states = plant.states();
         let wake = StatesWake {
             bell: bell.as_ref(),
             ev: &sv.states_ev,
             ntf: &states_ntf,
             agent_processes: p,
         };
-        publish_states(&states_pub, &wake, k, last, states)?;
-        // The record of the previous step goes out while the agents compute this one: it is off
-        // the path from the last command to the next states.
-        if k > 0 {
-            publish_log(k - 1, &prev, &cmds)?;
-        }
+        publish_states(&states_pub, &wake, k, last, plant.parts())?;
         if last {
             for (i, c) in cmds.iter_mut().enumerate() {
                 *c = Command::idle(k, i as u32);
             }
-            publish_log(k, states, &cmds)?;
+            publish_log(&log_pub, k, plant.parts(), &cmds)?;
         } else {
             let wake = match &bell {
                 Some(b) => Wake::Doorbell {
@@ -289,8 +296,12 @@ pub fn run(job: &PlantJob) -> Result<()> {
                 &mut cmds,
                 &mut got,
             )?;
-            prev.copy_from_slice(states);
-            plant.step(&cmds)?;
+            // Step k's record goes out while the second thread (if any) integrates its half.
+            let mut logged = Ok(());
+            plant.step_with(&cmds, |head, tail| {
+                logged = publish_log(&log_pub, k, (head, tail), &cmds);
+            })?;
+            logged?;
         }
         if job.timing_path.is_some() {
             let now = Instant::now();
@@ -305,26 +316,37 @@ pub fn run(job: &PlantJob) -> Result<()> {
     Ok(())
 }
 
-/// Publishes step `k`'s log record: the states of step k and the commands computed from them.
+/// Publishes step `k`'s log record: the states of step k (the plant's two parts, in robot order)
+/// and the commands computed from them.
 #[inline]
 fn publish_log(
     log_pub: &Publisher<ipc::Service, [LogEntry], LogHeader>,
     k: u64,
-    states: &[RobotState],
+    (head, tail): (&[RobotState], &[RobotState]),
     cmds: &[Command],
 ) -> Result<()> {
-    let n = states.len();
+    let n = head.len() + tail.len();
     let mut rec = log_pub.loan_slice_uninit(n).map_err(iox::err("loan log"))?;
     *rec.user_header_mut() = LogHeader {
         step: k,
         robots: n as u64,
     };
     let rec = rec.write_from_fn(|i| LogEntry {
-        state: states[i],
+        state: state_at(head, tail, i),
         cmd: cmds[i],
     });
     rec.send().map_err(iox::err("send log"))?;
     Ok(())
+}
+
+/// Robot `i`'s state from the plant's two parts.
+#[inline]
+fn state_at(head: &[RobotState], tail: &[RobotState], i: usize) -> RobotState {
+    if i < head.len() {
+        head[i]
+    } else {
+        tail[i - head.len()]
+    }
 }
 
 /// How the agents (and taps) learn of new states: the doorbell, else the states event.
@@ -342,9 +364,9 @@ fn publish_states(
     wake: &StatesWake<'_>,
     k: u64,
     last: bool,
-    states: &[RobotState],
+    (head, tail): (&[RobotState], &[RobotState]),
 ) -> Result<()> {
-    let n = states.len();
+    let n = head.len() + tail.len();
     let mut sample = states_pub
         .loan_slice_uninit(n)
         .map_err(iox::err("loan states"))?;
@@ -353,7 +375,7 @@ fn publish_states(
         robots: n as u64,
         last: u64::from(last),
     };
-    let sample = sample.write_from_fn(|i| states[i]);
+    let sample = sample.write_from_fn(|i| state_at(head, tail, i));
     sample.send().map_err(iox::err("send states"))?;
     match wake.bell {
         Some(b) => {

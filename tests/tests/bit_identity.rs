@@ -112,3 +112,51 @@ fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit_over_its_whole_du
         std::fs::remove_dir_all(&b).unwrap();
     }
 }
+
+/// From 256 robots up, on two or more CPUs, the plant steps its robots on two threads: 1,000
+/// robots give the in-process log and metrics bit for bit, and summary.json says so.
+#[test]
+fn a_thousand_robots_with_the_plant_on_two_threads_give_the_in_process_log_bit_for_bit() {
+    let tmp = temp_dir("split");
+    let (a, b) = (tmp.path().join("mp"), tmp.path().join("ip"));
+    let duration = if cfg!(debug_assertions) { "0.5" } else { "5" };
+    let common = [
+        "run",
+        "chain-100",
+        "--followers",
+        "999",
+        "--quiet",
+        "--no-plots",
+        "--log-every",
+        LOG_EVERY,
+        "--duration",
+        duration,
+    ];
+    let limit = Duration::from_mins(10);
+    let (out_a, out_b) = (a.to_str().unwrap(), b.to_str().unwrap());
+    assert_ok(&run(&[&common[..], &["--out", out_a]].concat(), limit));
+    assert_ok(&run(
+        &[&common[..], &["--in-process", "--out", out_b]].concat(),
+        limit,
+    ));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
+    let cpus = allowed_cpus();
+    let p = &summary["processes"];
+    if cpus.len() >= 2 {
+        assert_eq!(p["plant_threads"], 2, "{p}");
+        assert_eq!(p["plant_worker_cpu"], cpus[1], "{p}");
+    } else {
+        assert_eq!(p["plant_threads"], 1, "{p}");
+    }
+    assert!(
+        metrics_of(&a) == metrics_of(&b),
+        "multi-process metrics differ from in-process"
+    );
+    let (la, lb) = (log_bytes(&a), log_bytes(&b));
+    assert!(la.len() > 1_000_000, "log too short: {} bytes", la.len());
+    assert!(
+        la == lb,
+        "the multi-process log differs from the in-process log"
+    );
+}

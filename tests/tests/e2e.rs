@@ -722,3 +722,81 @@ fn the_running_processes_are_pinned_where_the_default_placement_says() {
     let want: Vec<Vec<usize>> = spread(10, &cpus).into_iter().map(|c| vec![c]).collect();
     assert_eq!(agents, want, "the agent processes' CPUs, robot by robot");
 }
+
+/// A run of 300 robots (from 256 up) steps the plant on two threads: the live plant process has a
+/// thread `plant-worker`, pinned to the second allowed CPU (the main thread to the first); with
+/// one CPU it has none.
+#[test]
+fn the_plant_of_a_large_run_has_a_second_thread_on_the_second_cpu() {
+    let cpus = allowed_cpus();
+    let tmp = temp_dir("worker");
+    let out = tmp.path().join("run");
+    let child = formation()
+        .args([
+            "run",
+            "chain-100",
+            "--followers",
+            "299",
+            "--quiet",
+            "--no-plots",
+        ])
+        .args(["--log-every", "1000", "--duration", "600", "--out"])
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let orch = child.id();
+    let mut guard = KillOnDrop(Some(child));
+    wait_until("the start of the run", Duration::from_mins(1), || {
+        processes_of(orch, Role::Plant).len() == 1
+            && out.join("log.bin").metadata().is_ok_and(|m| m.len() > 1000)
+    });
+    let plant = processes_of(orch, Role::Plant)[0];
+    let threads: Vec<(String, Vec<usize>)> = std::fs::read_dir(format!("/proc/{plant}/task"))
+        .unwrap()
+        .flatten()
+        .filter_map(|t| {
+            let comm = std::fs::read_to_string(t.path().join("comm")).ok()?;
+            let tid = t.file_name().to_string_lossy().into_owned();
+            Some((
+                comm.trim().to_owned(),
+                cpus_allowed_of(&format!("{plant}/task/{tid}"))?,
+            ))
+        })
+        .collect();
+    let seen = Seen::now(orch);
+    signal(orch, "-INT");
+    let o = wait_with_watchdog(guard.0.take().unwrap(), Duration::from_mins(1));
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    seen.assert_all_gone();
+    let worker: Vec<&Vec<usize>> = threads
+        .iter()
+        .filter(|(c, _)| c == "plant-worker")
+        .map(|(_, a)| a)
+        .collect();
+    let main: Vec<&Vec<usize>> = threads
+        .iter()
+        .filter(|(c, _)| c == "plant")
+        .map(|(_, a)| a)
+        .collect();
+    if cpus.len() < 2 {
+        assert!(worker.is_empty(), "{threads:?}");
+        return;
+    }
+    assert_eq!(
+        worker,
+        vec![&vec![cpus[1]]],
+        "the plant's threads: {threads:?}"
+    );
+    assert_eq!(
+        main,
+        vec![&vec![cpus[0]]],
+        "the plant's threads: {threads:?}"
+    );
+}

@@ -102,6 +102,47 @@ pub struct CpuPlan {
     pub agents: Vec<usize>,
 }
 
+/// From this many robots up, the plant steps its robots on two threads when two CPUs are allowed
+/// (`plant::split`): the agent processes wait while the plant integrates, so on two CPUs one
+/// of them idles through the plant's share of every step. Below it the hand-off to the second
+/// thread (a few microseconds) costs more than half of the integration saves (about 57 ns per
+/// robot-step here).
+pub const PLANT_SPLIT_MIN: usize = 256;
+
+/// How many threads the plant steps its robots on, and the CPU of the second one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlantThreads {
+    /// 1 or 2.
+    pub threads: usize,
+    /// The second thread's CPU, if pinned.
+    pub worker_cpu: Option<usize>,
+}
+
+impl Placement {
+    /// The plant's threads for `robots` robots on the allowed `cpus` (ascending): two from
+    /// [`PLANT_SPLIT_MIN`] robots up when at least two CPUs are allowed and the placement does
+    /// not put the plant on one core with the agents; the second thread goes to the CPU after the
+    /// plant's (`spread`, `split`) or where the OS puts it (`os`).
+    pub fn plant_threads(self, cpus: &[usize], robots: usize) -> PlantThreads {
+        let one = PlantThreads {
+            threads: 1,
+            worker_cpu: None,
+        };
+        match (self, cpus) {
+            _ if robots < PLANT_SPLIT_MIN => one,
+            (Placement::OneCore, _) | (_, [] | [_]) => one,
+            (Placement::Os, _) => PlantThreads {
+                threads: 2,
+                worker_cpu: None,
+            },
+            (Placement::Split | Placement::Spread, [_, second, ..]) => PlantThreads {
+                threads: 2,
+                worker_cpu: Some(*second),
+            },
+        }
+    }
+}
+
 impl CpuPlan {
     /// The CPU of agent process `i`, if pinned.
     pub fn agent(&self, i: usize) -> Option<usize> {
@@ -155,6 +196,27 @@ mod tests {
         assert_eq!(Hosting::Fixed(40).per_process(10), 10);
         assert_eq!("auto".parse::<Hosting>(), Ok(Hosting::Auto));
         assert!("0".parse::<Hosting>().is_err());
+    }
+
+    #[test]
+    fn the_plant_steps_on_two_threads_from_256_robots_when_two_cpus_are_allowed() {
+        use super::{PLANT_SPLIT_MIN, PlantThreads};
+        let t = |p: Placement, cpus: &[usize], n| {
+            let PlantThreads {
+                threads,
+                worker_cpu,
+            } = p.plant_threads(cpus, n);
+            (threads, worker_cpu)
+        };
+        assert_eq!(
+            t(Placement::Spread, &[0, 1], PLANT_SPLIT_MIN - 1),
+            (1, None)
+        );
+        assert_eq!(t(Placement::Spread, &[0, 1], PLANT_SPLIT_MIN), (2, Some(1)));
+        assert_eq!(t(Placement::Split, &[2, 5, 7], 1000), (2, Some(5)));
+        assert_eq!(t(Placement::Os, &[0, 1], 1000), (2, None));
+        assert_eq!(t(Placement::OneCore, &[0, 1], 1000), (1, None));
+        assert_eq!(t(Placement::Spread, &[3], 1000), (1, None));
     }
 
     #[test]

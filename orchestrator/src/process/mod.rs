@@ -22,7 +22,9 @@ mod start;
 mod supervise;
 
 pub use cleanup::{raise_nofile_limit, remove_files_with_prefix, remove_stale_runs};
-pub use hosting::{CpuPlan, DEFAULT_SPIN_US, Hosting, Placement, Wake, allowed_cpus};
+pub use hosting::{
+    CpuPlan, DEFAULT_SPIN_US, Hosting, PLANT_SPLIT_MIN, Placement, PlantThreads, Wake, allowed_cpus,
+};
 pub use launch::{AGENT_SUBCOMMAND, PLANT_SUBCOMMAND};
 
 use cleanup::unique_prefix;
@@ -123,7 +125,10 @@ pub fn run_multi_process(
     };
     live::write_ipc_json(&opts.out, spec, &info)?;
     let cpus = popts.placement.plan(&allowed_cpus(), layout.groups.len());
-    let job = start::plant_job(spec, opts, popts, &layout, &prefix, doorbell_fd);
+    let threads = popts
+        .placement
+        .plant_threads(&allowed_cpus(), spec.robots());
+    let job = start::plant_job(spec, opts, popts, &layout, &prefix, doorbell_fd, threads);
     start::start_plant(&plant_bin, &job, cpus.plant, &mut running)?;
     let common = start::AgentCommon {
         prefix: &prefix,
@@ -168,7 +173,7 @@ pub fn run_multi_process(
         return Err(f);
     }
     finish(
-        loaded, opts, popts, &layout, &cpus, summary, divergence, wall,
+        loaded, opts, popts, &layout, &cpus, threads, summary, divergence, wall,
     )
 }
 
@@ -179,6 +184,7 @@ fn finish(
     popts: &ProcessOptions,
     layout: &Layout,
     cpus: &CpuPlan,
+    threads: PlantThreads,
     mut summary: Summary,
     divergence: Option<Divergence>,
     wall: Duration,
@@ -194,6 +200,8 @@ fn finish(
             Hosting::Fixed(_) => "fixed".into(),
         },
         plant_cpu: cpus.plant,
+        plant_threads: threads.threads,
+        plant_worker_cpu: threads.worker_cpu,
         agent_cpus: cpus.agents.clone(),
         hosts: popts.remote.as_ref().map_or_else(Vec::new, remote::layout),
     });

@@ -149,8 +149,11 @@ pub(super) fn plant_job(
     layout: &Layout,
     prefix: &str,
     doorbell_fd: Option<i32>,
+    threads: super::PlantThreads,
 ) -> PlantJob {
     PlantJob {
+        threads: threads.threads,
+        worker_cpu: threads.worker_cpu,
         prefix: prefix.to_owned(),
         plant: spec.plant.clone(),
         steps: spec.steps,

@@ -60,9 +60,23 @@ fn fields(e: &LogEntry) -> [(&'static str, f64); 15] {
     ]
 }
 
+/// Whether every field of `e` is a number of magnitude at most [`RUNAWAY`] (NaN compares false),
+/// without a branch per field, so the loop over a step's entries vectorises.
+#[inline]
+fn sane(e: &LogEntry) -> bool {
+    fields(e)
+        .iter()
+        .fold(true, |ok, (_, v)| ok & (v.abs() <= RUNAWAY))
+}
+
 /// The first diverging quantity of step `step`, if any. Allocates only when it finds one.
 #[inline]
 pub fn check(step: u64, dt: f64, entries: &[LogEntry]) -> Option<Divergence> {
+    // The common case, every value sane, in one pass without early exits; the search below only
+    // runs for a step that diverged.
+    if entries.iter().fold(true, |ok, e| ok & sane(e)) {
+        return None;
+    }
     for (i, e) in entries.iter().enumerate() {
         for (field, v) in fields(e) {
             if v.is_nan() || v.abs() > RUNAWAY {
@@ -115,5 +129,32 @@ mod tests {
         );
         e[1].cmd.m_hat = 0.0;
         assert_eq!(check(41, 0.1, &e).unwrap().field, "tau_l");
+    }
+
+    #[test]
+    fn every_field_of_every_robot_is_checked() {
+        let n = 5;
+        for robot in 0..n {
+            for field in 0..15 {
+                for bad in [f64::NAN, f64::NEG_INFINITY, 1.5 * RUNAWAY] {
+                    let mut e = vec![LogEntry::default(); n];
+                    let (name, _) = fields(&e[robot])[field];
+                    set(&mut e[robot], field, bad);
+                    let d = check(7, 0.5, &e).expect("a diverged value");
+                    assert_eq!((d.robot as usize, d.field.as_str()), (robot, name));
+                }
+            }
+        }
+    }
+
+    /// Field `i` of `e`, in the order of `fields`.
+    fn set(e: &mut LogEntry, i: usize, v: f64) {
+        let (s, c) = (&mut e.state, &mut e.cmd);
+        let f = [
+            &mut s.x, &mut s.y, &mut s.theta, &mut s.v, &mut s.w, &mut s.a_v, &mut s.a_w,
+            &mut c.v_d, &mut c.w_d, &mut c.r_v, &mut c.r_w, &mut c.tau_l, &mut c.tau_a,
+            &mut c.m_hat, &mut c.i_hat,
+        ];
+        *f.into_iter().nth(i).unwrap() = v;
     }
 }

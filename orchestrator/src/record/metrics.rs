@@ -58,11 +58,22 @@ pub struct ProcessLayout {
     pub hosting: String,
     /// The CPU the plant was pinned to, if any (`--placement`).
     pub plant_cpu: Option<usize>,
+    /// Threads the plant stepped its robots on: 2 from 256 robots up on two or more CPUs (the
+    /// second pinned to `plant_worker_cpu`), else 1.
+    #[serde(default = "one")]
+    pub plant_threads: usize,
+    /// The CPU of the plant's second thread, if pinned.
+    #[serde(default)]
+    pub plant_worker_cpu: Option<usize>,
     /// Agent process i was pinned to `agent_cpus[i % len]` (empty: not pinned).
     pub agent_cpus: Vec<usize>,
     /// Robots whose controllers ran on other machines (`--hosts`); absent when none did.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub hosts: Vec<HostLayout>,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// One other machine of a run (`formation host`) and the robots it ran.
