@@ -151,9 +151,21 @@ mod tests {
     fn set(e: &mut LogEntry, i: usize, v: f64) {
         let (s, c) = (&mut e.state, &mut e.cmd);
         let f = [
-            &mut s.x, &mut s.y, &mut s.theta, &mut s.v, &mut s.w, &mut s.a_v, &mut s.a_w,
-            &mut c.v_d, &mut c.w_d, &mut c.r_v, &mut c.r_w, &mut c.tau_l, &mut c.tau_a,
-            &mut c.m_hat, &mut c.i_hat,
+            &mut s.x,
+            &mut s.y,
+            &mut s.theta,
+            &mut s.v,
+            &mut s.w,
+            &mut s.a_v,
+            &mut s.a_w,
+            &mut c.v_d,
+            &mut c.w_d,
+            &mut c.r_v,
+            &mut c.r_w,
+            &mut c.tau_l,
+            &mut c.tau_a,
+            &mut c.m_hat,
+            &mut c.i_hat,
         ];
         *f.into_iter().nth(i).unwrap() = v;
     }
