@@ -18,6 +18,10 @@ use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
 use ipc_types::agents_to_plant::Command;
 use ipc_types::plant_to_agents::RobotState;
 
+/// The main thread's share of the robots [%]: it also takes the commands, publishes the step's
+/// log record and the next states, so the second thread steps more than half.
+pub const HEAD_SHARE_PERCENT: usize = 40;
+
 /// The plant, stepped on one thread or two.
 pub struct SplitPlant {
     head: Plant,
@@ -77,7 +81,7 @@ impl SplitPlant {
                 worker: None,
             });
         }
-        let at = plant.len() / 2;
+        let at = plant.len() * HEAD_SHARE_PERCENT / 100;
         let tail = plant.split_off(at);
         let worker = Worker::start(tail, at, cpu, spin_us)?;
         Ok(Self {
