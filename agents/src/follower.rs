@@ -615,6 +615,94 @@ mod tests {
     }
 
     #[test]
+    fn beta_is_taken_from_a_moving_slot_and_held_while_the_slot_is_too_slow() {
+        let g = UnifiedGains::default();
+        // The slot moves at v_r = hypot(3, 4) = 5 >= v_rmin: beta is its direction.
+        let moving = Errors {
+            f1: 3.0,
+            f2: 4.0,
+            ..Errors::default()
+        };
+        let mut beta = (1.0, 0.0);
+        g.command(&moving, &mut beta);
+        assert_eq!(beta, (0.6, 0.8));
+        // At v_r = 0.25 < v_rmin = 0.5 the last beta is kept (its direction would be noise).
+        let slow = Errors {
+            f1: -0.15,
+            f2: 0.2,
+            ..Errors::default()
+        };
+        g.command(&slow, &mut beta);
+        assert_eq!(beta, (0.6, 0.8));
+        // Exactly at v_rmin the slot counts as moving.
+        let edge = Errors {
+            f1: 0.0,
+            f2: -g.v_rmin,
+            ..Errors::default()
+        };
+        g.command(&edge, &mut beta);
+        assert_eq!(beta, (0.0, -1.0));
+    }
+
+    #[test]
+    fn each_lyapunov_function_is_zero_at_the_slot_and_grows_with_every_error() {
+        let g = FollowerGains::default();
+        let c2 = |x, y, t| g.c2.lyapunov(x, y, t);
+        let u = |x, y, p| g.unified.lyapunov(x, y, p);
+        for v in [&c2 as &dyn Fn(f64, f64, f64) -> f64, &u] {
+            assert_eq!(v(0.0, 0.0, 0.0), 0.0);
+            for (x, y, t) in [(10.0, 0.0, 0.0), (0.0, -5.0, 0.0), (0.0, 0.0, 0.3)] {
+                assert!(v(x, y, t) > 0.0, "V({x}, {y}, {t}) = {}", v(x, y, t));
+                assert!(v(2.0 * x, 2.0 * y, 2.0 * t) > v(x, y, t));
+            }
+        }
+        // The documented formulas at one point.
+        let (rho, c2g) = (g.c2.rho, g.c2.c2);
+        let want = rho * (30.0 / rho).cosh().ln()
+            + rho * (10.0 / rho).cosh().ln()
+            + (1.0 - 0.5f64.cos()) / c2g;
+        assert_relative_eq!(c2(30.0, -10.0, 0.5), want, epsilon = 1e-12);
+        let rho = g.unified.rho;
+        let want =
+            rho * ((rho * rho + 900.0 + 100.0).sqrt() - rho) + (1.0 - 0.5f64.cos()) / g.unified.c2;
+        assert_relative_eq!(u(30.0, -10.0, 0.5), want, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn use_dbeta_adds_the_turn_rate_of_the_slot_velocity_to_w_r() {
+        // beta' = (f1 f2' - f2 f1') / max(v_r^2, v_rmin^2); at zero position error only w_r and
+        // the heading term make w_F, so the difference between the two settings is beta'.
+        let w_of = |use_dbeta, e: &Errors| {
+            let g = UnifiedGains {
+                use_dbeta,
+                ..UnifiedGains::default()
+            };
+            g.command(e, &mut (1.0, 0.0)).1
+        };
+        let moving = Errors {
+            f1: 3.0,
+            f2: 4.0,
+            df1: 1.0,
+            df2: 2.0,
+            w_l: 0.1,
+            ..Errors::default()
+        };
+        // (3 * 2 - 4 * 1) / 25 = 0.08.
+        assert_relative_eq!(
+            w_of(true, &moving) - w_of(false, &moving),
+            0.08,
+            epsilon = 1e-12
+        );
+        // A slot slower than v_rmin = 0.5: the divisor is v_rmin^2 = 0.25, not v_r^2 = 0.09.
+        let slow = Errors {
+            f1: 0.3,
+            df2: 1.0,
+            ..Errors::default()
+        };
+        assert_relative_eq!(w_of(true, &slow) - w_of(false, &slow), 1.2, epsilon = 1e-12);
+    }
+
+    #[test]
     fn corrected_case1_matches_hand_computed_values() {
         // w_L = 0.1, a_wL = 0, f1 = v_L - w_L L_yd, f2 = w_L L_xd with slot (0, 100):
         // f1 = 5 - 10 = -5, f2 = 0. Errors x_e = 10, y_e = 4: alpha = 0.05*4/0.1 = 2, z = 8.
