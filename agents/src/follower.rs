@@ -835,6 +835,70 @@ mod tests {
         assert_eq!(f.command(202, &own, &straight).2, Mode::Straight);
     }
 
+    #[test]
+    fn each_scheme_commands_its_own_laws_in_each_mode() {
+        let slot = Slot {
+            l_d: 100.0,
+            phi_d: PI / 2.0,
+        };
+        let gains = FollowerGains::default();
+        let own = state(-90.0, 15.0, 0.2, 0.0, 0.0);
+        let straight = state(0.0, 0.0, 0.0, 5.0, 0.0);
+        // w_L = 0.3 >= w_hi: a fresh follower starts in the turning case (no bump to add).
+        let turning = state(0.0, 0.0, 0.0, 5.0, 0.3);
+        let first = |scheme, parent: &RobotState| {
+            let (v, w, m) = Follower::new(slot, scheme, gains, 0.01).command(0, &own, parent);
+            ((v, w), m)
+        };
+        let (es, et) = (slot.errors(&own, &straight), slot.errors(&own, &turning));
+        let printed2 = case2_printed(&gains.paper, &es);
+        let printed1 = case1_printed(&gains.case1, &et);
+        assert_eq!(first(Scheme::Paper, &straight), (printed2, Mode::Straight));
+        assert_eq!(first(Scheme::Paper, &turning), (printed1, Mode::Turning));
+        let c2 = gains.c2.command(&es);
+        let corrected1 = case1_corrected(&gains.case1, &et);
+        assert_eq!(first(Scheme::Corrected, &straight), (c2, Mode::Straight));
+        assert_eq!(
+            first(Scheme::Corrected, &turning),
+            (corrected1, Mode::Turning)
+        );
+        // The laws differ at these errors, so each comparison above can fail.
+        assert_ne!(printed2, c2);
+        assert_ne!(printed1, corrected1);
+    }
+
+    #[test]
+    fn a_unified_follower_takes_its_first_beta_from_the_slot_velocity_however_slow() {
+        // Slot ahead (phi_d = 0, L_xd = 100): f1 = v_L = 0.12, f2 = w_L L_xd = 0.16, so
+        // v_r = 0.2 < v_rmin: law U alone would hold beta = (1, 0); the first call takes
+        // (0.6, 0.8), the slot's direction.
+        let slot = Slot {
+            l_d: 100.0,
+            phi_d: 0.0,
+        };
+        let gains = FollowerGains::default();
+        let own = state(80.0, 10.0, 0.1, 0.0, 0.0);
+        let parent = state(0.0, 0.0, 0.0, 0.12, 0.0016);
+        let e = slot.errors(&own, &parent);
+        let mut beta = (e.f1 / 0.2, e.f2 / 0.2);
+        let want = gains.unified.command(&e, &mut beta);
+        let mut f = Follower::new(slot, Scheme::Unified, gains, 0.01);
+        let (v, w, m) = f.command(0, &own, &parent);
+        assert_eq!(m, Mode::Unified);
+        assert_relative_eq!(v, want.0, epsilon = 1e-12);
+        assert_relative_eq!(w, want.1, epsilon = 1e-12);
+        assert!((want.1 - gains.unified.command(&e, &mut (1.0, 0.0)).1).abs() > 1e-3);
+        // Only the first call does: later ones keep the held beta while the slot is slow.
+        let later = f.command(1, &own, &parent);
+        assert_relative_eq!(later.1, want.1, epsilon = 1e-12);
+        // A slot at rest gives no direction: beta stays (1, 0) and the command is finite.
+        let rest = state(0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut f = Follower::new(slot, Scheme::Unified, gains, 0.01);
+        let (v, w, _) = f.command(0, &own, &rest);
+        let e = slot.errors(&own, &rest);
+        assert_eq!((v, w), gains.unified.command(&e, &mut (1.0, 0.0)));
+    }
+
     /// One RK4 step of `h` [s] of the unicycle `x' = v cos(theta)`, `y' = v sin(theta)`,
     /// `theta' = w` with `v`, `w` changing at the constant rates `a_v`, `a_w` of `s` (a robot under
     /// a held command has `a_v = a_w = 0`).
