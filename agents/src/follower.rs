@@ -899,6 +899,54 @@ mod tests {
         assert_eq!((v, w), gains.unified.command(&e, &mut (1.0, 0.0)));
     }
 
+    /// The modes of a fresh corrected follower fed `parents` (w_L, a_wL) one step each, at
+    /// dt = 0.01 s with a dwell of 0.05 s (5 steps); it starts straight on a parent at rest.
+    fn modes(parents: &[(f64, f64)]) -> Vec<Mode> {
+        let slot = Slot {
+            l_d: 100.0,
+            phi_d: PI / 2.0,
+        };
+        let mut gains = FollowerGains::default();
+        gains.switching.t_dwell = 0.05;
+        let mut f = Follower::new(slot, Scheme::Corrected, gains, 0.01);
+        let own = state(-100.0, 0.0, 0.0, 0.0, 0.0);
+        let at = |w, a| RobotState {
+            a_w: a,
+            ..state(0.0, 0.0, 0.0, 5.0, w)
+        };
+        assert_eq!(f.command(0, &own, &at(0.0, 0.0)).2, Mode::Straight);
+        (1..)
+            .zip(parents)
+            .map(|(k, &(w, a))| f.command(k, &own, &at(w, a)).2)
+            .collect()
+    }
+
+    #[test]
+    fn the_switching_thresholds_are_strict_as_section_7_says() {
+        use Mode::{Straight, Turning};
+        let hold = |p: (f64, f64), n: usize| vec![p; n];
+        // w_hi = 0.02, w_lo = 0.01, dw_max = 0.005 (the defaults).
+        // Entry after 5 steps of |w_L| > w_hi and |a_wL| < dw_max (the positive control).
+        let enter = hold((0.05, 0.0), 6);
+        assert_eq!(modes(&enter).last(), Some(&Turning));
+        // |w_L| = w_hi, or |a_wL| = dw_max, never enters; nor does a high w_L with a high a_wL.
+        for p in [(0.02, 0.0), (0.05, 0.005), (0.05, 0.02)] {
+            assert!(modes(&hold(p, 20)).iter().all(|m| *m == Straight), "{p:?}");
+        }
+        // Once turning: |w_L| = w_lo or |a_wL| = 2 dw_max stays; below w_lo or above 2 dw_max
+        // leaves at once.
+        let after = |p: (f64, f64)| {
+            let mut seq = enter.clone();
+            seq.push(p);
+            *modes(&seq).last().unwrap()
+        };
+        assert_eq!(after((0.01, 0.0)), Turning);
+        assert_eq!(after((0.05, 0.01)), Turning);
+        assert_eq!(after((-0.05, -0.01)), Turning);
+        assert_eq!(after((0.009, 0.0)), Straight);
+        assert_eq!(after((0.05, 0.011)), Straight);
+    }
+
     /// One RK4 step of `h` [s] of the unicycle `x' = v cos(theta)`, `y' = v sin(theta)`,
     /// `theta' = w` with `v`, `w` changing at the constant rates `a_v`, `a_w` of `s` (a robot under
     /// a held command has `a_v = a_w = 0`).
