@@ -88,21 +88,17 @@ struct LongRun {
 /// it runs one agent process per robot and that its own files exist (the positive control of
 /// every later "nothing left behind").
 fn start_long_run(out: &Path) -> LongRun {
-    let child = formation()
-        .args([
+    let child = spawn_run(
+        &[
             "run",
             &scenario("chain-10"),
             "--quiet",
             "--no-plots",
             "--duration",
             "600",
-            "--out",
-        ])
-        .arg(out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+        ],
+        out,
+    );
     let orch = child.id();
     // Guard the child until the run is up: a failed wait must not leave it running.
     let mut guard = KillOnDrop(Some(child));
@@ -118,6 +114,18 @@ fn start_long_run(out: &Path) -> LongRun {
         child: guard.0.take().unwrap(),
         seen,
     }
+}
+
+/// Starts `formation <args> --out <out>` with its output piped.
+fn spawn_run(args: &[&str], out: &Path) -> Child {
+    formation()
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
 }
 
 /// Kills a child still held when a test fails, and the processes it started.
@@ -371,8 +379,8 @@ fn impaired_links_are_deterministic_across_runs_and_processes_and_seeds_differ()
 fn a_chain_of_200_robots_runs_with_one_process_each() {
     let tmp = temp_dir("n200");
     let out = tmp.path().join("run");
-    let child = formation()
-        .args([
+    let child = spawn_run(
+        &[
             "run",
             &scenario("chain-100"),
             "--quiet",
@@ -383,13 +391,9 @@ fn a_chain_of_200_robots_runs_with_one_process_each() {
             "1",
             "--duration",
             "0.5",
-            "--out",
-        ])
-        .arg(&out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+        ],
+        &out,
+    );
     let orch = child.id();
     let mut child = KillOnDrop(Some(child));
     // Count the run's processes from outside while it runs: every agent is up before step 0
@@ -731,21 +735,21 @@ fn the_plant_of_a_large_run_has_a_second_thread_on_the_second_cpu() {
     let cpus = allowed_cpus();
     let tmp = temp_dir("worker");
     let out = tmp.path().join("run");
-    let child = formation()
-        .args([
+    let child = spawn_run(
+        &[
             "run",
             "chain-100",
             "--followers",
             "299",
             "--quiet",
             "--no-plots",
-        ])
-        .args(["--log-every", "1000", "--duration", "600", "--out"])
-        .arg(&out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+            "--log-every",
+            "1000",
+            "--duration",
+            "600",
+        ],
+        &out,
+    );
     let orch = child.id();
     let mut guard = KillOnDrop(Some(child));
     wait_until("the start of the run", Duration::from_mins(1), || {
