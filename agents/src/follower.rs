@@ -947,6 +947,49 @@ mod tests {
         assert_eq!(after((0.05, 0.011)), Straight);
     }
 
+    #[test]
+    fn the_bumpless_transfer_starts_at_the_jump_and_decays_with_t_b() {
+        let slot = Slot {
+            l_d: 100.0,
+            phi_d: PI / 2.0,
+        };
+        let mut gains = FollowerGains::default();
+        gains.switching.t_dwell = 0.05;
+        // Not 1 s: dividing by T_b must differ from multiplying by it.
+        gains.switching.t_b = 0.05;
+        let (dt, t_b) = (0.01, gains.switching.t_b);
+        let mut f = Follower::new(slot, Scheme::Corrected, gains, dt);
+        let own = state(-90.0, 15.0, 0.2, 0.0, 0.0);
+        let parent = |w| state(0.0, 0.0, 0.0, 5.0, w);
+        f.command(0, &own, &parent(0.0));
+        for k in 1..6 {
+            assert_eq!(f.command(k, &own, &parent(0.05)).2, Mode::Straight);
+        }
+        // Step 6 enters the turning case; the command is still the straight law's.
+        let e = slot.errors(&own, &parent(0.05));
+        let (old, new) = (gains.c2.command(&e), case1_corrected(&gains.case1, &e));
+        assert!((old.0 - new.0).abs() > 1.0 && (old.1 - new.1).abs() > 0.1);
+        let (v, w, m) = f.command(6, &own, &parent(0.05));
+        assert_eq!(m, Mode::Turning);
+        assert_relative_eq!(v, old.0, epsilon = 1e-9);
+        assert_relative_eq!(w, old.1, epsilon = 1e-9);
+        // Then the jump decays as exp(-(t - t_s)/T_b) on top of the new law.
+        let bump = |k: u64| (-((k - 6) as f64) * dt / t_b).exp();
+        for k in 7..12 {
+            let (v, w, _) = f.command(k, &own, &parent(0.05));
+            assert_relative_eq!(v, new.0 + (old.0 - new.0) * bump(k), epsilon = 1e-9);
+            assert_relative_eq!(w, new.1 + (old.1 - new.1) * bump(k), epsilon = 1e-9);
+        }
+        // Leaving at step 12 while the first jump still decays: the command stays continuous,
+        // the turning law plus what is left of the first jump.
+        let e = slot.errors(&own, &parent(0.005));
+        let turning = case1_corrected(&gains.case1, &e);
+        let (v, w, m) = f.command(12, &own, &parent(0.005));
+        assert_eq!(m, Mode::Straight);
+        assert_relative_eq!(v, turning.0 + (old.0 - new.0) * bump(12), epsilon = 1e-9);
+        assert_relative_eq!(w, turning.1 + (old.1 - new.1) * bump(12), epsilon = 1e-9);
+    }
+
     /// One RK4 step of `h` [s] of the unicycle `x' = v cos(theta)`, `y' = v sin(theta)`,
     /// `theta' = w` with `v`, `w` changing at the constant rates `a_v`, `a_w` of `s` (a robot under
     /// a held command has `a_v = a_w = 0`).
