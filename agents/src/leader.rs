@@ -67,6 +67,18 @@ mod tests {
     use std::f64::consts::PI;
 
     #[test]
+    fn the_lyapunov_function_is_zero_on_the_reference_and_grows_with_every_error() {
+        let g = KanayamaGains::default();
+        assert_eq!(g.lyapunov(0.0, 0.0, 0.0), 0.0);
+        for (x, y, t) in [(10.0, 0.0, 0.0), (0.0, -5.0, 0.0), (0.0, 0.0, 0.3)] {
+            assert!(g.lyapunov(x, y, t) > 0.0);
+            assert!(g.lyapunov(2.0 * x, 2.0 * y, 2.0 * t) > g.lyapunov(x, y, t));
+        }
+        let want = 0.5 * (9.0 + 16.0) + (1.0 - 0.5f64.cos()) / g.k2;
+        assert_relative_eq!(g.lyapunov(3.0, -4.0, 0.5), want, epsilon = 1e-12);
+    }
+
+    #[test]
     fn kanayama_matches_hand_computed_values() {
         // Reference at (10, 0) heading 0 with v = 5, w = 0.1; robot at the origin heading 0.
         // x_Le = 10, y_Le = 0, theta_Le = 0: v = 5 + 0.5*10 = 10, w = 0.1.
