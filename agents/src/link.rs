@@ -320,6 +320,33 @@ mod tests {
     use proptest::prelude::*;
 
     #[test]
+    fn a_link_is_ideal_only_without_delay_jitter_and_loss() {
+        let ideal = LinkModel::default();
+        assert!(ideal.is_ideal());
+        // Reordering alone changes nothing when nothing is delayed.
+        assert!(
+            LinkModel {
+                reorder: true,
+                ..ideal
+            }
+            .is_ideal()
+        );
+        for impaired in [
+            LinkModel { delay: 1, ..ideal },
+            LinkModel {
+                jitter: Jitter::Uniform { max: 2.0 },
+                ..ideal
+            },
+            LinkModel {
+                loss: Loss::Bernoulli { p: 0.1 },
+                ..ideal
+            },
+        ] {
+            assert!(!impaired.is_ideal(), "{impaired:?}");
+        }
+    }
+
+    #[test]
     fn a_receive_ring_too_large_to_allocate_is_an_error_not_an_abort() {
         let model = LinkModel {
             delay: 1 << 50,
