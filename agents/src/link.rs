@@ -656,6 +656,24 @@ mod tests {
             (p.x - 0.0).abs() < 1e-2 && (p.y - 300.0).abs() < 1e-2,
             "{p:?}"
         );
+        // A quarter turn (not symmetric about the start, unlike the half circle): to (200, 500)
+        // heading -x, turning left.
+        let p = predict(&s, steps / 2, 0.0005);
+        assert!(
+            (p.x - 200.0).abs() < 1e-2 && (p.y - 500.0).abs() < 1e-2,
+            "{p:?}"
+        );
+        assert!(
+            (ipc_types::wrap(p.theta) - std::f64::consts::PI).abs() < 1e-4,
+            "{p:?}"
+        );
+        // Straight ahead (w = 0): v tau along the heading.
+        let straight = RobotState { w: 0.0, ..s };
+        let p = predict(&straight, 2000, 0.0005);
+        assert!(
+            (p.x - 400.0).abs() < 1e-9 && (p.y - 305.0).abs() < 1e-9,
+            "{p:?}"
+        );
     }
 
     proptest! {
