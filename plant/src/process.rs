@@ -66,7 +66,8 @@ pub struct PlantJob {
     #[serde(default)]
     pub pacing_path: Option<String>,
     /// Threads that step the robots ([`crate::split::SplitPlant`]): 2 splits the plant in two
-    /// halves stepped at once; 1 (the default) steps every robot on the main thread.
+    /// parts stepped at once (`split::HEAD_SHARE_PERCENT` on the main thread); 1 (the default)
+    /// steps every robot on the main thread.
     #[serde(default = "one")]
     pub threads: usize,
     /// The CPU of the second thread, if pinned.
@@ -296,7 +297,7 @@ pub fn run(job: &PlantJob) -> Result<()> {
                 &mut cmds,
                 &mut got,
             )?;
-            // Step k's record goes out while the second thread (if any) integrates its half.
+            // Step k's record goes out while the second thread (if any) integrates its part.
             let mut logged = Ok(());
             plant.step_with(&cmds, |head, tail| {
                 logged = publish_log(&log_pub, k, (head, tail), &cmds);

@@ -104,9 +104,10 @@ pub struct CpuPlan {
 
 /// From this many robots up, the plant steps its robots on two threads when two CPUs are allowed
 /// (`plant::split`): the agent processes wait while the plant integrates, so on two CPUs one
-/// of them idles through the plant's share of every step. Below it the hand-off to the second
-/// thread (a few microseconds) costs more than half of the integration saves (about 57 ns per
-/// robot-step here).
+/// of them idles through the plant's share of every step. The threshold is a judgement, not a
+/// measurement: at about 57 ns per robot-step (`perf record` of a 1,000-robot run) 256 robots
+/// are 15 us of integration, against a hand-off of two channel messages per step; two threads
+/// were measured only at 1,000 and 10,000 robots (README, "Lockstep speed").
 pub const PLANT_SPLIT_MIN: usize = 256;
 
 /// How many threads the plant steps its robots on, and the CPU of the second one.
