@@ -195,20 +195,30 @@ impl Seen {
 
     /// Checks that everything seen is gone: every process (waiting up to 30 s for the kernel to
     /// reap it), every file, and that no new process or file with the run's prefix appeared.
+    /// The files get the same bounded wait: whoever removes them (the orchestrator, or a
+    /// `formation host` that outlives the run it served) may still be at it when the last
+    /// process is gone (seen once in CI: a host's run files 50 ms after its run ended).
     pub fn assert_all_gone(&self) {
         wait_until(
             "the end of the run's processes",
             Duration::from_secs(30),
             || self.procs.iter().all(|&p| is_gone(p)) && children_of(self.orch).is_empty(),
         );
-        let left: Vec<&String> = self
-            .files
-            .iter()
-            .filter(|f| Path::new(f).exists())
-            .collect();
-        assert!(left.is_empty(), "files left: {left:?}");
-        let now = iox_files_of(self.orch);
-        assert!(now.is_empty(), "files left: {now:?}");
+        let start = Instant::now();
+        loop {
+            let left: Vec<&String> = self
+                .files
+                .iter()
+                .filter(|f| Path::new(f).exists())
+                .collect();
+            let now = iox_files_of(self.orch);
+            if (left.is_empty() && now.is_empty()) || start.elapsed() > Duration::from_secs(30) {
+                assert!(left.is_empty(), "files left: {left:?}");
+                assert!(now.is_empty(), "files left: {now:?}");
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
     }
 }
 
