@@ -320,6 +320,60 @@ mod tests {
     use proptest::prelude::*;
 
     #[test]
+    fn no_delay_exceeds_the_receive_ring() {
+        // A ring of 4 slots (max_delay 3) and jitter of up to 50 steps: every delay is clamped
+        // to 3, the last slot, and most reach it.
+        let model = LinkModel {
+            delay: 2,
+            max_delay: 3,
+            jitter: Jitter::Uniform { max: 50.0 },
+            reorder: true,
+            ..LinkModel::default()
+        };
+        let delays: Vec<u64> = run(model, 5, 2000)
+            .iter()
+            .enumerate()
+            .map(|(k, &f)| f - k as u64)
+            .collect();
+        assert!(delays.iter().all(|&d| d <= 3), "{delays:?}");
+        assert!(delays.iter().filter(|&&d| d == 3).count() > 1800);
+    }
+
+    #[test]
+    fn the_follower_holds_the_newest_message_delivered_so_far() {
+        // A reordering, lossy link with jitter: messages overtake each other and several fall
+        // due at the same step. The parent's x is its step, so the held state names its message.
+        let model = LinkModel {
+            delay: 3,
+            max_delay: 12,
+            jitter: Jitter::Uniform { max: 9.0 },
+            loss: Loss::Bernoulli { p: 0.2 },
+            reorder: true,
+        };
+        let n = 3000u64;
+        let fates = run(model, 9, n);
+        let mut r = LinkReceiver::new(model, 9, 7);
+        let mut same_step = 0;
+        for k in 0..n {
+            let parent = RobotState {
+                x: k as f64,
+                ..RobotState::default()
+            };
+            let (held, age, fate) = r.step(k, &parent);
+            assert_eq!(fate, fates[k as usize]);
+            // The newest message sent at or before k and delivered by k (step 0's state is
+            // known from the start).
+            let newest = (0..=k).rev().find(|&j| fates[j as usize] <= k).unwrap_or(0);
+            assert_eq!((held.x, age), (newest as f64, k - newest), "step {k}");
+            if fate != DROPPED && (0..k).any(|j| fates[j as usize] == fate) {
+                same_step += 1;
+            }
+        }
+        // The case the ring's slot rule decides happened often.
+        assert!(same_step > 100, "{same_step}");
+    }
+
+    #[test]
     fn a_link_is_ideal_only_without_delay_jitter_and_loss() {
         let ideal = LinkModel::default();
         assert!(ideal.is_ideal());
@@ -674,6 +728,20 @@ mod tests {
             (p.x - 400.0).abs() < 1e-9 && (p.y - 305.0).abs() < 1e-9,
             "{p:?}"
         );
+        // From another heading (cos and sin both non-zero): on the circle of radius v/w about
+        // its centre, a chord of 2 r sin(dtheta/2), heading advanced by w tau; straight ahead
+        // v tau along the heading.
+        let s = RobotState { theta: 0.3, ..s };
+        let r = s.v / s.w;
+        let (cx, cy) = (s.x - r * s.theta.sin(), s.y + r * s.theta.cos());
+        let dth = s.w * 1000.0 * 0.0005;
+        let p = predict(&s, 1000, 0.0005);
+        assert!(((p.x - cx).hypot(p.y - cy) - r).abs() < 1e-6, "{p:?}");
+        assert!(((p.x - s.x).hypot(p.y - s.y) - 2.0 * r * (dth / 2.0).sin()).abs() < 1e-6);
+        assert!((p.theta - (s.theta + dth)).abs() < 1e-9, "{p:?}");
+        let p = predict(&RobotState { w: 0.0, ..s }, 2000, 0.0005);
+        assert!((p.x - (400.0 + 5.0 * 0.3f64.cos())).abs() < 1e-9, "{p:?}");
+        assert!((p.y - (300.0 + 5.0 * 0.3f64.sin())).abs() < 1e-9, "{p:?}");
     }
 
     proptest! {
