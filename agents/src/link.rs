@@ -739,9 +739,9 @@ mod tests {
         assert!(((p.x - cx).hypot(p.y - cy) - r).abs() < 1e-6, "{p:?}");
         assert!(((p.x - s.x).hypot(p.y - s.y) - 2.0 * r * (dth / 2.0).sin()).abs() < 1e-6);
         assert!((p.theta - (s.theta + dth)).abs() < 1e-9, "{p:?}");
-        let p = predict(&RobotState { w: 0.0, ..s }, 2000, 0.0005);
-        assert!((p.x - (400.0 + 5.0 * 0.3f64.cos())).abs() < 1e-9, "{p:?}");
-        assert!((p.y - (300.0 + 5.0 * 0.3f64.sin())).abs() < 1e-9, "{p:?}");
+        let p = predict(&RobotState { w: 0.0, ..s }, 4000, 0.0005);
+        assert!((p.x - (400.0 + 10.0 * 0.3f64.cos())).abs() < 1e-9, "{p:?}");
+        assert!((p.y - (300.0 + 10.0 * 0.3f64.sin())).abs() < 1e-9, "{p:?}");
     }
 
     proptest! {
