@@ -444,4 +444,261 @@ mod tests {
         };
         assert_eq!(bad.sampler().unwrap_err(), PathError::Polyline);
     }
+
+    /// Central differences of the sampled path: the velocity is `v (cos theta, sin theta)` and
+    /// the turn rate `w`, wherever both neighbours lie on the same piece (`w` the same).
+    fn assert_kinematic(p: &Sampler, times: impl Iterator<Item = f64>) {
+        let h = 1e-6;
+        for t in times {
+            let (a, r, b) = (p.at(t - h), p.at(t), p.at(t + h));
+            let (vx, vy) = ((b.x - a.x) / (2.0 * h), (b.y - a.y) / (2.0 * h));
+            assert!(
+                (vx - r.v * r.theta.cos()).abs() < 1e-4 && (vy - r.v * r.theta.sin()).abs() < 1e-4,
+                "t = {t}: velocity ({vx}, {vy}) against v = {} along {}",
+                r.v,
+                r.theta
+            );
+            if a.w == b.w {
+                let turn = crate::wrap(b.theta - a.theta) / (2.0 * h);
+                assert!(
+                    (turn - r.w).abs() < 1e-4,
+                    "t = {t}: turn {turn} against w = {}",
+                    r.w
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_figure_eight_about_its_centre_crosses_it_every_half_period() {
+        let (cx, cy, a, period) = (300.0, -50.0, 120.0, 80.0);
+        let p = Path::FigureEight { cx, cy, a, period }.sampler().unwrap();
+        // x = cx + a sin(2 pi t / T), y = cy + a/2 sin(4 pi t / T).
+        for (t, x, y) in [
+            (0.0, cx, cy),
+            (period / 4.0, cx + a, cy),
+            (period / 8.0, cx + a * 0.5_f64.sqrt(), cy + 0.5 * a),
+            (period / 2.0, cx, cy),
+            (period, cx, cy),
+        ] {
+            let r = p.at(t);
+            assert_relative_eq!(r.x, x, epsilon = 1e-9);
+            assert_relative_eq!(r.y, y, epsilon = 1e-9);
+        }
+        // Through the centre at t = 0 heading up and to the right, at speed a om sqrt(2).
+        let om = std::f64::consts::TAU / period;
+        let r0 = p.at(0.0);
+        assert_relative_eq!(r0.theta, PI / 4.0, epsilon = 1e-12);
+        assert_relative_eq!(r0.v, a * om * 2.0_f64.sqrt(), epsilon = 1e-12);
+        assert_kinematic(&p, (0..50).map(|k| 0.3 + 1.7 * k as f64));
+    }
+
+    #[test]
+    fn a_line_moves_at_v_along_theta0_from_its_start() {
+        let p = Path::Line {
+            x0: 30.0,
+            y0: -40.0,
+            theta0: 0.6,
+            v: 7.0,
+        }
+        .sampler()
+        .unwrap();
+        for t in [0.0, 1.5, 20.0] {
+            let r = p.at(t);
+            assert_relative_eq!(r.x, 30.0 + 7.0 * t * 0.6_f64.cos(), epsilon = 1e-12);
+            assert_relative_eq!(r.y, -40.0 + 7.0 * t * 0.6_f64.sin(), epsilon = 1e-12);
+            assert_eq!((r.theta, r.v, r.w), (0.6, 7.0, 0.0));
+        }
+    }
+
+    #[test]
+    fn a_circle_keeps_its_radius_about_its_centre_and_turns_at_w() {
+        let (x0, y0, th0, v, w) = (50.0, 80.0, 0.4, 6.0, -0.05);
+        let p = Path::Circle {
+            x0,
+            y0,
+            theta0: th0,
+            v,
+            w,
+        }
+        .sampler()
+        .unwrap();
+        let r = v / w; // signed: negative turns right
+        let centre = (x0 - r * th0.sin(), y0 + r * th0.cos());
+        let r0 = p.at(0.0);
+        assert_relative_eq!(r0.x, x0, epsilon = 1e-12);
+        assert_relative_eq!(r0.y, y0, epsilon = 1e-12);
+        for t in [0.0, 3.0, 17.0, 60.0] {
+            let q = p.at(t);
+            assert_relative_eq!(
+                (q.x - centre.0).hypot(q.y - centre.1),
+                r.abs(),
+                epsilon = 1e-9
+            );
+            assert_relative_eq!(q.theta, th0 + w * t, epsilon = 1e-12);
+        }
+        assert_kinematic(&p, (0..40).map(|k| 0.37 + 2.0 * k as f64));
+    }
+
+    /// A polyline with a left turn of about 110 degrees that takes the whole corner radius,
+    /// and two right turns whose arcs are shrunk to fit half of the short segment between them.
+    fn crooked() -> (Vec<[f64; 2]>, f64, f64) {
+        let points = vec![
+            [10.0, 20.0],
+            [110.0, 45.0],
+            [60.0, 120.0],
+            [65.0, 140.0],
+            [200.0, 130.0],
+        ];
+        (points, 4.0, 30.0)
+    }
+
+    /// The corners of `points` as `(turn [rad], radius)`: the radius fitted so that each tangent
+    /// length `r tan(|turn| / 2)` is at most half of either neighbouring segment.
+    fn corners(points: &[[f64; 2]], radius: f64) -> Vec<(f64, f64, f64, f64)> {
+        let seg: Vec<(f64, f64)> = points
+            .windows(2)
+            .map(|w| {
+                let (dx, dy) = (w[1][0] - w[0][0], w[1][1] - w[0][1]);
+                (dy.atan2(dx), dx.hypot(dy))
+            })
+            .collect();
+        seg.windows(2)
+            .map(|s| {
+                let turn = crate::wrap(s[1].0 - s[0].0);
+                let fit = 0.5 * s[0].1.min(s[1].1) / (turn.abs() / 2.0).tan();
+                (turn, radius.min(fit), s[0].1, s[1].1)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_polyline_follows_its_rounded_corners_and_ends_on_its_last_point() {
+        let (points, v, radius) = crooked();
+        let p = Path::Polyline {
+            points: points.clone(),
+            v,
+            corner_radius: radius,
+        }
+        .sampler()
+        .unwrap();
+        let cs = corners(&points, radius);
+        // The oracle's view of the corners: the first keeps the full radius, the others are fitted.
+        assert!(cs[0].0 > 1.5 && cs[0].1 == radius, "{cs:?}");
+        assert!(cs[1].0 < 0.0 && cs[1].1 < radius && cs[2].0 < 0.0 && cs[2].1 < radius);
+        // Arc length: the segments, less two tangent lengths per corner, plus the arcs.
+        let total: f64 = points
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .sum::<f64>()
+            + cs.iter()
+                .map(|c| c.1 * c.0.abs() - 2.0 * c.1 * (c.0.abs() / 2.0).tan())
+                .sum::<f64>();
+        let start = p.at(0.0);
+        assert_relative_eq!(start.x, 10.0, epsilon = 1e-12);
+        assert_relative_eq!(start.y, 20.0, epsilon = 1e-12);
+        let end = p.at(total / v);
+        assert_relative_eq!(end.x, 200.0, epsilon = 1e-9);
+        assert_relative_eq!(end.y, 130.0, epsilon = 1e-9);
+        assert_relative_eq!(end.theta, (-10.0_f64).atan2(135.0), epsilon = 1e-12);
+        // Each corner turns at v / r of its own radius, in its own direction.
+        let mut turns: Vec<f64> = Vec::new();
+        for k in 0..20_000 {
+            let w = p.at(k as f64 * total / v / 20_000.0).w;
+            if w != 0.0 && turns.last() != Some(&w) {
+                turns.push(w);
+            }
+        }
+        let want: Vec<f64> = cs.iter().map(|c| c.0.signum() * v / c.1).collect();
+        assert_eq!(turns.len(), 3, "{turns:?}");
+        for (got, want) in turns.iter().zip(&want) {
+            assert_relative_eq!(*got, *want, epsilon = 1e-12);
+        }
+        assert_kinematic(&p, (0..200).map(|k| 0.013 + k as f64 * total / v / 200.0));
+    }
+
+    #[test]
+    fn a_polyline_of_two_points_is_a_line_and_a_sharp_corner_has_no_arc() {
+        let two = Path::Polyline {
+            points: vec![[5.0, 5.0], [8.0, 9.0]],
+            v: 2.0,
+            corner_radius: 10.0,
+        }
+        .sampler()
+        .unwrap();
+        let r = two.at(2.5); // 5 px along a 3-4-5 segment: exactly its end
+        assert_relative_eq!(r.x, 8.0, epsilon = 1e-12);
+        assert_relative_eq!(r.y, 9.0, epsilon = 1e-12);
+        let sharp = Path::Polyline {
+            points: vec![[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]],
+            v: 1.0,
+            corner_radius: 0.0,
+        }
+        .sampler()
+        .unwrap();
+        let c = sharp.at(10.0);
+        assert_eq!((c.x, c.y, c.w), (10.0, 0.0, 0.0));
+        assert!((0..2000).all(|k| sharp.at(k as f64 * 0.01).w == 0.0));
+    }
+
+    #[test]
+    fn every_parameter_is_checked_at_its_bounds() {
+        let line = |x0: f64, v: f64| Path::Line {
+            x0,
+            y0: 0.0,
+            theta0: 0.0,
+            v,
+        };
+        assert!(line(1e300, 1e-300).sampler().is_ok());
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert!(matches!(
+                line(bad, 1.0).sampler(),
+                Err(PathError::Bad { field: "x0", .. })
+            ));
+        }
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(
+                line(0.0, bad).sampler(),
+                Err(PathError::Bad { field: "v", .. })
+            ));
+        }
+        let eight = |a: f64, period: f64| Path::FigureEight {
+            cx: 0.0,
+            cy: 0.0,
+            a,
+            period,
+        };
+        assert!(matches!(
+            eight(0.0, 1.0).sampler(),
+            Err(PathError::Bad { field: "a", .. })
+        ));
+        assert!(matches!(
+            eight(1.0, f64::INFINITY).sampler(),
+            Err(PathError::Bad {
+                field: "period",
+                ..
+            })
+        ));
+        let poly = |corner_radius: f64| Path::Polyline {
+            points: vec![[0.0, 0.0], [1.0, 0.0]],
+            v: 1.0,
+            corner_radius,
+        };
+        assert!(poly(0.0).sampler().is_ok());
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(
+                poly(bad).sampler(),
+                Err(PathError::Bad {
+                    field: "corner_radius",
+                    ..
+                })
+            ));
+        }
+        let repeated = Path::Polyline {
+            points: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 0.0]],
+            v: 1.0,
+            corner_radius: 1.0,
+        };
+        assert_eq!(repeated.sampler().unwrap_err(), PathError::Polyline);
+    }
 }

@@ -199,6 +199,80 @@ mod tests {
     use proptest::prelude::*;
 
     #[test]
+    fn the_projection_holds_an_estimate_only_at_a_bound_and_only_outward() {
+        // Bounds 0.1 * 4 = 0.4 and 10 * 4 = 40.
+        let at = |p: f64, dp: f64| project(p, dp, 4.0, 0.1, 10.0);
+        assert_eq!(at(20.0, -3.0), -3.0); // inside: free both ways
+        assert_eq!(at(20.0, 3.0), 3.0);
+        assert_eq!(at(0.4, -3.0), 0.0); // at the lower bound: held going down ...
+        assert_eq!(at(0.3, -3.0), 0.0);
+        assert_eq!(at(0.4, 3.0), 3.0); // ... free going up
+        assert_eq!(at(40.0, 3.0), 0.0); // at the upper bound: held going up ...
+        assert_eq!(at(41.0, 3.0), 0.0);
+        assert_eq!(at(40.0, -3.0), -3.0); // ... free going down
+        assert_eq!(at(1.0, -3.0), -3.0); // above lo * p0 (not lo / p0)
+        assert_eq!(at(39.0, 3.0), 3.0);
+    }
+
+    #[test]
+    fn an_estimate_pushed_down_for_ever_stops_at_its_lower_bound() {
+        // The plant is always faster than the model (x > x_m, r > 0), so m^ only ever falls.
+        let p = MracParams::default();
+        let mut c = Channel::new(15.0, 10.0);
+        // dm^/dt = -gamma e r = -0.01 * 50 * 20 = -10 per second: 0.005 per step.
+        for _ in 0..10_000 {
+            c.step(1.0, 50.0, &p, (10.0, 0.01, 0.0), 0.0005);
+            c.filt = 0.0; // keep r = d / tau_f > 0 and e = x - x_m > 0
+            c.model = 0.0;
+        }
+        let lo = p.proj_lo * 15.0;
+        assert!(
+            c.theta1 <= lo && c.theta1 > lo - 0.0051,
+            "m^ = {}, bound {lo}",
+            c.theta1
+        );
+    }
+
+    #[test]
+    fn the_first_step_starts_the_filters_at_the_demands_and_the_models_at_the_velocities() {
+        let mut c = Mrac::new(MracParams::default(), 10.0, 100.0);
+        let (_, _, r_v, r_w) = c.step(2.0, 0.5, 1.5, 0.25, 0.0005);
+        // v~(0) = v_d(0): no rate on the first step; v_m(0) = v(0), moved by one Euler step.
+        assert_eq!((r_v, r_w), (0.0, 0.0));
+        assert_eq!((c.lin.filt, c.ang.filt), (2.0, 0.5));
+        let t_v = MracParams::default().t_v;
+        assert_relative_eq!(
+            c.lin.model,
+            1.5 + 0.0005 * t_v * (2.0 - 1.5),
+            epsilon = 1e-12
+        );
+        // Later steps do not start again: a jump in the demand now gives a rate.
+        let (_, _, r_v, _) = c.step(3.0, 0.5, 1.5, 0.25, 0.0005);
+        assert_relative_eq!(
+            r_v,
+            (3.0 - 2.0) / MracParams::default().tau_f,
+            epsilon = 1e-12
+        );
+    }
+
+    #[test]
+    fn the_rate_filter_starts_at_the_demand_and_follows_a_step_with_time_constant_tau_f() {
+        let mut f = RateFilter::default();
+        assert_eq!(f.step(2.0, -1.0, 0.05, 0.001), (0.0, 0.0));
+        // A step of +1 and -2: r = (d - d~) / tau_f, and d~ moves by dt r each step.
+        let (mut lag_v, mut lag_w) = (1.0, -2.0);
+        for _ in 0..100 {
+            let (rv, rw) = f.step(3.0, -3.0, 0.05, 0.001);
+            assert_relative_eq!(rv, lag_v / 0.05, epsilon = 1e-9);
+            assert_relative_eq!(rw, lag_w / 0.05, epsilon = 1e-9);
+            lag_v *= 1.0 - 0.001 / 0.05;
+            lag_w *= 1.0 - 0.001 / 0.05;
+        }
+        // After 2 tau_f the lag is (1 - dt / tau_f)^100 = 13 % of the step.
+        assert_relative_eq!(lag_v, 0.98_f64.powi(100), epsilon = 1e-12);
+    }
+
+    #[test]
     fn torque_law_matches_hand_computed_values() {
         // m^ = 15, k_l = 150, v~ = 0, v_d = 1, v = 0.5: r = 20, tau = 15*20 + 150*0.5 = 375.
         let p = MracParams::default();

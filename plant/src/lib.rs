@@ -436,5 +436,14 @@ mod tests {
             Plant::new(&cfg),
             Err(PlantError::CountMismatch { .. })
         ));
+        // A plant of no robots is allowed, and empty; one of a robot is not.
+        cfg.initial.clear();
+        let none = Plant::new(&cfg).unwrap();
+        assert!(none.is_empty());
+        assert_eq!(none.len(), 0);
+        cfg.bodies.push(BodyParams::default());
+        cfg.initial.push(Pose::default());
+        let one = Plant::new(&cfg).unwrap();
+        assert!(!one.is_empty() && one.len() == 1);
     }
 }
