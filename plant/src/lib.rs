@@ -374,6 +374,55 @@ mod tests {
     }
 
     #[test]
+    fn a_dynamic_robot_pushed_straight_moves_along_its_heading() {
+        let mut p = Plant::new(&PlantConfig {
+            dt: 0.0005,
+            level: Level::Dynamic,
+            bodies: vec![BodyParams::default()],
+            initial: vec![Pose {
+                x: 10.0,
+                y: 20.0,
+                theta: 0.5,
+            }],
+        })
+        .unwrap();
+        let cmd = Command {
+            tau_l: 20.0,
+            ..Command::default()
+        };
+        for _ in 0..2000 {
+            p.step(&[cmd]).unwrap();
+        }
+        // One second from rest at a_v = 2 px/s^2: 1 px along the heading 0.5 rad.
+        let s = p.states()[0];
+        assert_relative_eq!(s.x, 10.0 + 0.5_f64.cos(), epsilon = 1e-9);
+        assert_relative_eq!(s.y, 20.0 + 0.5_f64.sin(), epsilon = 1e-9);
+        assert_eq!(s.theta, 0.5);
+    }
+
+    #[test]
+    fn the_sine_series_near_zero_is_exact_to_an_ulp_relative_to_the_sine() {
+        // About 0 the base angle contributes nothing, so `at` is the series itself, whose every
+        // term up to d^7 / 5040 (1.3e-14 of sin d at the reach, 60 ulp) must be right.
+        let near = SinCosNear::new(0.0);
+        for j in 1..=100 {
+            let d = SinCosNear::REACH * f64::from(j) / 100.0;
+            for d in [d, -d] {
+                let (s, c) = near.at(d);
+                let (se, ce) = d.sin_cos();
+                assert!(
+                    (s - se).abs() <= 2.0 * f64::EPSILON * se.abs(),
+                    "sin {d}: {s} against {se}"
+                );
+                assert!(
+                    (c - ce).abs() <= 2.0 * f64::EPSILON,
+                    "cos {d}: {c} against {ce}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn the_two_parts_of_a_split_plant_step_bit_for_bit_like_the_whole() {
         let n = 7;
         let cfg = PlantConfig {
@@ -426,6 +475,11 @@ mod tests {
         };
         assert_eq!(Plant::new(&cfg).unwrap_err(), PlantError::BadDt(0.0));
         cfg.dt = 0.001;
+        cfg.bodies[0].mass = 0.0;
+        assert!(matches!(
+            Plant::new(&cfg),
+            Err(PlantError::BadBody { field: "mass", .. })
+        ));
         cfg.bodies[0].mass = -1.0;
         assert!(matches!(
             Plant::new(&cfg),

@@ -170,6 +170,23 @@ mod tests {
     }
 
     #[test]
+    fn the_achieved_factor_is_simulated_time_over_wall_time() {
+        // dt = 10 ms at twice real time: a step is due every 5 ms.
+        let mut p = Pacer::new(0.01, 2.0, 50);
+        p.ready(0, Duration::ZERO);
+        for k in 1..=50u64 {
+            p.ready(k, ms(7) + p.due(k));
+        }
+        // 50 steps, 0.5 s simulated, in 0.4 s of wall time from step 1: 1.25 times real time.
+        let r = p.report(ms(7) + ms(400));
+        assert!((r.wall_s - 0.4).abs() < 1e-12, "{r:?}");
+        assert!((r.achieved_factor - 1.25).abs() < 1e-9, "{r:?}");
+        assert_eq!(r.factor, 2.0);
+        // A report at the origin has no wall time and claims no factor.
+        assert_eq!(p.report(ms(7)).achieved_factor, 0.0);
+    }
+
+    #[test]
     fn recording_a_whole_run_does_not_allocate_past_the_reserve() {
         let mut p = Pacer::new(0.001, 1.0, 1000);
         let cap = p.late_ns.capacity();
