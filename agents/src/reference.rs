@@ -601,13 +601,23 @@ mod tests {
         assert_relative_eq!(end.x, 200.0, epsilon = 1e-9);
         assert_relative_eq!(end.y, 130.0, epsilon = 1e-9);
         assert_relative_eq!(end.theta, (-10.0_f64).atan2(135.0), epsilon = 1e-12);
-        // Each corner turns at v / r of its own radius, in its own direction.
+        // Each corner turns at v / r of its own radius, in its own direction, and the path never
+        // jumps: consecutive samples are at most v dt apart, also where an arc meets a line.
         let mut turns: Vec<f64> = Vec::new();
-        for k in 0..20_000 {
-            let w = p.at(k as f64 * total / v / 20_000.0).w;
-            if w != 0.0 && turns.last() != Some(&w) {
-                turns.push(w);
+        let dt = total / v / 20_000.0;
+        let mut prev = p.at(0.0);
+        for k in 1..=20_000 {
+            let r = p.at(k as f64 * dt);
+            let jump = (r.x - prev.x).hypot(r.y - prev.y);
+            assert!(
+                jump <= v * dt * (1.0 + 1e-9),
+                "jump of {jump} px at t = {}",
+                k as f64 * dt
+            );
+            if r.w != 0.0 && turns.last() != Some(&r.w) {
+                turns.push(r.w);
             }
+            prev = r;
         }
         let want: Vec<f64> = cs.iter().map(|c| c.0.signum() * v / c.1).collect();
         assert_eq!(turns.len(), 3, "{turns:?}");
