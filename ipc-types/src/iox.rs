@@ -124,6 +124,19 @@ fn name(s: &str) -> Result<ServiceName, IpcError> {
 }
 
 impl Services {
+    /// How many agent processes have opened every port of the lockstep: the fewest of the
+    /// states subscribers, commands publishers, states listeners and commands notifiers. Before
+    /// step 0 the plant (and a remote host's stand-in) waits for this to reach the number of
+    /// agent processes, or the first states would reach only some of them.
+    pub fn agents_connected(&self) -> usize {
+        self.states
+            .dynamic_config()
+            .number_of_subscribers()
+            .min(self.commands.dynamic_config().number_of_publishers())
+            .min(self.states_ev.dynamic_config().number_of_listeners())
+            .min(self.commands_ev.dynamic_config().number_of_notifiers())
+    }
+
     /// Creates every service with limits for the run (the orchestrator does this, before it
     /// starts any other process).
     pub fn create(node: &Node<ipc::Service>, l: &Limits) -> Result<Self, IpcError> {

@@ -166,15 +166,11 @@ impl Ports {
 fn wait_for_agents(sv: &Services, node: &Node<ipc::Service>, job: &PlantJob) -> Result<()> {
     let p = job.agent_processes;
     let t0 = Instant::now();
-    while sv.states.dynamic_config().number_of_subscribers() < p
-        || sv.commands.dynamic_config().number_of_publishers() < p
-        || sv.states_ev.dynamic_config().number_of_listeners() < p
-        || sv.commands_ev.dynamic_config().number_of_notifiers() < p
-    {
+    while sv.agents_connected() < p {
         if t0.elapsed() > Duration::from_millis(job.connect_timeout_ms) {
             bail!(
                 "only {} of {p} agent processes connected within {} ms",
-                sv.commands.dynamic_config().number_of_publishers(),
+                sv.agents_connected(),
                 job.connect_timeout_ms
             );
         }

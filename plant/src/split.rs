@@ -200,23 +200,18 @@ impl Drop for Worker {
     }
 }
 
-/// Receives from `rx`, polling for up to `spin_us` microseconds (yielding between polls) before
-/// it blocks; `None` once the other end is gone.
+/// Receives from `rx`, polling for up to `spin_us` microseconds (yielding between polls, as
+/// [`ipc_types::iox::spin_until`]) before it blocks; `None` once the other end is gone.
 fn recv_polling<T>(rx: &Receiver<T>, spin_us: u64) -> Option<T> {
-    let start = std::time::Instant::now();
-    let budget = std::time::Duration::from_micros(spin_us);
-    let mut polls = 0u32;
-    loop {
-        match rx.try_recv() {
-            Ok(v) => return Some(v),
-            Err(TryRecvError::Disconnected) => return None,
-            Err(TryRecvError::Empty) => {}
-        }
-        polls = polls.wrapping_add(1);
-        if polls.is_multiple_of(8) && start.elapsed() >= budget {
-            return rx.recv().ok();
-        }
-        std::thread::yield_now();
+    let mut got = Err(TryRecvError::Empty);
+    ipc_types::iox::spin_until(spin_us, || {
+        got = rx.try_recv();
+        !matches!(got, Err(TryRecvError::Empty))
+    });
+    match got {
+        Ok(v) => Some(v),
+        Err(TryRecvError::Disconnected) => None,
+        Err(TryRecvError::Empty) => rx.recv().ok(),
     }
 }
 

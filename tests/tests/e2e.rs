@@ -310,18 +310,7 @@ fn the_default_run_writes_the_whole_run_folder() {
     let p = &s["processes"];
     if cpus.len() >= 2 {
         assert_eq!(p["plant_cpu"], cpus[0]);
-        // Written out from the documented rule, not from the orchestrator's code: m agent
-        // processes over n CPUs in blocks of floor(m / n), the last m mod n blocks one larger.
-        let (m, n) = (3, cpus.len());
-        let agents: Vec<usize> = if n > m {
-            cpus[1..=m].to_vec()
-        } else {
-            let (base, extra) = (m / n, m % n);
-            (0..n)
-                .flat_map(|c| std::iter::repeat_n(cpus[c], base + usize::from(c >= n - extra)))
-                .collect()
-        };
-        assert_eq!(p["agent_cpus"], serde_json::json!(agents));
+        assert_eq!(p["agent_cpus"], serde_json::json!(spread(3, &cpus)));
     } else {
         assert!(p["plant_cpu"].is_null(), "{p}");
     }

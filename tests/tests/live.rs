@@ -297,7 +297,8 @@ fn paced_run(dir: &Path, factor: &str, extra: &[&str]) -> (Duration, serde_json:
     )
 }
 
-/// The paced loop took `simulated / factor` within 5 %, and summary.json says so.
+/// The paced loop took `simulated / factor`, never less and at most 1 s more, and summary.json
+/// says so.
 fn assert_paced(summary: &serde_json::Value, factor: f64, simulated: f64) {
     let rt = &summary["realtime"];
     let num = |k: &str| {

@@ -157,18 +157,13 @@ impl LocalRun {
         let p = self.processes as usize;
         let t0 = Instant::now();
         loop {
-            let sv = &self.sv;
-            let publishers = sv.commands.dynamic_config().number_of_publishers();
-            if sv.states.dynamic_config().number_of_subscribers() >= p
-                && publishers >= p
-                && sv.states_ev.dynamic_config().number_of_listeners() >= p
-                && sv.commands_ev.dynamic_config().number_of_notifiers() >= p
-            {
+            let connected = self.sv.agents_connected();
+            if connected >= p {
                 return Ok(());
             }
             self.check_children("before step 0")?;
             if t0.elapsed() > CONNECT {
-                bail!("only {publishers} of {p} agent processes connected within {CONNECT:?}");
+                bail!("only {connected} of {p} agent processes connected within {CONNECT:?}");
             }
             std::thread::sleep(Duration::from_millis(1));
         }
