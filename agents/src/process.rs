@@ -37,6 +37,10 @@ pub struct AgentJob {
     /// Agent processes in the run (the last of them to finish a step wakes the plant).
     #[serde(default)]
     pub agent_processes: usize,
+    /// This process is pinned to the plant's CPU: it says so when done with a step
+    /// ([`Doorbell::commands_done_beside`]).
+    #[serde(default)]
+    pub beside_plant: bool,
 }
 
 /// Upper bound on one wait: a lost notification (seen rarely in the WaitSet path) is recovered
@@ -115,6 +119,7 @@ pub fn run(job: &AgentJob) -> Result<()> {
             let out = out.write_from_fn(|i| agents[i].step(h.step, states));
             out.send().map_err(iox::err("send commands"))?;
             match &bell {
+                Some(b) if job.beside_plant => b.commands_done_beside(processes),
                 Some(b) => b.commands_done(processes),
                 None => {
                     ntf.notify().map_err(iox::err("notify commands"))?;

@@ -23,6 +23,13 @@
 //!    `old = commands.fetch_add(1)` (acq-rel); if `old + 1 == P`, wake the plant.
 //! 3. plant: waits for `commands == P` (acquire), then takes every command from iceoryx2: each one
 //!    was published before its process's increment, so all are visible; `commands = 0`.
+//!
+//! The agent processes pinned to the plant's CPU also count themselves in a third word,
+//! `beside`, before their `commands` increment. While it is short of their number the plant
+//! polls yielding the CPU, which they need; once they are all done the CPU has nothing else to
+//! do for the step, and the plant polls without yielding ([`Doorbell::wait_commands_hot`]), so it
+//! sees the last process of the other CPUs finish at once instead of after a turn of every
+//! process of its CPU (each of which only polls for the next step by then).
 
 use rustix::fd::{AsFd, AsRawFd, FromRawFd, OwnedFd, RawFd};
 use rustix::thread::futex;
@@ -40,6 +47,8 @@ const TAG: usize = 128;
 /// the usual case while the processes poll, costs no system call.
 const STATES_WAITERS: usize = 192;
 const COMMANDS_WAITERS: usize = 256;
+/// How many agent processes on the plant's CPU are done with the step.
+const BESIDE: usize = 320;
 
 /// An error of creating or mapping the doorbell.
 #[derive(Debug, thiserror::Error)]
@@ -212,6 +221,35 @@ impl Doorbell {
         }
     }
 
+    /// Agent process pinned to the plant's CPU: counts itself among the plant's neighbours that
+    /// are done, then as [`Doorbell::commands_done`].
+    #[inline]
+    pub fn commands_done_beside(&self, processes: u32) {
+        self.bump(BESIDE);
+        self.commands_done(processes);
+    }
+
+    /// Plant: waits until `processes` agent processes are done, as [`Doorbell::wait_commands`],
+    /// except that once the `beside` agent processes on its own CPU are done it polls without
+    /// yielding for up to `hot_us` [us], before it polls yielding for `spin_us` and blocks.
+    pub fn wait_commands_hot(
+        &self,
+        processes: u32,
+        beside: u32,
+        hot_us: u64,
+        spin_us: u64,
+        timeout: Duration,
+    ) -> bool {
+        let done = || self.commands() >= processes;
+        let neighbours_done = crate::iox::spin_until(spin_us, || {
+            done() || self.word(BESIDE).load(Ordering::Acquire) >= beside
+        });
+        if done() || (neighbours_done && spin_hot(hot_us, done)) {
+            return true;
+        }
+        self.wait_commands(processes, spin_us, timeout)
+    }
+
     /// Plant: how many agent processes have said they are done this step.
     #[inline]
     pub fn commands(&self) -> u32 {
@@ -231,6 +269,7 @@ impl Doorbell {
     /// starts the count of the next step.
     #[inline]
     pub fn reset_commands(&self) {
+        self.word(BESIDE).store(0, Ordering::Relaxed);
         self.word(COMMANDS).store(0, Ordering::Relaxed);
     }
 
@@ -301,6 +340,24 @@ impl Doorbell {
         };
         count.fetch_sub(1, Ordering::SeqCst);
         ok
+    }
+}
+
+/// Polls `ready` for up to `budget_us` microseconds without giving up the CPU (the clock is read
+/// every 64th poll). Returns whether `ready` became true.
+fn spin_hot(budget_us: u64, ready: impl Fn() -> bool) -> bool {
+    let start = Instant::now();
+    let budget = Duration::from_micros(budget_us);
+    loop {
+        for _ in 0..64 {
+            if ready() {
+                return true;
+            }
+            std::hint::spin_loop();
+        }
+        if start.elapsed() >= budget {
+            return false;
+        }
     }
 }
 
@@ -398,6 +455,44 @@ mod tests {
             plant.join().unwrap();
             bell.reset_commands();
         }
+    }
+
+    #[test]
+    fn the_plant_polls_without_yielding_only_once_its_neighbours_are_done() {
+        // Two agent processes, one of them beside the plant; an unyielding poll of up to 1 s.
+        let bell = Arc::new(Doorbell::create("fm_test5_").unwrap());
+        let hot = |b: &Doorbell| {
+            let t = Instant::now();
+            let ok = b.wait_commands_hot(2, 1, 1_000_000, 0, Duration::from_millis(20));
+            (ok, t.elapsed())
+        };
+        // Its neighbour not done: no unyielding poll, the wait blocks and times out.
+        let (ok, took) = hot(&bell);
+        assert!(
+            !ok && took < Duration::from_millis(900),
+            "{ok} after {took:?}"
+        );
+        // Its neighbour done, the other process not: the whole unyielding poll, then the wait.
+        bell.commands_done_beside(2);
+        let (ok, took) = hot(&bell);
+        assert!(!ok && took >= Duration::from_secs(1), "{ok} after {took:?}");
+        // The other process finishing ends the unyielding poll.
+        let b = bell.clone();
+        let plant = std::thread::spawn(move || {
+            woken("plant", |t| {
+                b.wait_commands_hot(2, 1, t.as_micros() as u64, 0, t)
+            });
+        });
+        std::thread::sleep(Duration::from_millis(10));
+        bell.commands_done(2);
+        plant.join().unwrap();
+        // The next step starts with no neighbour done.
+        bell.reset_commands();
+        let (ok, took) = hot(&bell);
+        assert!(
+            !ok && took < Duration::from_millis(900),
+            "{ok} after {took:?}"
+        );
     }
 
     #[test]

@@ -50,6 +50,11 @@ pub struct PlantJob {
     /// [us] (0: block at once).
     #[serde(default)]
     pub spin_us: u64,
+    /// With the doorbell: how many agent processes are pinned to the plant's CPU, and how long
+    /// to poll without yielding once they are done [us] ([`Doorbell::wait_commands_hot`]);
+    /// `None`: always yield while polling.
+    #[serde(default)]
+    pub hot: Option<(u32, u64)>,
     /// The inherited descriptor of the run's [`Doorbell`]: when set, the lockstep wakes through
     /// its futex words instead of iceoryx2 events.
     #[serde(default)]
@@ -276,6 +281,7 @@ pub fn run(job: &PlantJob) -> Result<()> {
                 Some(b) => Wake::Doorbell {
                     bell: b,
                     processes: p as u32,
+                    hot: job.hot,
                     terminated: &terminated,
                 },
                 None => Wake::Events {
@@ -413,6 +419,8 @@ enum Wake<'a> {
     Doorbell {
         bell: &'a Doorbell,
         processes: u32,
+        /// Agent processes beside the plant and the unyielding poll once they are done [us].
+        hot: Option<(u32, u64)>,
         terminated: &'a dyn Fn() -> bool,
     },
 }
@@ -462,6 +470,7 @@ fn collect(
             Wake::Doorbell {
                 bell,
                 processes,
+                hot,
                 terminated,
             } => {
                 if done && count == n {
@@ -475,7 +484,13 @@ fn collect(
                         n - count
                     );
                 }
-                if !bell.wait_commands(processes, spin_us, wait) && terminated() {
+                let ok = match hot {
+                    Some((beside, hot_us)) => {
+                        bell.wait_commands_hot(processes, beside, hot_us, spin_us, wait)
+                    }
+                    None => bell.wait_commands(processes, spin_us, wait),
+                };
+                if !ok && terminated() {
                     bail!("terminated at step {k}");
                 }
             }

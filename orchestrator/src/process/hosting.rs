@@ -19,6 +19,13 @@ pub enum Wake {
 /// at once; the spin yields between polls, so it never keeps a runnable peer off its core.
 pub const DEFAULT_SPIN_US: u64 = 300;
 
+/// How long the plant polls without yielding once every agent process pinned to its CPU is done
+/// with the step [us] (`ipc_types::doorbell::Doorbell::wait_commands_hot`); past it the plant
+/// yields again. About the other CPU's whole share of a step of a 50-robot chain. Measured with
+/// `formation bench --robots 3 --reps 3`, three rounds against the plain yielding poll: 100,654-
+/// 109,299 against 84,136-87,007 steps/s at N = 3 (p50 of a step 8.3-8.9 us against 11.7-11.9).
+pub const HOT_US: u64 = 200;
+
 /// How many robots' controllers one agent process hosts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Hosting {

@@ -23,7 +23,8 @@ mod supervise;
 
 pub use cleanup::{raise_nofile_limit, remove_files_with_prefix, remove_stale_runs};
 pub use hosting::{
-    CpuPlan, DEFAULT_SPIN_US, Hosting, PLANT_SPLIT_MIN, Placement, PlantThreads, Wake, allowed_cpus,
+    CpuPlan, DEFAULT_SPIN_US, HOT_US, Hosting, PLANT_SPLIT_MIN, Placement, PlantThreads, Wake,
+    allowed_cpus,
 };
 pub use launch::{AGENT_SUBCOMMAND, PLANT_SUBCOMMAND};
 
@@ -128,7 +129,8 @@ pub fn run_multi_process(
     let threads = popts
         .placement
         .plant_threads(&allowed_cpus(), spec.robots());
-    let job = start::plant_job(spec, opts, popts, &layout, &prefix, doorbell_fd, threads);
+    let mut job = start::plant_job(spec, opts, popts, &layout, &prefix, doorbell_fd, threads);
+    job.hot = start::hot(&cpus, &layout);
     start::start_plant(&plant_bin, &job, cpus.plant, &mut running)?;
     let common = start::AgentCommon {
         prefix: &prefix,

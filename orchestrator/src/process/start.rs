@@ -164,6 +164,7 @@ pub(super) fn plant_job(
         connect_timeout_ms: (30_000 + 20 * layout.groups.len() as u64)
             .max(popts.live.external_timeout().as_millis() as u64 + 10_000),
         spin_us: popts.spin_us,
+        hot: None,
         doorbell_fd,
         timing_path: popts
             .timing_path
@@ -174,6 +175,20 @@ pub(super) fn plant_job(
             .realtime
             .map(|_| pacing_path(&opts.out).to_string_lossy().into_owned()),
     }
+}
+
+/// The plant's unyielding poll ([`PlantJob::hot`]): only when it is pinned and every commands
+/// publisher is an agent process of this machine (an external controller or a bridge may need
+/// the plant's CPU while it waits).
+pub(super) fn hot(cpus: &CpuPlan, layout: &Layout) -> Option<(u32, u64)> {
+    let plant = cpus.plant?;
+    if layout.publishers != layout.groups.len() {
+        return None;
+    }
+    let beside = (0..layout.groups.len())
+        .filter(|&i| cpus.agent(i) == Some(plant))
+        .count();
+    Some((beside as u32, super::HOT_US))
 }
 
 /// Where the plant writes its pacing report (a hidden file of the run folder, read and removed
@@ -237,6 +252,7 @@ pub(super) fn start_agents(
             spin_us: common.spin_us,
             doorbell_fd: common.doorbell_fd,
             agent_processes: layout.groups.len(),
+            beside_plant: cpus.plant.is_some() && cpus.agent(i) == cpus.plant,
         };
         let mut stdin = p.child.stdin.take().expect("piped stdin");
         running.procs.push(p);
@@ -287,4 +303,38 @@ pub(super) fn start_bridges(
         })?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{CpuPlan, Layout, hot};
+    use crate::process::{HOT_US, Wake};
+
+    fn layout(groups: usize, publishers: usize) -> Layout {
+        Layout {
+            groups: vec![Vec::new(); groups],
+            per_process: 1,
+            publishers,
+            wake: Wake::Futex,
+        }
+    }
+
+    #[test]
+    fn the_plant_polls_hot_after_the_agent_processes_on_its_cpu_and_only_when_all_are_local() {
+        let pinned = CpuPlan {
+            plant: Some(0),
+            agents: vec![0, 0, 1, 1, 1],
+        };
+        assert_eq!(hot(&pinned, &layout(5, 5)), Some((2, HOT_US)));
+        // Processes 5 and 6 wrap round to CPUs 0 and 0 (`agents[i % len]`).
+        assert_eq!(hot(&pinned, &layout(7, 7)), Some((4, HOT_US)));
+        // An external controller or a bridge to another host may need the plant's CPU.
+        assert_eq!(hot(&pinned, &layout(5, 6)), None);
+        // Unpinned (`--placement os`), nobody is known to be beside the plant.
+        let os = CpuPlan {
+            plant: None,
+            agents: Vec::new(),
+        };
+        assert_eq!(hot(&os, &layout(5, 5)), None);
+    }
 }
