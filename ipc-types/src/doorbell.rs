@@ -231,7 +231,10 @@ impl Doorbell {
 
     /// Plant: waits until `processes` agent processes are done, as [`Doorbell::wait_commands`],
     /// except that once the `beside` agent processes on its own CPU are done it polls without
-    /// yielding for up to `hot_us` [us], before it polls yielding for `spin_us` and blocks.
+    /// yielding for up to `hot_us` [us]. It polls yielding for up to `spin_us` [us] until they
+    /// are; if they are not by then, or the unyielding poll runs out, it waits as
+    /// [`Doorbell::wait_commands`] with the same `spin_us` (so up to twice `spin_us` of yielding
+    /// before it blocks).
     pub fn wait_commands_hot(
         &self,
         processes: u32,
