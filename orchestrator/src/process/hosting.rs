@@ -21,9 +21,11 @@ pub const DEFAULT_SPIN_US: u64 = 300;
 
 /// How long the plant polls without yielding once every agent process pinned to its CPU is done
 /// with the step [us] (`ipc_types::doorbell::Doorbell::wait_commands_hot`); past it the plant
-/// yields again. About the other CPU's whole share of a step of a 50-robot chain. Measured with
-/// `formation bench --robots 3 --reps 3`, three rounds against the plain yielding poll: 100,654-
-/// 109,299 against 84,136-87,007 steps/s at N = 3 (p50 of a step 8.3-8.9 us against 11.7-11.9).
+/// yields again. The 200 us is a judgement (more than the other CPU's share of a 50-robot step,
+/// less than the 300 us yielding budget), not a measured optimum. The poll itself was measured
+/// with `formation bench --robots 3 --reps 3`, three rounds against the plain yielding poll (an
+/// experiment build with the same mechanism): 100,654-109,299 against 84,136-87,007 steps/s at
+/// N = 3; README, "Lockstep speed", has the final build's figures.
 pub const HOT_US: u64 = 200;
 
 /// How many robots' controllers one agent process hosts.
@@ -155,6 +157,11 @@ impl CpuPlan {
     /// The CPU of agent process `i`, if pinned.
     pub fn agent(&self, i: usize) -> Option<usize> {
         (!self.agents.is_empty()).then(|| self.agents[i % self.agents.len()])
+    }
+
+    /// Whether agent process i is pinned to the plant's CPU.
+    pub fn beside_plant(&self, i: usize) -> bool {
+        self.plant.is_some() && self.agent(i) == self.plant
     }
 }
 

@@ -181,12 +181,11 @@ pub(super) fn plant_job(
 /// publisher is an agent process of this machine (an external controller or a bridge may need
 /// the plant's CPU while it waits).
 pub(super) fn hot(cpus: &CpuPlan, layout: &Layout) -> Option<(u32, u64)> {
-    let plant = cpus.plant?;
-    if layout.publishers != layout.groups.len() {
+    if cpus.plant.is_none() || layout.publishers != layout.groups.len() {
         return None;
     }
     let beside = (0..layout.groups.len())
-        .filter(|&i| cpus.agent(i) == Some(plant))
+        .filter(|&i| cpus.beside_plant(i))
         .count();
     Some((beside as u32, super::HOT_US))
 }
@@ -252,7 +251,7 @@ pub(super) fn start_agents(
             spin_us: common.spin_us,
             doorbell_fd: common.doorbell_fd,
             agent_processes: layout.groups.len(),
-            beside_plant: cpus.plant.is_some() && cpus.agent(i) == cpus.plant,
+            beside_plant: cpus.beside_plant(i),
         };
         let mut stdin = p.child.stdin.take().expect("piped stdin");
         running.procs.push(p);
