@@ -339,22 +339,25 @@ pub fn pin_from_env() {
     }
 }
 
-/// Polls `ready` for up to `budget_us` microseconds, yielding the CPU to any other runnable
-/// process between polls, so a short spin never starves a peer on the same core. Returns whether
-/// `ready` became true.
+/// Polls `ready` for up to `budget_us` microseconds (counted from its 8th poll), yielding the CPU
+/// to any other runnable process between polls, so a short spin never starves a peer on the same
+/// core. Returns whether `ready` became true.
 #[inline]
 pub fn spin_until(budget_us: u64, mut ready: impl FnMut() -> bool) -> bool {
-    let start = std::time::Instant::now();
     let budget = std::time::Duration::from_micros(budget_us);
-    // The clock is read every 8th poll only: with many processes per core each poll is a yield,
-    // and reading the clock at every one measured as a few percent of the whole run.
+    // The clock is read every 8th poll only, and first at the 8th: with many processes per core
+    // each poll is a yield, and a lockstep wait usually ends within a few polls, so most waits
+    // read no clock at all (one read per wait measured as about 2 % of an N = 50 run).
+    let mut start: Option<std::time::Instant> = None;
     let mut polls = 0u32;
     loop {
         if ready() {
             return true;
         }
         polls = polls.wrapping_add(1);
-        if polls.is_multiple_of(8) && start.elapsed() >= budget {
+        if polls.is_multiple_of(8)
+            && start.get_or_insert_with(std::time::Instant::now).elapsed() >= budget
+        {
             return false;
         }
         std::thread::yield_now();

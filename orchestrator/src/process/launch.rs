@@ -116,6 +116,8 @@ pub(super) fn spawn(bin: &Launcher, what: String, cpu: Option<usize>) -> Result<
     if let Some(c) = cpu {
         cmd.env(iox::CPU_ENV, c.to_string());
     }
+    let tunables = std::env::var("GLIBC_TUNABLES").ok();
+    cmd.env("GLIBC_TUNABLES", glibc_tunables(tunables.as_deref()));
     let child = cmd
         .env(iox::PARENT_PID_ENV, std::process::id().to_string())
         .stdin(Stdio::piped())
@@ -135,6 +137,24 @@ pub(super) fn spawn(bin: &Launcher, what: String, cpu: Option<usize>) -> Result<
         what,
         done: false,
     })
+}
+
+/// The glibc tunables of a plant or agent process: the orchestrator's own, with restartable
+/// sequences (rseq) turned off unless they say otherwise.
+///
+/// A process that registered an rseq area has it rewritten by the kernel on its way back to user
+/// space after every context switch (`__rseq_handle_notify_resume`). A lockstep of one process per
+/// robot switches about 70 times a step at N = 50, and that rewrite measured as 3-4 % of all the
+/// run's CPU time; these processes never use rseq (glibc itself only uses it to speed up
+/// `sched_getcpu`). `GLIBC_TUNABLES=glibc.pthread.rseq=1` in the orchestrator's environment keeps
+/// it on.
+fn glibc_tunables(inherited: Option<&str>) -> String {
+    const OFF: &str = "glibc.pthread.rseq=0";
+    match inherited {
+        Some(t) if t.contains("glibc.pthread.rseq=") => t.to_string(),
+        Some(t) if !t.is_empty() => format!("{t}:{OFF}"),
+        _ => OFF.to_string(),
+    }
 }
 
 /// Everything the orchestrator holds while a multi-process run is on; dropping it kills and reaps
@@ -177,5 +197,24 @@ impl Drop for Running {
         self.plant_stdin = None;
         self.kill_all();
         remove_files_with_prefix(&self.prefix);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::glibc_tunables;
+
+    #[test]
+    fn child_processes_run_without_rseq_unless_the_user_chose() {
+        assert_eq!(glibc_tunables(None), "glibc.pthread.rseq=0");
+        assert_eq!(glibc_tunables(Some("")), "glibc.pthread.rseq=0");
+        assert_eq!(
+            glibc_tunables(Some("glibc.malloc.arena_max=2")),
+            "glibc.malloc.arena_max=2:glibc.pthread.rseq=0"
+        );
+        assert_eq!(
+            glibc_tunables(Some("glibc.pthread.rseq=1")),
+            "glibc.pthread.rseq=1"
+        );
     }
 }
