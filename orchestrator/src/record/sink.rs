@@ -11,14 +11,39 @@
 use crate::record::diverge::Divergence;
 use crate::record::log::{LogError, LogHeader, LogReader, LogWriter, StepRecord};
 use crate::record::metrics::{Metrics, Summary};
-use crossbeam_channel::{Receiver, Sender, bounded};
+use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
 use ipc_types::LogEntry;
 use std::path::Path;
 use std::thread::JoinHandle;
 
 /// Bytes of step records that may wait for the writer; the queue holds at most this much (and
-/// between 4 and 1024 steps).
+/// between 4 and [`QUEUE_MAX_STEPS`] steps).
 const QUEUE_BYTES: usize = 8 << 20;
+/// The most steps the queue holds: 16 ms of the fastest in-process run (N = 3, about a million
+/// steps/s), so the writer's [`WRITER_NAP`] never fills it.
+const QUEUE_MAX_STEPS: usize = 16_384;
+
+/// How long the writer sleeps when it finds the queue empty.
+///
+/// A blocking receive would spin and yield before it parks, and each park needs a wake-up from
+/// the stepping side. With many polling processes on few cores every yield is a context switch
+/// for nothing: the writer of an N = 50 one-process-per-robot run yielded about 3,500 times a
+/// second. The multi-process orchestrator takes the log in batches every millisecond anyway, and
+/// a queue of small records holds far more than 1 ms of steps ([`QUEUE_MAX_STEPS`]), so a nap of
+/// 1 ms makes nobody wait.
+const WRITER_NAP: std::time::Duration = std::time::Duration::from_millis(1);
+
+/// The writer's next record, napping [`WRITER_NAP`] whenever the queue is empty; `None` once the
+/// stepping side has closed the queue and every record is taken.
+fn next_record(rx: &Receiver<StepRecord>) -> Option<StepRecord> {
+    loop {
+        match rx.try_recv() {
+            Ok(rec) => return Some(rec),
+            Err(TryRecvError::Disconnected) => return None,
+            Err(TryRecvError::Empty) => std::thread::sleep(WRITER_NAP),
+        }
+    }
+}
 
 /// Metrics and the handle of the writer thread.
 pub struct LogSink {
@@ -38,14 +63,14 @@ impl LogSink {
     pub fn start(path: &Path, header: &LogHeader, metrics: Metrics) -> Result<Self, LogError> {
         let robots = header.parents.len();
         let mut writer = LogWriter::create(path, header)?;
-        let queue =
-            (QUEUE_BYTES / (robots.max(1) * std::mem::size_of::<LogEntry>())).clamp(4, 1024);
+        let queue = (QUEUE_BYTES / (robots.max(1) * std::mem::size_of::<LogEntry>()))
+            .clamp(4, QUEUE_MAX_STEPS);
         let (tx, rx) = bounded::<StepRecord>(queue);
         let (pool_tx, pool) = bounded::<Vec<LogEntry>>(queue + 2);
         let handle = std::thread::Builder::new()
             .name("log-writer".into())
             .spawn(move || {
-                for rec in rx {
+                while let Some(rec) = next_record(&rx) {
                     writer.write(&rec)?;
                     // The pool is as large as the queue: a failed send only means the stepping
                     // side is gone.
