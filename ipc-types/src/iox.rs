@@ -363,3 +363,24 @@ pub fn spin_until(budget_us: u64, mut ready: impl FnMut() -> bool) -> bool {
         std::thread::yield_now();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::spin_until;
+    use std::time::{Duration, Instant};
+
+    #[test]
+    fn a_spin_ends_when_ready_or_when_its_budget_is_spent() {
+        let mut polls = 0;
+        assert!(spin_until(1_000_000, || {
+            polls += 1;
+            polls == 20
+        }));
+        assert_eq!(polls, 20, "it polls until ready, past the first clock read");
+        let start = Instant::now();
+        assert!(!spin_until(2_000, || false));
+        let took = start.elapsed();
+        assert!(took >= Duration::from_millis(2), "gave up after {took:?}");
+        assert!(took < Duration::from_secs(1), "spun for {took:?}");
+    }
+}
