@@ -247,7 +247,7 @@ impl Doorbell {
         let neighbours_done = crate::iox::spin_until(spin_us, || {
             done() || self.word(BESIDE).load(Ordering::Acquire) >= beside
         });
-        if done() || (neighbours_done && spin_hot(hot_us, done)) {
+        if done() || (neighbours_done && crate::iox::spin_hot(hot_us, done)) {
             return true;
         }
         self.wait_commands(processes, spin_us, timeout)
@@ -343,24 +343,6 @@ impl Doorbell {
         };
         count.fetch_sub(1, Ordering::SeqCst);
         ok
-    }
-}
-
-/// Polls `ready` for up to `budget_us` microseconds without giving up the CPU (the clock is read
-/// every 64th poll). Returns whether `ready` became true.
-fn spin_hot(budget_us: u64, ready: impl Fn() -> bool) -> bool {
-    let start = Instant::now();
-    let budget = Duration::from_micros(budget_us);
-    loop {
-        for _ in 0..64 {
-            if ready() {
-                return true;
-            }
-            std::hint::spin_loop();
-        }
-        if start.elapsed() >= budget {
-            return false;
-        }
     }
 }
 

@@ -342,12 +342,33 @@ pub fn pin_from_env() {
 /// Polls `ready` for up to `budget_us` microseconds (counted from its 8th poll), yielding the CPU
 /// to any other runnable process between polls, so a short spin never starves a peer on the same
 /// core. Returns whether `ready` became true.
+///
+/// The clock is read every 8th poll only, and first at the 8th: with many processes per core
+/// each poll is a yield, and a lockstep wait usually ends within a few polls, so most waits read
+/// no clock at all (one read per wait measured as about 2 % of an N = 50 run).
 #[inline]
-pub fn spin_until(budget_us: u64, mut ready: impl FnMut() -> bool) -> bool {
+pub fn spin_until(budget_us: u64, ready: impl FnMut() -> bool) -> bool {
+    poll_until(budget_us, 8, std::thread::yield_now, ready)
+}
+
+/// Polls `ready` for up to `budget_us` microseconds (counted from its 64th poll) without giving
+/// up the CPU: for a process whose CPU has nothing else to do. Returns whether `ready` became
+/// true.
+#[inline]
+pub fn spin_hot(budget_us: u64, ready: impl FnMut() -> bool) -> bool {
+    poll_until(budget_us, 64, std::hint::spin_loop, ready)
+}
+
+/// Polls `ready`, calling `pause` between polls, until it is true or `budget_us` microseconds
+/// have passed since the `every`-th poll; the clock is read at every `every`-th poll only.
+#[inline]
+fn poll_until(
+    budget_us: u64,
+    every: u32,
+    pause: impl Fn(),
+    mut ready: impl FnMut() -> bool,
+) -> bool {
     let budget = std::time::Duration::from_micros(budget_us);
-    // The clock is read every 8th poll only, and first at the 8th: with many processes per core
-    // each poll is a yield, and a lockstep wait usually ends within a few polls, so most waits
-    // read no clock at all (one read per wait measured as about 2 % of an N = 50 run).
     let mut start: Option<std::time::Instant> = None;
     let mut polls = 0u32;
     loop {
@@ -355,32 +376,39 @@ pub fn spin_until(budget_us: u64, mut ready: impl FnMut() -> bool) -> bool {
             return true;
         }
         polls = polls.wrapping_add(1);
-        if polls.is_multiple_of(8)
+        if polls.is_multiple_of(every)
             && start.get_or_insert_with(std::time::Instant::now).elapsed() >= budget
         {
             return false;
         }
-        std::thread::yield_now();
+        pause();
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::spin_until;
+    use super::{spin_hot, spin_until};
     use std::time::{Duration, Instant};
 
     #[test]
     fn a_spin_ends_when_ready_or_when_its_budget_is_spent() {
-        let mut polls = 0;
-        assert!(spin_until(1_000_000, || {
-            polls += 1;
-            polls == 20
-        }));
-        assert_eq!(polls, 20, "it polls until ready, past the first clock read");
-        let start = Instant::now();
-        assert!(!spin_until(2_000, || false));
-        let took = start.elapsed();
-        assert!(took >= Duration::from_millis(2), "gave up after {took:?}");
-        assert!(took < Duration::from_secs(1), "spun for {took:?}");
+        type Spin = fn(u64, &mut dyn FnMut() -> bool) -> bool;
+        let spins: [Spin; 2] = [|b, r| spin_until(b, r), |b, r| spin_hot(b, r)];
+        for spin in spins {
+            let mut polls = 0;
+            assert!(spin(1_000_000, &mut || {
+                polls += 1;
+                polls == 100
+            }));
+            assert_eq!(
+                polls, 100,
+                "it polls until ready, past the first clock read"
+            );
+            let start = Instant::now();
+            assert!(!spin(2_000, &mut || false));
+            let took = start.elapsed();
+            assert!(took >= Duration::from_millis(2), "gave up after {took:?}");
+            assert!(took < Duration::from_secs(1), "spun for {took:?}");
+        }
     }
 }
