@@ -89,7 +89,7 @@ fn run_loaded(tag: &str, loaded: Loaded) -> Run {
         .entries;
     eprintln!(
         "{tag}: {}",
-        orchestrator::record::metrics::summary_table(&report.summary)
+        orchestrator::record::table::summary_table(&report.summary)
     );
     Run {
         loaded,

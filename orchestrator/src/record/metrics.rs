@@ -11,14 +11,13 @@
 //! `Sampler::at(step dt)` of its path [px].
 //!
 //! [`Metrics::push`] allocates nothing; [`Metrics::finish`] gives the [`Summary`] that is written
-//! as `summary.json` and printed by [`summary_table`].
+//! as `summary.json` and printed by [`crate::record::table::summary_table`].
 
 use agents::reference::Sampler;
 use agents::{Role, wrap};
 use ipc_types::LogEntry;
 use plant::Pose;
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
 
 /// The metrics of a finished (or stopped) run.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -455,65 +454,6 @@ impl Metrics {
     }
 }
 
-/// A short aligned table of `s` for the terminal, one row per follower.
-pub fn summary_table(s: &Summary) -> String {
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "{}: {} robots, {} steps of {} s ({:.3} s)",
-        s.scenario,
-        s.robots.len(),
-        s.steps,
-        s.dt,
-        s.steps as f64 * s.dt
-    );
-    let _ = writeln!(
-        out,
-        "leader tracking error [px]: final {:.3}, max {:.3}",
-        s.leader.final_tracking_err, s.leader.max_tracking_err
-    );
-    if s.followers.is_empty() {
-        return out;
-    }
-    let _ = writeln!(
-        out,
-        "{:<6} {:>6} {:>11} {:>10} {:>10} {:>13} {:>12} {:>12} {:>10}",
-        "robot",
-        "parent",
-        "final e_l",
-        "peak |e_l|",
-        "rms e_l",
-        "final e_phi",
-        "max |e_phi|",
-        "rms e_phi",
-        "settled"
-    );
-    let _ = writeln!(
-        out,
-        "{:<6} {:>6} {:>11} {:>10} {:>10} {:>13} {:>12} {:>12} {:>10}",
-        "", "", "[px]", "[px]", "[px]", "[rad]", "[rad]", "[rad]", "[s]"
-    );
-    for f in &s.followers {
-        let settled = f
-            .settling_time_s
-            .map_or_else(|| "never".to_owned(), |t| format!("{t:.2}"));
-        let _ = writeln!(
-            out,
-            "{:<6} {:>6} {:>11.3} {:>10.3} {:>10.3} {:>13.4} {:>12.4} {:>12.4} {:>10}",
-            format!("F{}", f.id),
-            f.parent,
-            f.final_err_l,
-            f.peak_err_l,
-            f.rms_err_l,
-            f.final_err_phi,
-            f.max_err_phi,
-            f.rms_err_phi,
-            settled
-        );
-    }
-    out
-}
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -762,19 +702,5 @@ pub(crate) mod tests {
         let f = &m.finish().followers[0];
         assert!(f.peak_err_l.is_nan());
         assert_eq!(f.settling_time_s, Some(2.0 * spec.dt));
-    }
-
-    #[test]
-    fn the_table_has_a_row_per_follower() {
-        let spec = two_robot_spec(10, Level::Kinematic);
-        let mut m = Metrics::new(&spec);
-        for k in 0..=10 {
-            m.push(k, &entries(k, spec.dt, if k == 10 { 10.0 } else { 0.0 }));
-        }
-        let t = summary_table(&m.finish());
-        assert!(t.starts_with("unit: 2 robots, 10 steps"), "{t}");
-        let row = t.lines().find(|l| l.starts_with("F1")).expect(&t);
-        assert!(row.ends_with("never"), "{t}");
-        assert!(row.contains("-10.000"), "{t}");
     }
 }

@@ -4,9 +4,10 @@
 use super::{RunError, RunOptions, RunReport, io_err};
 use crate::record::diverge::Divergence;
 use crate::record::log::LogHeader;
-use crate::record::metrics::{Metrics, Summary, summary_table};
+use crate::record::metrics::{Metrics, Summary};
 use crate::record::sink::LogSink;
 use crate::record::summary::{Provenance, SCHEMA_VERSION, SummaryFile, write_summary};
+use crate::record::table::summary_table;
 use crate::scenario::Loaded;
 use crate::spec::RunSpec;
 use ipc_types::Level;
