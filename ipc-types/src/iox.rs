@@ -404,8 +404,10 @@ mod tests {
                 polls, 100,
                 "it polls until ready, past the first clock read"
             );
+            // Never ready within the budget; ready after 5 s, so that a spin that ignored its
+            // budget fails here instead of hanging.
             let start = Instant::now();
-            assert!(!spin(2_000, &mut || false));
+            assert!(!spin(2_000, &mut || start.elapsed() > Duration::from_secs(5)));
             let took = start.elapsed();
             assert!(took >= Duration::from_millis(2), "gave up after {took:?}");
             assert!(took < Duration::from_secs(1), "spun for {took:?}");
