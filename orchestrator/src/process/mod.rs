@@ -129,8 +129,16 @@ pub fn run_multi_process(
     let threads = popts
         .placement
         .plant_threads(&allowed_cpus(), spec.robots());
-    let mut job = start::plant_job(spec, opts, popts, &layout, &prefix, doorbell_fd, threads);
-    job.hot = start::hot(&cpus, &layout);
+    let job = start::plant_job(
+        spec,
+        opts,
+        popts,
+        &layout,
+        &cpus,
+        &prefix,
+        doorbell_fd,
+        threads,
+    );
     start::start_plant(&plant_bin, &job, cpus.plant, &mut running)?;
     let common = start::AgentCommon {
         prefix: &prefix,

@@ -147,6 +147,7 @@ pub(super) fn plant_job(
     opts: &RunOptions,
     popts: &ProcessOptions,
     layout: &Layout,
+    cpus: &CpuPlan,
     prefix: &str,
     doorbell_fd: Option<i32>,
     threads: super::PlantThreads,
@@ -164,7 +165,7 @@ pub(super) fn plant_job(
         connect_timeout_ms: (30_000 + 20 * layout.groups.len() as u64)
             .max(popts.live.external_timeout().as_millis() as u64 + 10_000),
         spin_us: popts.spin_us,
-        hot: None,
+        hot: hot(cpus, layout),
         doorbell_fd,
         timing_path: popts
             .timing_path
