@@ -1,7 +1,13 @@
 //! The run's iceoryx2 prefix, the removal of what dead runs left behind, and the open-file limit.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+/// A node folder (`/tmp/iceoryx2/nodes/<node id>/`) that is empty and untouched for this long
+/// belongs to no node: a live node keeps its details file in it from its creation on, and a new
+/// one writes that file right after making the folder.
+const EMPTY_NODE_AGE: Duration = Duration::from_mins(1);
 
 /// A unique iceoryx2 prefix for a run of this process: `fm_<pid>_<seq>_`.
 pub(super) fn unique_prefix() -> String {
@@ -70,9 +76,28 @@ fn pid_alive(pid: i32) -> bool {
     std::path::Path::new(&format!("/proc/{pid}")).exists()
 }
 
+/// Removes the folders below `root` that are empty and older than `age` (`remove_dir` fails on
+/// any other); returns how many.
+fn remove_empty_dirs(root: &Path, age: Duration) -> usize {
+    let Ok(rd) = std::fs::read_dir(root) else {
+        return 0;
+    };
+    let old = |e: &std::fs::DirEntry| {
+        e.metadata()
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t.elapsed().is_ok_and(|a| a > age))
+    };
+    rd.flatten()
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()) && old(e))
+        .filter(|e| std::fs::remove_dir(e.path()).is_ok())
+        .count()
+}
+
 /// Removes the files of earlier runs whose orchestrator is dead (after a `kill -9`, say), so a new
-/// run starts clean. Returns how many files were removed.
+/// run starts clean, and the empty node folders that dead nodes left ([`EMPTY_NODE_AGE`]).
+/// Returns how many files were removed.
 pub fn remove_stale_runs() -> usize {
+    remove_empty_dirs(Path::new("/tmp/iceoryx2/nodes"), EMPTY_NODE_AGE);
     let mut alive = std::collections::HashMap::<i32, bool>::new();
     remove_matching(|name| {
         let mut parts = name.splitn(4, '_');
@@ -108,5 +133,33 @@ pub fn raise_nofile_limit() -> u64 {
         }
         // No hard limit: as many as the soft one (or unlimited).
         _ => cur,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::remove_empty_dirs;
+    use std::time::{Duration, SystemTime};
+
+    #[test]
+    fn only_old_empty_node_folders_are_swept() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = |name: &str, age_s: u64, file: bool| {
+            let d = root.path().join(name);
+            std::fs::create_dir(&d).unwrap();
+            if file {
+                std::fs::write(d.join("fm_1_0_node.details"), "x").unwrap();
+            }
+            let when = SystemTime::now() - Duration::from_secs(age_s);
+            std::fs::File::open(&d).unwrap().set_modified(when).unwrap();
+            d
+        };
+        let old_empty = dir("1001", 120, false);
+        let old_full = dir("1002", 120, true);
+        let new_empty = dir("1003", 0, false);
+        assert_eq!(remove_empty_dirs(root.path(), Duration::from_mins(1)), 1);
+        assert!(!old_empty.exists());
+        assert!(old_full.join("fm_1_0_node.details").exists());
+        assert!(new_empty.exists());
     }
 }

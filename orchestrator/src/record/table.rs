@@ -106,7 +106,7 @@ fn row(out: &mut String, f: &FollowerSummary) {
     );
 }
 
-/// The middle value of `v` (the upper one of an even count; NaN sorts last).
+/// The middle value of `v` in f64's total order (the upper one of an even count).
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
