@@ -40,13 +40,13 @@ fn iox_dirs() -> Vec<PathBuf> {
 }
 
 /// Removes every iceoryx2 file whose name starts with `prefix`, and the node folders that this
-/// leaves empty.
+/// leaves empty or that are empty and stale ([`EMPTY_NODE_AGE`]).
 pub fn remove_files_with_prefix(prefix: &str) -> usize {
     remove_matching(|name| name.starts_with(prefix))
 }
 
 /// Removes every iceoryx2 file whose name `matches`, in one walk, and the node folders that this
-/// leaves empty.
+/// leaves empty or that are empty and stale ([`remove_node_folder`]).
 fn remove_matching(mut matches: impl FnMut(&str) -> bool) -> usize {
     let mut removed = 0;
     for d in iox_dirs() {
@@ -63,11 +63,7 @@ fn remove_matching(mut matches: impl FnMut(&str) -> bool) -> usize {
                 any = true;
             }
         }
-        // Only a node folder that held our files, and only when nothing else is left in it
-        // (remove_dir fails on a folder that is not empty).
-        if any && d.parent().is_some_and(|p| p.ends_with("nodes")) {
-            let _ = std::fs::remove_dir(&d);
-        }
+        remove_node_folder(&d, any, EMPTY_NODE_AGE);
     }
     removed
 }
@@ -76,28 +72,24 @@ fn pid_alive(pid: i32) -> bool {
     std::path::Path::new(&format!("/proc/{pid}")).exists()
 }
 
-/// Removes the folders below `root` that are empty and older than `age` (`remove_dir` fails on
-/// any other); returns how many.
-fn remove_empty_dirs(root: &Path, age: Duration) -> usize {
-    let Ok(rd) = std::fs::read_dir(root) else {
-        return 0;
-    };
-    let old = |e: &std::fs::DirEntry| {
-        e.metadata()
+/// Removes `d` if it is a node folder (`.../nodes/<node id>/`) with nothing left in it
+/// (`remove_dir` fails on any other) that this walk `emptied` or that nobody has touched for
+/// `age` (a dead node's, emptied by some other cleanup); returns whether it did.
+fn remove_node_folder(d: &Path, emptied: bool, age: Duration) -> bool {
+    let stale = || {
+        std::fs::metadata(d)
             .and_then(|m| m.modified())
             .is_ok_and(|t| t.elapsed().is_ok_and(|a| a > age))
     };
-    rd.flatten()
-        .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()) && old(e))
-        .filter(|e| std::fs::remove_dir(e.path()).is_ok())
-        .count()
+    d.parent().is_some_and(|p| p.ends_with("nodes"))
+        && (emptied || stale())
+        && std::fs::remove_dir(d).is_ok()
 }
 
 /// Removes the files of earlier runs whose orchestrator is dead (after a `kill -9`, say), so a new
 /// run starts clean, and the empty node folders that dead nodes left ([`EMPTY_NODE_AGE`]).
 /// Returns how many files were removed.
 pub fn remove_stale_runs() -> usize {
-    remove_empty_dirs(Path::new("/tmp/iceoryx2/nodes"), EMPTY_NODE_AGE);
     let mut alive = std::collections::HashMap::<i32, bool>::new();
     remove_matching(|name| {
         let mut parts = name.splitn(4, '_');
@@ -138,15 +130,15 @@ pub fn raise_nofile_limit() -> u64 {
 
 #[cfg(test)]
 mod tests {
-    use super::remove_empty_dirs;
+    use super::remove_node_folder;
     use std::time::{Duration, SystemTime};
 
     #[test]
-    fn only_old_empty_node_folders_are_swept() {
+    fn a_node_folder_goes_when_emptied_or_empty_and_stale_and_no_other_does() {
         let root = tempfile::tempdir().unwrap();
-        let dir = |name: &str, age_s: u64, file: bool| {
-            let d = root.path().join(name);
-            std::fs::create_dir(&d).unwrap();
+        let dir = |parent: &str, name: &str, age_s: u64, file: bool| {
+            let d = root.path().join(parent).join(name);
+            std::fs::create_dir_all(&d).unwrap();
             if file {
                 std::fs::write(d.join("fm_1_0_node.details"), "x").unwrap();
             }
@@ -154,12 +146,23 @@ mod tests {
             std::fs::File::open(&d).unwrap().set_modified(when).unwrap();
             d
         };
-        let old_empty = dir("1001", 120, false);
-        let old_full = dir("1002", 120, true);
-        let new_empty = dir("1003", 0, false);
-        assert_eq!(remove_empty_dirs(root.path(), Duration::from_mins(1)), 1);
-        assert!(!old_empty.exists());
-        assert!(old_full.join("fm_1_0_node.details").exists());
-        assert!(new_empty.exists());
+        let age = Duration::from_mins(1);
+        let stale_empty = dir("nodes", "1001", 120, false);
+        assert!(remove_node_folder(&stale_empty, false, age));
+        assert!(!stale_empty.exists());
+        let stale_full = dir("nodes", "1002", 120, true);
+        assert!(!remove_node_folder(&stale_full, false, age));
+        assert!(!remove_node_folder(&stale_full, true, age), "not empty");
+        assert!(stale_full.join("fm_1_0_node.details").exists());
+        let fresh_empty = dir("nodes", "1003", 0, false);
+        assert!(!remove_node_folder(&fresh_empty, false, age));
+        assert!(fresh_empty.exists());
+        assert!(
+            remove_node_folder(&fresh_empty, true, age),
+            "emptied by this walk"
+        );
+        let not_a_node = dir("services", "1004", 120, false);
+        assert!(!remove_node_folder(&not_a_node, false, age));
+        assert!(not_a_node.exists());
     }
 }

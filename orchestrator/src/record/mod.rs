@@ -1,6 +1,7 @@
 //! What a run records and reports, and what reads it back: the log (format 2, documented in
 //! docs/log-format.md) and the sink that writes it off the step path, the metrics, the
-//! divergence check, `summary.json` and its table for the terminal, the exports (CSV, Parquet, MCAP) and `formation summarize`.
+//! divergence check, `summary.json` and its table for the terminal, the exports (CSV, Parquet,
+//! MCAP) and `formation summarize`.
 //!
 //! May import `scenario` and `spec`; never `run`, `process`, `cli` or `plot`.
 

@@ -1,8 +1,8 @@
 //! The summary of a run as a short table for the terminal.
 //!
 //! A team of up to [`FULL_TABLE_MAX`] followers gets one row each. A larger one gets the first
-//! [`HEAD_ROWS`] followers, the [`WORST_ROWS`] with the largest rms separation error, and one
-//! line over all of them (how many settled, medians and maxima), so that a 1,000-robot run prints
+//! [`HEAD_ROWS`] followers, the [`WORST_ROWS`] with the largest rms separation error, and two
+//! lines over all of them (how many settled, medians and maxima), so that a 1,000-robot run prints
 //! a screenful, not a thousand rows. Every follower's row is in `summary.json` (`followers`).
 
 use crate::record::metrics::{FollowerSummary, Summary};
