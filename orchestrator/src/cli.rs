@@ -482,8 +482,12 @@ fn report(
         Ok(r) => {
             if !a.quiet {
                 let sps = steps as f64 / r.wall.as_secs_f64().max(1e-9);
+                let figures = r
+                    .figures
+                    .map(|d| format!(", figures in {:.2} s", d.as_secs_f64()))
+                    .unwrap_or_default();
                 eprintln!(
-                    "{} steps in {:.2} s ({:.0} steps/s); wrote {}",
+                    "{} steps in {:.2} s ({:.0} steps/s){figures}; wrote {}",
                     steps,
                     r.wall.as_secs_f64(),
                     sps,

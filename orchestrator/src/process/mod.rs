@@ -33,9 +33,10 @@ use launch::{Launcher, Running, bin_dir};
 use start::{Ipc, Layout};
 use supervise::{Deadlines, Outcome, Watch};
 
-use crate::record::diverge::Divergence;
-use crate::record::metrics::{ProcessLayout, Summary};
-use crate::run::{ProcessError, Progress, RunError, RunOptions, RunReport, close_run, open_run};
+use crate::record::metrics::ProcessLayout;
+use crate::run::{
+    ProcessError, Progress, RunError, RunFinished, RunOptions, RunReport, close_run, open_run,
+};
 use crate::scenario::Loaded;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -178,13 +179,11 @@ pub fn run_multi_process(
     drop(ipc);
     drop(running);
     drop(bell);
-    let (summary, divergence) = sink.finish()?;
+    let done = sink.finish()?;
     if let Some(f) = failure {
         return Err(f);
     }
-    finish(
-        loaded, opts, popts, &layout, &cpus, threads, summary, divergence, wall,
-    )
+    finish(loaded, opts, popts, &layout, &cpus, threads, done, wall)
 }
 
 /// Completes the summary of a finished run (pacing, process layout) and closes the run folder.
@@ -195,10 +194,10 @@ fn finish(
     layout: &Layout,
     cpus: &CpuPlan,
     threads: PlantThreads,
-    mut summary: Summary,
-    divergence: Option<Divergence>,
+    done: RunFinished,
     wall: Duration,
 ) -> Result<RunReport, RunError> {
+    let mut summary = done.summary;
     if opts.realtime.is_some() {
         summary.realtime = Some(read_pacing(&opts.out)?);
     }
@@ -215,7 +214,7 @@ fn finish(
         agent_cpus: cpus.agents.clone(),
         hosts: popts.remote.as_ref().map_or_else(Vec::new, remote::layout),
     });
-    close_run(loaded, opts, summary, divergence, wall)
+    close_run(loaded, opts, summary, done.diverged, done.tap, wall)
 }
 
 /// The plant's pacing report, taken out of the run folder.

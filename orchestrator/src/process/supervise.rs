@@ -5,7 +5,8 @@
 use super::launch::{Running, describe_exit};
 use super::start::{Ipc, Layout};
 use super::{ProcessOptions, live};
-use crate::record::sink::{LogSink, Recorded};
+use crate::record::sink::Recorded;
+use crate::run::RunSink;
 use crate::run::{ProcessError, Progress, RunError, signals};
 use ipc_types::plant_to_orchestrator::Stall;
 use std::time::{Duration, Instant};
@@ -48,7 +49,7 @@ pub(super) struct Outcome {
 /// The run as the watch sees it.
 pub(super) struct Watch<'a> {
     pub ipc: &'a Ipc,
-    pub sink: &'a mut LogSink,
+    pub sink: &'a mut RunSink,
     pub running: &'a mut Running,
     pub layout: &'a Layout,
     pub popts: &'a ProcessOptions,

@@ -6,7 +6,8 @@
 //! every step, and copies only the steps that are logged (every `log_every`-th, and the last) into
 //! a recycled buffer for the writer thread, over a bounded crossbeam channel. After warm-up no step
 //! allocates, and the stepping side never waits on the disk unless the writer falls a whole queue
-//! behind.
+//! behind. A [`Tap`] sees every logged record on the writer thread once it is written (the
+//! figures' traces), so that nothing has to read the log back when the run is over.
 
 use crate::record::diverge::Divergence;
 use crate::record::log::{LogError, LogHeader, LogReader, LogWriter, StepRecord};
@@ -45,11 +46,37 @@ fn next_record(rx: &Receiver<StepRecord>) -> Option<StepRecord> {
     }
 }
 
-/// Metrics and the handle of the writer thread.
-pub struct LogSink {
+/// What sees every logged record, on the writer thread, in the order of the log, after the
+/// record is written: exactly the records a [`LogReader`] of the finished log returns.
+pub trait Tap: Send + 'static {
+    /// Takes `rec`, handing every buffer it is done with (this one or one it held) to `recycle`.
+    fn logged(&mut self, rec: StepRecord, recycle: &mut dyn FnMut(StepRecord));
+}
+
+/// No tap: every record goes straight back to the pool.
+impl Tap for () {
+    #[inline]
+    fn logged(&mut self, rec: StepRecord, recycle: &mut dyn FnMut(StepRecord)) {
+        recycle(rec);
+    }
+}
+
+/// A tap that may be absent (a run without plots).
+impl<T: Tap> Tap for Option<T> {
+    #[inline]
+    fn logged(&mut self, rec: StepRecord, recycle: &mut dyn FnMut(StepRecord)) {
+        match self {
+            Some(t) => t.logged(rec, recycle),
+            None => recycle(rec),
+        }
+    }
+}
+
+/// Metrics and the handle of the writer thread, which feeds the tap `T`.
+pub struct LogSink<T: Tap = ()> {
     tx: Option<Sender<StepRecord>>,
     pool: Receiver<Vec<LogEntry>>,
-    handle: Option<JoinHandle<Result<(), LogError>>>,
+    handle: Option<JoinHandle<Result<T, LogError>>>,
     metrics: Metrics,
     every: u64,
     last: u64,
@@ -58,25 +85,35 @@ pub struct LogSink {
     path: std::path::PathBuf,
 }
 
-impl LogSink {
-    /// Creates the log at `path` and starts the writer thread.
-    pub fn start(path: &Path, header: &LogHeader, metrics: Metrics) -> Result<Self, LogError> {
+impl<T: Tap> LogSink<T> {
+    /// Creates the log at `path` and starts the writer thread, which hands each record it has
+    /// written to `tap`.
+    pub fn start(
+        path: &Path,
+        header: &LogHeader,
+        metrics: Metrics,
+        mut tap: T,
+    ) -> Result<Self, LogError> {
         let robots = header.parents.len();
         let mut writer = LogWriter::create(path, header)?;
         let queue = (QUEUE_BYTES / (robots.max(1) * std::mem::size_of::<LogEntry>()))
             .clamp(4, QUEUE_MAX_STEPS);
         let (tx, rx) = bounded::<StepRecord>(queue);
-        let (pool_tx, pool) = bounded::<Vec<LogEntry>>(queue + 2);
+        let (pool_tx, pool) = bounded::<Vec<LogEntry>>(queue + 3);
         let handle = std::thread::Builder::new()
             .name("log-writer".into())
             .spawn(move || {
+                // The pool is as large as the queue plus the one record a tap may hold: a failed
+                // send only means the stepping side is gone.
+                let mut recycle = |r: StepRecord| {
+                    let _ = pool_tx.try_send(r.entries);
+                };
                 while let Some(rec) = next_record(&rx) {
                     writer.write(&rec)?;
-                    // The pool is as large as the queue: a failed send only means the stepping
-                    // side is gone.
-                    let _ = pool_tx.try_send(rec.entries);
+                    tap.logged(rec, &mut recycle);
                 }
-                writer.flush()
+                writer.flush()?;
+                Ok(tap)
             })
             .map_err(LogError::Io)?;
         Ok(Self {
@@ -130,11 +167,11 @@ impl LogSink {
             .is_some_and(|tx| tx.send(StepRecord { step, entries: buf }).is_ok())
     }
 
-    /// Closes the channel, waits for the writer to flush, and returns the run's summary and
-    /// where it diverged, if it did.
-    pub fn finish(mut self) -> Result<(Summary, Option<Divergence>), LogError> {
+    /// Closes the channel, waits for the writer to flush, and returns the run's summary, where it
+    /// diverged, if it did, and the tap.
+    pub fn finish(mut self) -> Result<Finished<T>, LogError> {
         self.tx = None;
-        match self.handle.take().map(JoinHandle::join) {
+        let tap = match self.handle.take().map(JoinHandle::join) {
             Some(Ok(Err(LogError::Io(source)))) => {
                 // Say which file failed and how far it is readable (disk full, I/O error).
                 let last_step = LogReader::open(&self.path).ok().and_then(|mut r| {
@@ -153,9 +190,24 @@ impl LogSink {
             Some(Ok(r)) => r?,
             Some(Err(_)) => return Err(LogError::Writer("the log writer thread panicked".into())),
             None => return Err(LogError::Writer("log sink already finished".into())),
-        }
-        Ok((self.metrics.finish(), self.diverged))
+        };
+        Ok(Finished {
+            summary: self.metrics.finish(),
+            diverged: self.diverged,
+            tap,
+        })
     }
+}
+
+/// What a finished [`LogSink`] hands back.
+#[derive(Debug)]
+pub struct Finished<T> {
+    /// The metrics over every step.
+    pub summary: Summary,
+    /// Where the run diverged, if it did.
+    pub diverged: Option<Divergence>,
+    /// The tap, having seen every logged record.
+    pub tap: T,
 }
 
 /// What [`LogSink::record`] did with a step.

@@ -2,10 +2,11 @@
 //! closed with `summary.json`, the plots and the summary table after the last.
 
 use super::{RunError, RunOptions, RunReport, io_err};
+use crate::plot::run::TraceTap;
 use crate::record::diverge::Divergence;
 use crate::record::log::LogHeader;
 use crate::record::metrics::{Metrics, Summary};
-use crate::record::sink::LogSink;
+use crate::record::sink::{Finished, LogSink};
 use crate::record::summary::{Provenance, SCHEMA_VERSION, SummaryFile, write_summary};
 use crate::record::table::summary_table;
 use crate::scenario::Loaded;
@@ -29,8 +30,13 @@ pub fn log_header(spec: &RunSpec, log_every: u64) -> LogHeader {
     }
 }
 
+/// The log sink of a run: its writer thread gathers the figures' traces when there are plots.
+pub type RunSink = LogSink<Option<TraceTap>>;
+/// What a run's finished [`RunSink`] hands back: the summary, the divergence, the traces.
+pub type RunFinished = Finished<Option<TraceTap>>;
+
 /// Creates the run folder, writes the resolved scenario, and starts the log sink.
-pub fn open_run(loaded: &Loaded, opts: &RunOptions) -> Result<LogSink, RunError> {
+pub fn open_run(loaded: &Loaded, opts: &RunOptions) -> Result<RunSink, RunError> {
     std::fs::create_dir_all(&opts.out).map_err(io_err(&opts.out))?;
     let scen = opts.out.join("scenario.toml");
     std::fs::write(&scen, &loaded.resolved_toml).map_err(io_err(&scen))?;
@@ -42,16 +48,20 @@ pub fn open_run(loaded: &Loaded, opts: &RunOptions) -> Result<LogSink, RunError>
         &opts.out.join("log.bin"),
         &header,
         Metrics::new(&loaded.spec),
+        opts.plots
+            .then(|| TraceTap::new(header.clone(), &loaded.spec)),
     )?)
 }
 
-/// Writes `summary.json` (with provenance and divergence) and the plots, prints the table
-/// unless quiet. A diverged run's plots show it up to the step it diverged.
+/// Writes `summary.json` (with provenance and divergence) and the plots (from the traces the
+/// sink's `tap` gathered), prints the table unless quiet. A diverged run's plots show it up to
+/// the step it diverged.
 pub fn close_run(
     loaded: &Loaded,
     opts: &RunOptions,
     summary: Summary,
     diverged: Option<Divergence>,
+    tap: Option<TraceTap>,
     wall: Duration,
 ) -> Result<RunReport, RunError> {
     let spec = &loaded.spec;
@@ -68,15 +78,19 @@ pub fn close_run(
     };
     write_summary(&opts.out, &file)?;
     files.push(path);
-    if opts.plots {
-        let plots = crate::plot::run::write_plots_sized(
+    let mut figures = None;
+    if let Some(tap) = tap {
+        let drawing = std::time::Instant::now();
+        let plots = crate::plot::run::draw_plots(
             &opts.out,
-            &opts.out.join("log.bin"),
             spec,
+            tap,
+            Some(&file.summary),
             opts.figure_size,
         )
         .map_err(|e| RunError::Plot(e.to_string()))?;
         files.extend(plots);
+        figures = Some(drawing.elapsed());
     }
     if !opts.quiet {
         eprintln!("{}", summary_table(&file.summary));
@@ -86,6 +100,7 @@ pub fn close_run(
         diverged: file.diverged,
         out: opts.out.clone(),
         wall,
+        figures,
         files,
     })
 }

@@ -76,15 +76,15 @@ pub fn run_in_process(
     }
     progress.finish();
     let wall = start.elapsed();
-    let (mut summary, diverged) = sink.finish()?;
-    summary.realtime = pacer.map(|p| p.report(wall));
+    let mut done = sink.finish()?;
+    done.summary.realtime = pacer.map(|p| p.report(wall));
     if let Some(step) = interrupted {
         return Err(RunError::Interrupted {
             step,
             signal: crate::run::signals::stop_signal(),
         });
     }
-    close_run(loaded, opts, summary, diverged, wall)
+    close_run(loaded, opts, done.summary, done.diverged, done.tap, wall)
 }
 
 /// Sleeps for `d` in slices of at most 50 ms, returning early once `stop` says so (a slow paced

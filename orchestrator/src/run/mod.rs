@@ -15,7 +15,7 @@ mod process_error;
 mod progress;
 pub mod signals;
 
-pub use folder::{close_run, log_header, open_run};
+pub use folder::{RunFinished, RunSink, close_run, log_header, open_run};
 pub use in_process::{run_in_process, sleep_unless_stopped};
 pub use process_error::ProcessError;
 pub use progress::Progress;
@@ -58,6 +58,8 @@ pub struct RunReport {
     pub out: PathBuf,
     /// Wall-clock time of the stepping loop.
     pub wall: Duration,
+    /// Wall-clock time of drawing the figures, if they were drawn.
+    pub figures: Option<Duration>,
     /// Files written into the run folder.
     pub files: Vec<PathBuf>,
 }

@@ -1,4 +1,6 @@
-//! Figures of a run, drawn from its log on disk, each as PNG and SVG:
+//! Figures of a run, each as PNG and SVG, drawn from the thinned traces of its log: gathered on
+//! the log sink's writer thread while the run writes the log ([`TraceTap`], so that a run reads
+//! nothing back), or from the log on disk (`formation plot`), which give the same figures:
 //!
 //! * `trajectories`: every robot's x-y path at equal axis scale, the leader's reference path
 //!   dashed grey, a hollow circle at each start, oriented triangles for the poses at a few
@@ -34,7 +36,7 @@ use super::axes::{Axis, Scale};
 use super::draw::DrawResult;
 use super::render::{Picture, render_png_svg};
 use super::style::{FigureSize, PALETTE, Pen, Stroke, Style, colour_map, register_bundled_font};
-use crate::record::log::{LogError, LogHeader, LogReader, StepRecord};
+use crate::record::log::{LogError, LogHeader, LogReader};
 use crate::record::metrics::Summary;
 use crate::spec::RunSpec;
 use agents::Role;
@@ -43,7 +45,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use traces::Traces;
-pub use traces::{ERROR_LINES, MAX_POINTS};
+pub use traces::{ERROR_LINES, MAX_POINTS, TraceTap};
 
 /// Robots named in a legend; beyond, a colour map by index replaces the names.
 pub const LEGEND_ROBOTS: usize = 12;
@@ -116,11 +118,30 @@ pub fn write_plots(dir: &Path, log: &Path, spec: &RunSpec) -> Result<Vec<PathBuf
 
 /// Draws the figures of the run of `spec` logged in `log` into `dir` (created if missing) for a
 /// printed `size`, and returns the files written: `trajectories`, `errors` and, at the dynamic
-/// level, `estimates`, each as `.png` and `.svg`.
+/// level, `estimates`, each as `.png` and `.svg`. The settling times come from the
+/// `summary.json` beside the log, if it is this run's.
 pub fn write_plots_sized(
     dir: &Path,
     log: &Path,
     spec: &RunSpec,
+    size: FigureSize,
+) -> Result<Vec<PathBuf>, PlotError> {
+    let tap = read_traces(log, spec)?;
+    let summary = log.parent().and_then(|d| {
+        let text = std::fs::read_to_string(d.join("summary.json")).ok()?;
+        serde_json::from_str::<Summary>(&text).ok()
+    });
+    draw_plots(dir, spec, tap, summary.as_ref(), size)
+}
+
+/// Draws the figures of a run of `spec` from the traces `tap` gathered and the run's `summary`
+/// into `dir`, as [`write_plots_sized`] does from the log on disk (the same figures: the tap saw
+/// the same records). What a run does when its log is written, with no log to read back.
+pub fn draw_plots(
+    dir: &Path,
+    spec: &RunSpec,
+    tap: TraceTap,
+    summary: Option<&Summary>,
     size: FigureSize,
 ) -> Result<Vec<PathBuf>, PlotError> {
     if !register_bundled_font() {
@@ -130,12 +151,8 @@ pub fn write_plots_sized(
         path: dir.to_path_buf(),
         source,
     })?;
-    let (header, traces) = read_traces(log, spec)?;
-    let summary = log.parent().and_then(|d| {
-        let text = std::fs::read_to_string(d.join("summary.json")).ok()?;
-        serde_json::from_str::<Summary>(&text).ok()
-    });
-    let fig = Figure::new(spec, &header, traces, summary.as_ref(), size);
+    let (header, traces) = tap.finish().ok_or(PlotError::Empty)?;
+    let fig = Figure::new(spec, &header, traces, summary, size);
     let mut kinds = vec![
         ("trajectories", Kind::Trajectories),
         ("errors", Kind::Errors),
@@ -181,7 +198,7 @@ fn render_all(dir: &Path, fig: &Figure, kinds: &[(&str, Kind)]) -> Result<Vec<Pa
 }
 
 /// Streams `log` into thinned traces.
-fn read_traces(log: &Path, spec: &RunSpec) -> Result<(LogHeader, Traces), PlotError> {
+fn read_traces(log: &Path, spec: &RunSpec) -> Result<TraceTap, PlotError> {
     let log_err = |source| PlotError::Log {
         path: log.to_path_buf(),
         source,
@@ -193,15 +210,7 @@ fn read_traces(log: &Path, spec: &RunSpec) -> Result<(LogHeader, Traces), PlotEr
             spec: spec.robots(),
         });
     }
-    let dynamic = spec.plant.level == Level::Dynamic;
-    let mut traces = Traces::new(
-        &reader.header,
-        dynamic,
-        (spec.settle_l_frac, spec.settle_phi),
-    );
-    let dt = reader.header.dt;
-    // The last record, while it is not a kept sample, so that the series always end with it.
-    let mut pending: Option<StepRecord> = None;
+    let mut tap = TraceTap::new(reader.header.clone(), spec);
     while let Some(rec) = reader.next_record().map_err(log_err)? {
         if rec.entries.len() != spec.robots() {
             return Err(PlotError::RobotCount {
@@ -209,19 +218,9 @@ fn read_traces(log: &Path, spec: &RunSpec) -> Result<(LogHeader, Traces), PlotEr
                 spec: spec.robots(),
             });
         }
-        pending = if traces.add(&rec, dt) {
-            None
-        } else {
-            Some(rec)
-        };
+        tap.take(rec, &mut drop);
     }
-    if let Some(rec) = pending {
-        traces.push_sample(&rec, dt);
-    }
-    if traces.t.is_empty() {
-        return Err(PlotError::Empty);
-    }
-    Ok((reader.header, traces))
+    Ok(tap)
 }
 
 /// Which figure to draw.

@@ -1,5 +1,5 @@
 use super::*;
-use crate::record::log::LogWriter;
+use crate::record::log::{LogWriter, StepRecord};
 use crate::record::metrics::tests::{entries, two_robot_spec};
 use ipc_types::agents_to_plant::Command;
 
@@ -10,10 +10,9 @@ fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
-/// Writes a log of `spec` where F1 starts 40 px off its slot and closes in; the leader
-/// drifts off its line and back.
-fn write_log(path: &Path, spec: &RunSpec, log_every: u64) {
-    let header = LogHeader {
+/// The log header of a run of `spec` logging every `log_every`-th step.
+fn header(spec: &RunSpec, log_every: u64) -> LogHeader {
+    LogHeader {
         scenario: spec.name.clone(),
         dt: spec.dt,
         steps: spec.steps,
@@ -26,8 +25,13 @@ fn write_log(path: &Path, spec: &RunSpec, log_every: u64) {
             "kinematic"
         }
         .into(),
-    };
-    let mut w = LogWriter::create(path, &header).unwrap();
+    }
+}
+
+/// Writes a log of `spec` where F1 starts 40 px off its slot and closes in; the leader
+/// drifts off its line and back.
+fn write_log(path: &Path, spec: &RunSpec, log_every: u64) {
+    let mut w = LogWriter::create(path, &header(spec, log_every)).unwrap();
     for k in (0..=spec.steps).filter(|k| k % log_every == 0 || *k == spec.steps) {
         let t = k as f64 * spec.dt;
         let mut e = entries(k, spec.dt, 40.0 * (-t / 10.0).exp());
@@ -554,5 +558,54 @@ fn above_twelve_robots_the_estimates_show_the_followers_range_and_the_first_ten_
         (2..=11).contains(&drawn.len()),
         "the leader and at most ten followers as lines: {drawn:?}"
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Every value of a trace series, bit for bit (NaN included).
+fn bits(v: &[[f64; 2]]) -> Vec<[u64; 2]> {
+    v.iter().map(|p| p.map(f64::to_bits)).collect()
+}
+
+#[test]
+fn the_traces_a_run_gathers_equal_those_read_back_from_its_log() {
+    use crate::record::metrics::Metrics;
+    use crate::record::sink::LogSink;
+    let dir = temp_dir("tap");
+    // 9,002 records of two robots: thinned (stride 3), so that the last one is a pending one.
+    let spec = two_robot_spec(9001, Level::Dynamic);
+    let header = header(&spec, 1);
+    let tap = TraceTap::new(header.clone(), &spec);
+    let log = dir.join("log.bin");
+    let mut sink = LogSink::start(&log, &header, Metrics::new(&spec), tap).unwrap();
+    for k in 0..=spec.steps {
+        let mut e = entries(k, spec.dt, 40.0 * (-(k as f64) * spec.dt / 10.0).exp());
+        e[1].cmd.m_hat = 12.0 + k as f64 * 1e-4;
+        assert_eq!(sink.record(k, &e), crate::record::sink::Recorded::Kept);
+    }
+    let (_, live) = sink.finish().unwrap().tap.finish().unwrap();
+    let (_, read) = read_traces(&log, &spec).unwrap().finish().unwrap();
+    assert!(
+        live.t.len() < 4001,
+        "the series are thinned: {}",
+        live.t.len()
+    );
+    assert_eq!(live.t.last(), Some(&(spec.steps as f64 * spec.dt)));
+    assert_eq!(live.t, read.t);
+    let pose = |t: &Traces| {
+        t.pose
+            .iter()
+            .map(|p| p.map(f64::to_bits))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(pose(&live), pose(&read));
+    assert_eq!(bits(&live.err), bits(&read.err));
+    assert_eq!(bits(&live.env), bits(&read.env));
+    assert_eq!(bits(&live.est), bits(&read.est));
+    for j in 0..live.followers.len() {
+        assert_eq!(
+            live.settling_time(j, spec.dt),
+            read.settling_time(j, spec.dt)
+        );
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -6,7 +6,10 @@
 //! lost.
 
 use crate::record::log::{LogHeader, StepRecord};
+use crate::record::sink::Tap;
+use crate::spec::RunSpec;
 use agents::{separation_bearing, wrap};
+use ipc_types::Level;
 
 /// Most points kept per series [points].
 pub const MAX_POINTS: usize = 4000;
@@ -73,6 +76,57 @@ pub(crate) struct Traces {
     pub(crate) env: Vec<[f64; 2]>,
     /// `(m_hat [kg], I_hat [kg px^2])` per sample and robot (NaN where a record has no command).
     pub(crate) est: Vec<[f64; 2]>,
+}
+
+/// The traces of a run gathered record by record as its log streams past: on the log sink's
+/// writer thread during the run (a [`Tap`]), or from the log read back (`formation plot`). Both
+/// see the same records, so both give the same figures.
+pub struct TraceTap {
+    header: LogHeader,
+    traces: Traces,
+    /// The last record while it is not a kept sample, so that the series always end with it.
+    pending: Option<StepRecord>,
+}
+
+impl TraceTap {
+    /// An empty tap for the log `header` of a run of `spec`.
+    pub fn new(header: LogHeader, spec: &RunSpec) -> Self {
+        let traces = Traces::new(
+            &header,
+            spec.plant.level == Level::Dynamic,
+            (spec.settle_l_frac, spec.settle_phi),
+        );
+        Self {
+            header,
+            traces,
+            pending: None,
+        }
+    }
+
+    /// Takes the next record of the log (one entry per robot of the header); hands the buffers
+    /// it no longer needs to `recycle`.
+    pub(crate) fn take(&mut self, rec: StepRecord, recycle: &mut dyn FnMut(StepRecord)) {
+        if self.traces.add(&rec, self.header.dt) {
+            self.pending.take().map(&mut *recycle);
+            recycle(rec);
+        } else if let Some(old) = self.pending.replace(rec) {
+            recycle(old);
+        }
+    }
+
+    /// The header and the traces, ending with the last record taken; `None` if none was.
+    pub(crate) fn finish(mut self) -> Option<(LogHeader, Traces)> {
+        if let Some(rec) = self.pending.take() {
+            self.traces.push_sample(&rec, self.header.dt);
+        }
+        (!self.traces.t.is_empty()).then_some((self.header, self.traces))
+    }
+}
+
+impl Tap for TraceTap {
+    fn logged(&mut self, rec: StepRecord, recycle: &mut dyn FnMut(StepRecord)) {
+        self.take(rec, recycle);
+    }
 }
 
 impl Traces {
