@@ -53,15 +53,8 @@ pub trait Tap: Send + 'static {
     fn logged(&mut self, rec: StepRecord, recycle: &mut dyn FnMut(StepRecord));
 }
 
-/// No tap: every record goes straight back to the pool.
-impl Tap for () {
-    #[inline]
-    fn logged(&mut self, rec: StepRecord, recycle: &mut dyn FnMut(StepRecord)) {
-        recycle(rec);
-    }
-}
-
-/// A tap that may be absent (a run without plots).
+/// A tap that may be absent (a run without plots): then every record goes straight back to the
+/// pool.
 impl<T: Tap> Tap for Option<T> {
     #[inline]
     fn logged(&mut self, rec: StepRecord, recycle: &mut dyn FnMut(StepRecord)) {
@@ -73,7 +66,7 @@ impl<T: Tap> Tap for Option<T> {
 }
 
 /// Metrics and the handle of the writer thread, which feeds the tap `T`.
-pub struct LogSink<T: Tap = ()> {
+pub struct LogSink<T: Tap> {
     tx: Option<Sender<StepRecord>>,
     pool: Receiver<Vec<LogEntry>>,
     handle: Option<JoinHandle<Result<T, LogError>>>,

@@ -107,7 +107,9 @@ impl TraceTap {
     /// it no longer needs to `recycle`.
     pub(crate) fn take(&mut self, rec: StepRecord, recycle: &mut dyn FnMut(StepRecord)) {
         if self.traces.add(&rec, self.header.dt) {
-            self.pending.take().map(&mut *recycle);
+            if let Some(old) = self.pending.take() {
+                recycle(old);
+            }
             recycle(rec);
         } else if let Some(old) = self.pending.replace(rec) {
             recycle(old);
