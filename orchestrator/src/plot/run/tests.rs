@@ -562,7 +562,7 @@ fn above_twelve_robots_the_estimates_show_the_followers_range_and_the_first_ten_
 }
 
 /// Every value of a trace series, bit for bit (NaN included).
-fn bits(v: &[[f64; 2]]) -> Vec<[u64; 2]> {
+fn bits<const N: usize>(v: &[[f64; N]]) -> Vec<[u64; N]> {
     v.iter().map(|p| p.map(f64::to_bits)).collect()
 }
 
@@ -591,13 +591,7 @@ fn the_traces_a_run_gathers_equal_those_read_back_from_its_log() {
     );
     assert_eq!(live.t.last(), Some(&(spec.steps as f64 * spec.dt)));
     assert_eq!(live.t, read.t);
-    let pose = |t: &Traces| {
-        t.pose
-            .iter()
-            .map(|p| p.map(f64::to_bits))
-            .collect::<Vec<_>>()
-    };
-    assert_eq!(pose(&live), pose(&read));
+    assert_eq!(bits(&live.pose), bits(&read.pose));
     assert_eq!(bits(&live.err), bits(&read.err));
     assert_eq!(bits(&live.env), bits(&read.env));
     assert_eq!(bits(&live.est), bits(&read.est));
