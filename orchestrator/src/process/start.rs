@@ -161,8 +161,9 @@ pub(super) fn plant_job(
         agent_processes: layout.publishers,
         stall_ms: (popts.step_deadline.as_millis() as u64 / 2).max(1),
         // Longer than the orchestrator waits for external controllers, so that its message, which
-        // names the robots, is the one reported.
-        connect_timeout_ms: (30_000 + 20 * layout.groups.len() as u64)
+        // names the robots, is the one reported. An agent process of many robots takes longer to
+        // read its job and set up (a million robots: tens of seconds in a loaded dev build).
+        connect_timeout_ms: (30_000 + 20 * layout.groups.len() as u64 + spec.robots() as u64 / 10)
             .max(popts.live.external_timeout().as_millis() as u64 + 10_000),
         spin_us: popts.spin_us,
         hot: hot(cpus, layout),

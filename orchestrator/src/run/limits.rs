@@ -8,6 +8,8 @@
 //! memory    = sum over followers f with an impaired link of (max(delay_f, max_delay_f) + 1) * 72 B
 //!             (the receive ring, agents::link::LinkReceiver::buffer_bytes)
 //!           + P * PROCESS_BYTES                 (P processes besides the orchestrator)
+//!           + N * ROBOT_BYTES                   (every process's per-robot state and the
+//!                                                run's shared memory, per robot)
 //! log.bin   = HEADER_BYTES + ROBOT_HEADER_BYTES * N      (JSON header, an upper bound)
 //!           + R * (8 + 152 N)                   (R records of a step number and N entries)
 //!   R       = floor(S / K) + 1 + [S mod K != 0]  (steps 0, K, 2K, .. and always the last, S)
@@ -36,6 +38,14 @@ use crate::spec::RunSpec;
 /// resident set with iceoryx2's mappings (an estimate, not yet measured against `VmRSS`).
 pub const PROCESS_BYTES: u64 = 4 << 20;
 
+/// Memory a run takes per robot, over all its processes together [bytes]: the plant's and the
+/// agents' state, the shared-memory slices of states, commands and the log service, and the
+/// orchestrator's metrics. Measured: the proportional set size (`Pss`) of every process of a
+/// multi-process run summed, sampled every 0.5 s, was 73 MiB at N = 10,000 and 540 MiB at
+/// N = 100,000 (`chain-100 --followers 99999 --log-every 1000 --no-plots`), 5.4 kB per robot
+/// between the two; this allowance rounds that up.
+pub const ROBOT_BYTES: u64 = 8 << 10;
+
 /// Bytes of the log's JSON header without its robots (an upper bound).
 pub const HEADER_BYTES: u64 = 4096;
 
@@ -53,6 +63,8 @@ pub struct Needs {
     pub largest_ring: u64,
     /// Bytes of the processes besides their rings (`processes * PROCESS_BYTES`).
     pub process_bytes: u128,
+    /// Bytes per robot over the whole run (`N * ROBOT_BYTES`).
+    pub robot_bytes: u128,
     /// Records of the log.
     pub records: u128,
     /// Bytes of one record, `8 + 152 N`.
@@ -85,6 +97,7 @@ impl Needs {
             rings,
             largest_ring,
             process_bytes: u128::from(processes) * u128::from(PROCESS_BYTES),
+            robot_bytes: u128::from(n) * u128::from(ROBOT_BYTES),
             records,
             record_bytes,
             log_bytes: u128::from(HEADER_BYTES + ROBOT_HEADER_BYTES * n)
@@ -107,6 +120,7 @@ impl Needs {
         Self {
             link_bytes: widest.link_bytes * at_once,
             process_bytes: widest.process_bytes * at_once,
+            robot_bytes: widest.robot_bytes * at_once,
             processes: widest.processes * jobs as u64,
             records: points.iter().map(|n| n.records).sum(),
             log_bytes: points.iter().map(|n| n.log_bytes).sum(),
@@ -116,7 +130,7 @@ impl Needs {
 
     /// Memory of the run besides the orchestrator's own [bytes].
     pub fn memory_bytes(&self) -> u128 {
-        self.link_bytes + self.process_bytes
+        self.link_bytes + self.process_bytes + self.robot_bytes
     }
 }
 
@@ -137,9 +151,11 @@ pub enum LimitError {
     /// Link buffers and processes need more memory than is available.
     #[error(
         "not enough memory: the run needs {} ({} for the receive buffers of {rings} links, the \
-         largest {largest_ring} slots of 72 B = one per step of delay, and {} for its \
-         processes), only {} is available; shorten the latency or the duration, or raise dt",
-        bytes(*.need), bytes(*.links), bytes(*.procs), bytes(u128::from(*.have))
+         largest {largest_ring} slots of 72 B = one per step of delay, {} for its \
+         processes and {} for its {robots} robots), only {} is available; use fewer robots, \
+         shorten the latency or the duration, or raise dt",
+        bytes(*.need), bytes(*.links), bytes(*.procs), bytes(*.per_robot),
+        bytes(u128::from(*.have))
     )]
     Memory {
         /// Bytes needed.
@@ -148,6 +164,10 @@ pub enum LimitError {
         links: u128,
         /// Bytes of the processes.
         procs: u128,
+        /// Bytes of the robots' state and shared memory (`N * ROBOT_BYTES`).
+        per_robot: u128,
+        /// Robots of the run.
+        robots: u64,
         /// Links with a buffer.
         rings: usize,
         /// The largest buffer [slots].
@@ -235,6 +255,8 @@ pub fn compare(
             need: needs.memory_bytes(),
             links: needs.link_bytes,
             procs: needs.process_bytes,
+            per_robot: needs.robot_bytes,
+            robots: (needs.robot_bytes / u128::from(ROBOT_BYTES)) as u64,
             rings: needs.rings,
             largest_ring: needs.largest_ring,
             have,
@@ -496,6 +518,36 @@ mod tests {
     }
 
     #[test]
+    fn a_million_robots_need_8_gb_and_are_refused_where_less_is_available() {
+        let ov = Overrides {
+            followers: Some(999_999),
+            duration: Some(0.01),
+            ..Overrides::default()
+        };
+        let s = spec("chain-100", &ov);
+        assert_eq!(s.robots(), 1_000_000);
+        let n = Needs::of(&s, 1000, Some(2));
+        assert_eq!(n.robot_bytes, 1_000_000 * u128::from(ROBOT_BYTES));
+        let small = Machine {
+            memory: Some(4_000_000_000),
+            disk: Some(u64::MAX),
+            processes: Some(100),
+        };
+        let e = compare(&n, &small, Path::new("log.bin"), 1000).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with("not enough memory: the run needs 8.20 GB")
+                && msg.contains("8.19 GB for its 1000000 robots), only 4.00 GB is available"),
+            "{msg}"
+        );
+        let big = Machine {
+            memory: Some(24_000_000_000),
+            ..small
+        };
+        assert!(compare(&n, &big, Path::new("log.bin"), 1000).is_ok());
+    }
+
+    #[test]
     fn a_link_buffer_holds_one_slot_per_step_of_delay() {
         let ov = Overrides {
             duration: Some(10.0),
@@ -531,9 +583,9 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "not enough memory: the run needs 288 GB (288 GB for the receive buffers of 2 links, \
-             the largest 2000000001 slots of 72 B = one per step of delay, and 0 B for its \
-             processes), only 16.0 GB is available; shorten the latency or the duration, or \
-             raise dt"
+             the largest 2000000001 slots of 72 B = one per step of delay, 0 B for its \
+             processes and 24.6 kB for its 3 robots), only 16.0 GB is available; use fewer \
+             robots, shorten the latency or the duration, or raise dt"
         );
         let no_link = spec(
             "paper-line",

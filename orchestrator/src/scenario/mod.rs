@@ -101,8 +101,12 @@ pub use builtin::builtin;
 pub use duration::{Dur, Unit};
 pub use errors::ScenarioError;
 
-/// Largest number of robots, the leader included, that a scenario may describe.
-pub const MAX_ROBOTS: usize = 10_000;
+/// Largest number of robots, the leader included, that a scenario may describe. What limits a
+/// run below it is the machine, checked before anything starts (`run::limits`): about 8 kB of
+/// memory per robot over all processes (8 GB at this bound) and `8 + 152 N` bytes per logged
+/// step. The bound keeps a robot's id, its log offsets and the estimates far inside their
+/// integer types, and one logged step (152 MB at a million robots) inside one write.
+pub const MAX_ROBOTS: usize = 1_000_000;
 
 /// Command-line overrides of common fields. Each replaces the file's value (or its default) and
 /// is checked like it. The link overrides replace their field of every follower's link, after

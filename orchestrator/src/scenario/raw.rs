@@ -236,7 +236,7 @@ pub(super) struct RawFormation {
     pub(super) kind: Option<Spanned<String>>,
     /// `"tree"` only: children per robot, >= 1. Default: 2.
     pub(super) branching: Option<Spanned<i64>>,
-    /// Number of followers, 1 ..= 9999; `--followers` replaces it. *Required* unless
+    /// Number of followers, 1 ..= 999,999; `--followers` replaces it. *Required* unless
     /// `--followers` is given.
     pub(super) followers: Option<Spanned<i64>>,
     /// Desired separation l_d [px] of every follower, positive. *Required*.

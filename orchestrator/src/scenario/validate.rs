@@ -407,7 +407,7 @@ mod tests {
         .unwrap_err();
         assert_eq!(
             e.to_string(),
-            "command line: --followers: must be 1 ..= 9999, got 0"
+            "command line: --followers: must be 1 ..= 999999, got 0"
         );
     }
 
