@@ -80,6 +80,7 @@ mod link;
 pub mod names;
 mod net;
 mod output;
+pub mod overrides;
 mod raw;
 mod resolve;
 #[cfg(test)]

@@ -66,6 +66,8 @@ fn grid(lat: &[f64], loss: &[f64], seeds: u64, n: u32) -> Vec<Point> {
         for &p in loss {
             for seed in 0..seeds {
                 v.push(Point {
+                    name: String::new(),
+                    axes: Vec::new(),
                     latency_ms: l,
                     loss: p,
                     seed,
