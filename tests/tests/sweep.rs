@@ -191,9 +191,20 @@ fn a_sweep_with_bad_input_or_an_unusable_folder_exits_2_before_any_run() {
 /// The cells of `csv` by column name, one map per row.
 fn rows_of(csv: &str) -> Vec<std::collections::HashMap<String, String>> {
     let mut lines = csv.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(str::to_owned).collect();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_owned)
+        .collect();
     lines
-        .map(|l| header.iter().cloned().zip(l.split(',').map(str::to_owned)).collect())
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(str::to_owned))
+                .collect()
+        })
         .collect()
 }
 
@@ -235,7 +246,12 @@ fn any_field_is_an_axis_and_its_rows_are_the_runs_of_the_edited_scenario() {
         .iter()
         .map(|r| (r["latency_ms"].as_str(), r["gains.unified.c1"].as_str()))
         .collect();
-    assert!(pairs.iter().all(|p| *p == ("0", "1") || *p == ("40", "pi/2")), "{pairs:?}");
+    assert!(
+        pairs
+            .iter()
+            .all(|p| *p == ("0", "1") || *p == ("40", "pi/2")),
+        "{pairs:?}"
+    );
     // The point mass 20, latency 40 ms, c1 pi/2 is `formation run` of the edited file.
     let text = std::fs::read_to_string(scenario("paper-triangle"))
         .unwrap()
@@ -256,8 +272,17 @@ fn any_field_is_an_axis_and_its_rows_are_the_runs_of_the_edited_scenario() {
     assert_eq!(mine.len(), 2);
     for r in mine {
         let id: u64 = r["follower"].parse().unwrap();
-        let f = s["followers"].as_array().unwrap().iter().find(|f| f["id"] == id).unwrap();
-        assert_eq!(bits(&r["rms_err_l"]), json_bits(&f["rms_err_l"]), "follower {id}");
+        let f = s["followers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|f| f["id"] == id)
+            .unwrap();
+        assert_eq!(
+            bits(&r["rms_err_l"]),
+            json_bits(&f["rms_err_l"]),
+            "follower {id}"
+        );
         assert_eq!(r["status"], "ok");
     }
     // Not vacuous: the mass changed the numbers.
@@ -311,24 +336,56 @@ fn impossible_axes_and_options_exit_2_with_the_reason_before_any_run() {
     let tmp = temp_dir("sweeprefuse");
     let out = tmp.path().join("s");
     for (args, says) in [
-        (vec!["--vary", "gains.unified.c11=1,2"], "did you mean gains.unified.c1?"),
-        (vec!["--vary", "formation.folowers=3"], "did you mean formation.followers?"),
-        (vec!["--vary", "robot.mass=heavy"], "robot.mass"),
-        (vec!["--vary", "gains.unified.c1=1,-1"], "at gains.unified.c1=-1: gains.unified.c1: "),
-        (vec!["--vary", "followers[5].l_d=1"], "followers: has 2 entries"),
         (
-            vec!["--vary", "dt=0.001,0.0005", "--vary", "duration=1,2,3", "--zip", "dt,duration"],
+            vec!["--vary", "gains.unified.c11=1,2"],
+            "did you mean gains.unified.c1?",
+        ),
+        (
+            vec!["--vary", "formation.folowers=3"],
+            "did you mean formation.followers?",
+        ),
+        (vec!["--vary", "robot.mass=heavy"], "robot.mass"),
+        (
+            vec!["--vary", "gains.unified.c1=1,-1"],
+            "at gains.unified.c1=-1: gains.unified.c1: ",
+        ),
+        (
+            vec!["--vary", "followers[5].l_d=1"],
+            "followers: has 2 entries",
+        ),
+        (
+            vec![
+                "--vary",
+                "dt=0.001,0.0005",
+                "--vary",
+                "duration=1,2,3",
+                "--zip",
+                "dt,duration",
+            ],
             "dt has 2 values, duration has 3",
         ),
         (
-            vec!["--vary", "seed=0..100", "--vary", "robot.mass=1,2", "--max-runs", "150"],
+            vec![
+                "--vary",
+                "seed=0..100",
+                "--vary",
+                "robot.mass=1,2",
+                "--max-runs",
+                "150",
+            ],
             "more than --max-runs 150",
         ),
         (vec!["--seeds", "0"], "--seeds"),
         (vec!["--jobs", "0"], "--jobs"),
         (vec!["--log-every", "0"], "--log-every"),
-        (vec!["--latency", "-5ms"], "--latency: -5 ms is not a duration >= 0"),
-        (vec!["--vary", "latency=-5ms"], "--vary latency: -5 ms is not a duration >= 0"),
+        (
+            vec!["--latency", "-5ms"],
+            "--latency: -5 ms is not a duration >= 0",
+        ),
+        (
+            vec!["--vary", "latency=-5ms"],
+            "--vary latency: -5 ms is not a duration >= 0",
+        ),
         (vec!["--seeds", "2", "--vary", "seed=0,1"], "give one"),
     ] {
         let o = sweep(&out, &[&args[..], &["--duration", "1"]].concat());
@@ -377,12 +434,20 @@ fn a_signalled_sweep_stops_cleanly_keeps_what_finished_and_the_same_command_resu
         .spawn()
         .unwrap();
     let orch = child.id();
-    wait_until("a finished run and one in flight", Duration::from_mins(3), || {
-        complete_runs(&out) >= 1
-            && !children_of(orch).is_empty()
-            && iox_files_of(orch).iter().any(|f| f.starts_with("/dev/shm/"))
-            && iox_files_of(orch).iter().any(|f| f.starts_with("/tmp/iceoryx2/"))
-    });
+    wait_until(
+        "a finished run and one in flight",
+        Duration::from_mins(3),
+        || {
+            complete_runs(&out) >= 1
+                && !children_of(orch).is_empty()
+                && iox_files_of(orch)
+                    .iter()
+                    .any(|f| f.starts_with("/dev/shm/"))
+                && iox_files_of(orch)
+                    .iter()
+                    .any(|f| f.starts_with("/tmp/iceoryx2/"))
+        },
+    );
     let seen = Seen::now(orch);
     let _ = std::process::Command::new("kill")
         .args(["-TERM", &orch.to_string()])
@@ -393,9 +458,16 @@ fn a_signalled_sweep_stops_cleanly_keeps_what_finished_and_the_same_command_resu
     seen.assert_all_gone();
     let done = complete_runs(&out);
     assert!((1..6).contains(&done), "{done} runs done: {err}");
-    assert!(err.contains(&format!("interrupted by SIGTERM: {done} of 6 runs done")), "{err}");
+    assert!(
+        err.contains(&format!("interrupted by SIGTERM: {done} of 6 runs done")),
+        "{err}"
+    );
     let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
-    assert_eq!(rows_of(&csv).len(), 2 * done, "the rows of the finished runs: {csv}");
+    assert_eq!(
+        rows_of(&csv).len(),
+        2 * done,
+        "the rows of the finished runs: {csv}"
+    );
     // The run in flight stayed aside, its log readable up to its last step.
     let partial: Vec<_> = std::fs::read_dir(out.join("runs/.partial"))
         .unwrap()
@@ -410,16 +482,35 @@ fn a_signalled_sweep_stops_cleanly_keeps_what_finished_and_the_same_command_resu
         .find(|e| e.path().join("sweep-run.json").exists())
         .unwrap()
         .path();
-    let stamp = first_done.join("log.bin").metadata().unwrap().modified().unwrap();
+    let stamp = first_done
+        .join("log.bin")
+        .metadata()
+        .unwrap()
+        .modified()
+        .unwrap();
 
-    let o = run(&args(&out).iter().map(String::as_str).collect::<Vec<_>>(), Duration::from_mins(5));
+    let o = run(
+        &args(&out).iter().map(String::as_str).collect::<Vec<_>>(),
+        Duration::from_mins(5),
+    );
     assert_ok(&o);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains(&format!("resuming: {done} of 6 runs done")), "{err}");
+    assert!(
+        err.contains(&format!("resuming: {done} of 6 runs done")),
+        "{err}"
+    );
     assert_eq!(complete_runs(&out), 6);
-    let again = first_done.join("log.bin").metadata().unwrap().modified().unwrap();
+    let again = first_done
+        .join("log.bin")
+        .metadata()
+        .unwrap()
+        .modified()
+        .unwrap();
     assert_eq!(stamp, again, "a finished run is reused, not run again");
-    assert_ok(&run(&args(&whole).iter().map(String::as_str).collect::<Vec<_>>(), Duration::from_mins(5)));
+    assert_ok(&run(
+        &args(&whole).iter().map(String::as_str).collect::<Vec<_>>(),
+        Duration::from_mins(5),
+    ));
     assert!(
         std::fs::read_to_string(out.join("sweep.csv")).unwrap()
             == std::fs::read_to_string(whole.join("sweep.csv")).unwrap(),
@@ -435,5 +526,8 @@ fn a_signalled_sweep_stops_cleanly_keeps_what_finished_and_the_same_command_resu
     );
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("not a sweep's (log.bin)") && err.contains("--overwrite"), "{err}");
+    assert!(
+        err.contains("not a sweep's (log.bin)") && err.contains("--overwrite"),
+        "{err}"
+    );
 }

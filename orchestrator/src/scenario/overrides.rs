@@ -78,7 +78,9 @@ impl FieldPath {
             let (key, mut rest) = part.split_at(part.find('[').unwrap_or(part.len()));
             let key_ok = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
             if key.is_empty() || !key.chars().all(key_ok) {
-                return Err(bad("every part needs a name of letters, digits, `_` or `-`"));
+                return Err(bad(
+                    "every part needs a name of letters, digits, `_` or `-`",
+                ));
             }
             segs.push(Seg::Key(key.to_owned()));
             while !rest.is_empty() {
@@ -174,7 +176,8 @@ pub fn load_with(
     ov: &Overrides,
 ) -> Result<Loaded, OverrideError> {
     if sets.is_empty() {
-        return load_str(&src.label, &src.text, ov).map_err(|e| OverrideError::Invalid(e.to_string()));
+        return load_str(&src.label, &src.text, ov)
+            .map_err(|e| OverrideError::Invalid(e.to_string()));
     }
     let mut tree: toml::Table = toml::from_str(&src.text)
         .map_err(|e| OverrideError::Invalid(format!("{}: {}", src.label, e.message())))?;
@@ -206,11 +209,21 @@ fn set(tree: &mut toml::Table, path: &FieldPath, value: &toml::Value) -> Result<
             (Seg::Index(i), toml::Value::Array(a)) => {
                 let len = a.len();
                 a.get_mut(*i).ok_or_else(|| {
-                    shape(n, format!("has {len} entries (indices 0 to {}), no [{i}]", len as i64 - 1))
+                    shape(
+                        n,
+                        format!(
+                            "has {len} entries (indices 0 to {}), no [{i}]",
+                            len as i64 - 1
+                        ),
+                    )
                 })?
             }
             (_, other) => {
-                let kind = if matches!(seg, Seg::Key(_)) { "table" } else { "array" };
+                let kind = if matches!(seg, Seg::Key(_)) {
+                    "table"
+                } else {
+                    "array"
+                };
                 return Err(shape(n, format!("is a {}, not a {kind}", other.type_str())));
             }
         };
@@ -242,7 +255,11 @@ fn explain(e: ScenarioError, sets: &[(&FieldPath, &toml::Value)]) -> OverrideErr
         let valid = expected_names(&what);
         // The override that brought the name in, and where in it.
         for (path, _) in sets {
-            let Some(n) = path.segs.iter().position(|s| *s == Seg::Key(unknown.clone())) else {
+            let Some(n) = path
+                .segs
+                .iter()
+                .position(|s| *s == Seg::Key(unknown.clone()))
+            else {
                 continue;
             };
             let parent = path.prefix(n);
@@ -346,7 +363,11 @@ mod tests {
         let p = FieldPath::parse("followers[2].l_d").unwrap();
         assert_eq!(
             p.segs,
-            [Seg::Key("followers".into()), Seg::Index(2), Seg::Key("l_d".into())]
+            [
+                Seg::Key("followers".into()),
+                Seg::Index(2),
+                Seg::Key("l_d".into())
+            ]
         );
         assert_eq!(p.prefix(2), "followers[2]");
         for bad in ["", "a..b", "a[x]", "a[1", "a[1]b", "a b"] {
@@ -365,10 +386,17 @@ mod tests {
         // An expression and a unit, as in the file.
         let j = load(
             "paper-triangle",
-            &[("network.jitter", "{ kind = \"normal\", std = \"10ms\" }"), ("robot.mass", "2*pi")],
+            &[
+                ("network.jitter", "{ kind = \"normal\", std = \"10ms\" }"),
+                ("robot.mass", "2*pi"),
+            ],
         );
         let j = j.unwrap();
-        assert!(j.resolved_toml.contains("6.283185307179586"), "{}", j.resolved_toml);
+        assert!(
+            j.resolved_toml.contains("6.283185307179586"),
+            "{}",
+            j.resolved_toml
+        );
         let f = load("paper-triangle", &[("followers[1].l_d", "123")]).unwrap();
         assert_eq!(f.spec.slots()[2].map(|s| s.0), Some(123.0));
         assert_ne!(f.spec.slots()[1].map(|s| s.0), Some(123.0));
@@ -381,7 +409,10 @@ mod tests {
     fn an_unknown_field_names_the_nearest_valid_ones() {
         let e = load("paper-triangle", &[("gains.unified.c11", "1")]).unwrap_err();
         let m = e.to_string();
-        assert!(m.starts_with("gains.unified.c11: no such field; did you mean gains.unified.c1"), "{m}");
+        assert!(
+            m.starts_with("gains.unified.c11: no such field; did you mean gains.unified.c1"),
+            "{m}"
+        );
         let e = load("paper-triangle", &[("gain.unified.c1", "1")]).unwrap_err();
         assert!(e.to_string().contains("did you mean gains?"), "{e}");
         let e = load("paper-triangle", &[("zzzzzzzz", "1")]).unwrap_err();
@@ -390,16 +421,32 @@ mod tests {
 
     #[test]
     fn wrong_types_bad_values_and_bad_shapes_are_refused_without_a_line_of_the_rewrite() {
-        let m = load("chain-100", &[("formation.followers", "0")]).unwrap_err().to_string();
+        let m = load("chain-100", &[("formation.followers", "0")])
+            .unwrap_err()
+            .to_string();
         assert!(m.starts_with("formation.followers: "), "{m}");
-        let m = load("chain-100", &[("formation.followers", "ten")]).unwrap_err().to_string();
-        assert!(m.contains("formation.followers") && m.contains("ten"), "{m}");
-        let m = load("paper-triangle", &[("gains.unified.c1", "-1")]).unwrap_err().to_string();
+        let m = load("chain-100", &[("formation.followers", "ten")])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.contains("formation.followers") && m.contains("ten"),
+            "{m}"
+        );
+        let m = load("paper-triangle", &[("gains.unified.c1", "-1")])
+            .unwrap_err()
+            .to_string();
         assert!(m.starts_with("gains.unified.c1: "), "{m}");
         assert!(!m.contains("toml:"), "no line of the rewritten text: {m}");
-        let m = load("paper-triangle", &[("followers[7].l_d", "1")]).unwrap_err().to_string();
-        assert!(m.starts_with("followers: has 2 entries (indices 0 to 1), no [7]"), "{m}");
-        let m = load("paper-triangle", &[("dt.x", "1")]).unwrap_err().to_string();
+        let m = load("paper-triangle", &[("followers[7].l_d", "1")])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.starts_with("followers: has 2 entries (indices 0 to 1), no [7]"),
+            "{m}"
+        );
+        let m = load("paper-triangle", &[("dt.x", "1")])
+            .unwrap_err()
+            .to_string();
         assert!(m.starts_with("dt: is a float, not a table"), "{m}");
     }
 }

@@ -7,7 +7,14 @@ use crate::scenario::Dur;
 use crate::scenario::overrides::{FieldPath, parse_value};
 
 /// The run options an axis may vary, beside the scenario's fields.
-pub const RUN_OPTIONS: [&str; 6] = ["latency", "loss", "jitter", "stale", "seed", "agents-per-process"];
+pub const RUN_OPTIONS: [&str; 6] = [
+    "latency",
+    "loss",
+    "jitter",
+    "stale",
+    "seed",
+    "agents-per-process",
+];
 
 /// What one axis varies, and its values.
 #[derive(Debug, Clone)]
@@ -47,9 +54,9 @@ impl Axis {
 
     /// Parses `FIELD=V1,V2,...` of `--vary`.
     pub fn parse_vary(s: &str) -> Result<Self, String> {
-        let (name, list) = s
-            .split_once('=')
-            .ok_or_else(|| format!("--vary {s}: expected FIELD=V1,V2,... (like gains.unified.c1=0.5,1,2)"))?;
+        let (name, list) = s.split_once('=').ok_or_else(|| {
+            format!("--vary {s}: expected FIELD=V1,V2,... (like gains.unified.c1=0.5,1,2)")
+        })?;
         let name = name.trim();
         Self::parse(name, list).map_err(|e| format!("--vary {name}: {e}"))
     }
@@ -66,7 +73,11 @@ impl Axis {
                 if let Some(d) = durs.iter().find(|d| d.value() < 0.0) {
                     return Err(format!("{d} is not a duration >= 0"));
                 }
-                if name == "latency" { Values::Latency(durs) } else { Values::Jitter(durs) }
+                if name == "latency" {
+                    Values::Latency(durs)
+                } else {
+                    Values::Jitter(durs)
+                }
             }
             "loss" => Values::Loss(
                 texts
@@ -79,9 +90,9 @@ impl Axis {
             ),
             "stale" => Values::Stale(texts.clone()),
             "seed" => Values::Seed(seeds(&texts)?),
-            "agents-per-process" => Values::Hosting(
-                texts.iter().map(|t| t.parse()).collect::<Result<_, _>>()?,
-            ),
+            "agents-per-process" => {
+                Values::Hosting(texts.iter().map(|t| t.parse()).collect::<Result<_, _>>()?)
+            }
             field => Values::Field(
                 FieldPath::parse(field).map_err(|e| e.to_string())?,
                 texts.iter().map(|t| parse_value(t)).collect(),
@@ -206,13 +217,20 @@ impl Grid {
         let mut group: Vec<Option<usize>> = vec![None; axes.len()];
         for (z, names) in zips.iter().enumerate() {
             if names.len() < 2 {
-                return Err(format!("--zip {}: name two axes or more, comma separated", names.join(",")));
+                return Err(format!(
+                    "--zip {}: name two axes or more, comma separated",
+                    names.join(",")
+                ));
             }
             let mut len = None;
             for n in names {
                 let i = axes.iter().position(|a| a.name == *n).ok_or_else(|| {
                     let have: Vec<&str> = axes.iter().map(|a| a.name.as_str()).collect();
-                    format!("--zip {}: {n} is not an axis of this sweep (axes: {})", names.join(","), have.join(", "))
+                    format!(
+                        "--zip {}: {n} is not an axis of this sweep (axes: {})",
+                        names.join(","),
+                        have.join(", ")
+                    )
                 })?;
                 if group[i].is_some() {
                     return Err(format!("--zip: the axis {n} is zipped twice"));
@@ -288,13 +306,21 @@ mod tests {
 
     #[test]
     fn the_grid_is_the_product_with_the_last_axis_fastest_and_zipped_axes_paired() {
-        let g = Grid::new(vec![axis("latency", "0,20,50ms"), axis("seed", "0..2")], &[]).unwrap();
+        let g = Grid::new(
+            vec![axis("latency", "0,20,50ms"), axis("seed", "0..2")],
+            &[],
+        )
+        .unwrap();
         assert_eq!(g.size(), Some(6));
         let pts: Vec<Vec<usize>> = (0..6).map(|k| g.point(k)).collect();
         assert_eq!(pts, [[0, 0], [0, 1], [1, 0], [1, 1], [2, 0], [2, 1]]);
         let z = vec![vec!["dt".to_owned(), "duration".to_owned()]];
         let g = Grid::new(
-            vec![axis("dt", "0.001,0.0005"), axis("loss", "0,0.1,0.2"), axis("duration", "1,2")],
+            vec![
+                axis("dt", "0.001,0.0005"),
+                axis("loss", "0,0.1,0.2"),
+                axis("duration", "1,2"),
+            ],
             &z,
         )
         .unwrap();
@@ -312,8 +338,14 @@ mod tests {
     #[test]
     fn run_options_parse_their_own_way_and_refuse_bad_values() {
         assert_eq!(axis("seed", "0..3,7").texts, ["0", "1", "2", "7"]);
-        assert_eq!(axis("latency", "0,20,50ms").cell(1, 0.0005), Cell::Float(20.0));
-        assert_eq!(axis("latency", "0,40 steps").cell(1, 0.0005), Cell::Float(20.0));
+        assert_eq!(
+            axis("latency", "0,20,50ms").cell(1, 0.0005),
+            Cell::Float(20.0)
+        );
+        assert_eq!(
+            axis("latency", "0,40 steps").cell(1, 0.0005),
+            Cell::Float(20.0)
+        );
         assert_eq!(axis("latency", "0,20").column(), "latency_ms");
         for (name, list) in [
             ("loss", "0,1.5"),
@@ -332,9 +364,21 @@ mod tests {
 
     #[test]
     fn field_columns_are_typed_by_their_values() {
-        assert_eq!(axis("formation.followers", "10,30").cell(0, 1.0), Cell::Int(10));
-        assert_eq!(axis("gains.unified.c1", "1,0.5").cell(0, 1.0), Cell::Float(1.0));
-        assert_eq!(axis("scheme", "paper,unified").cell(1, 1.0), Cell::Text("unified".into()));
-        assert_eq!(axis("leader.pose", "pi/2,1").cell(1, 1.0), Cell::Text("1".into()));
+        assert_eq!(
+            axis("formation.followers", "10,30").cell(0, 1.0),
+            Cell::Int(10)
+        );
+        assert_eq!(
+            axis("gains.unified.c1", "1,0.5").cell(0, 1.0),
+            Cell::Float(1.0)
+        );
+        assert_eq!(
+            axis("scheme", "paper,unified").cell(1, 1.0),
+            Cell::Text("unified".into())
+        );
+        assert_eq!(
+            axis("leader.pose", "pi/2,1").cell(1, 1.0),
+            Cell::Text("1".into())
+        );
     }
 }

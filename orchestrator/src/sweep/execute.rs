@@ -1,7 +1,7 @@
 //! Running the jobs of a sweep, `--jobs` at a time, each into its folder under `runs/`.
 
-use super::plan::Settings;
 use super::jobs::Job;
+use super::plan::Settings;
 use crate::process::{Placement, ProcessOptions, run_multi_process};
 use crate::record::sweep_point::Point;
 use crate::run::{RunOptions, run_in_process};

@@ -31,12 +31,21 @@ pub struct Marker {
 /// Names a sweep writes at the top of its folder; `--overwrite` removes a folder's files only
 /// when each is one of these or a run's (so that it never empties a folder of other things).
 fn removable(name: &str) -> bool {
-    const RUN_FILES: [&str; 6] = ["log.bin", "summary.json", "scenario.toml", "ipc.json", "runs", "experiment.toml"];
+    const RUN_FILES: [&str; 6] = [
+        "log.bin",
+        "summary.json",
+        "scenario.toml",
+        "ipc.json",
+        "runs",
+        "experiment.toml",
+    ];
     RUN_FILES.contains(&name)
         || name.starts_with("sweep")
-        || [".png", ".svg", ".csv", ".parquet", ".mcap", ".tmp", ".jsonl"]
-            .iter()
-            .any(|e| name.ends_with(e))
+        || [
+            ".png", ".svg", ".csv", ".parquet", ".mcap", ".tmp", ".jsonl",
+        ]
+        .iter()
+        .any(|e| name.ends_with(e))
 }
 
 /// Makes `out` ready: created and marked when new or empty; kept (to resume) when it is a
@@ -134,7 +143,8 @@ pub fn complete(out: &Path, job: &Job, point: &Point) -> std::io::Result<()> {
 /// that did not fail.
 pub fn finished(out: &Path, job: &Job) -> Option<Point> {
     let dir = final_dir(out, job);
-    let marker: Marker = serde_json::from_str(&std::fs::read_to_string(dir.join(MARKER)).ok()?).ok()?;
+    let marker: Marker =
+        serde_json::from_str(&std::fs::read_to_string(dir.join(MARKER)).ok()?).ok()?;
     if marker.hash != job.hash || marker.status == "failed" {
         return None;
     }
@@ -158,9 +168,15 @@ mod tests {
     fn a_folder_of_something_else_is_refused_and_overwrite_removes_only_run_files() {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("s");
-        assert!(!prepare(&out, false, false).unwrap(), "a new folder is not resumed");
+        assert!(
+            !prepare(&out, false, false).unwrap(),
+            "a new folder is not resumed"
+        );
         assert!(out.join(MANIFEST).exists() && out.join("runs").is_dir());
-        assert!(prepare(&out, false, false).unwrap(), "a sweep's own folder resumes");
+        assert!(
+            prepare(&out, false, false).unwrap(),
+            "a sweep's own folder resumes"
+        );
         std::fs::write(out.join("sweep.csv"), "x").unwrap();
         assert!(!prepare(&out, true, false).unwrap(), "--fresh starts over");
         assert!(!out.join("sweep.csv").exists());
@@ -170,7 +186,10 @@ mod tests {
         std::fs::write(run.join("log.bin"), "x").unwrap();
         std::fs::write(run.join("trajectories.png"), "x").unwrap();
         let e = prepare(&run, false, false).unwrap_err();
-        assert!(e.contains("log.bin, trajectories.png") && e.contains("--overwrite"), "{e}");
+        assert!(
+            e.contains("log.bin, trajectories.png") && e.contains("--overwrite"),
+            "{e}"
+        );
         assert!(!prepare(&run, false, true).unwrap());
         assert!(!run.join("log.bin").exists());
 
@@ -178,7 +197,10 @@ mod tests {
         std::fs::create_dir_all(&home).unwrap();
         std::fs::write(home.join("thesis.tex"), "x").unwrap();
         let e = prepare(&home, false, true).unwrap_err();
-        assert!(e.contains("thesis.tex") && e.contains("not removing"), "{e}");
+        assert!(
+            e.contains("thesis.tex") && e.contains("not removing"),
+            "{e}"
+        );
         assert!(home.join("thesis.tex").exists());
     }
 }

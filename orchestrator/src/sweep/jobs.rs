@@ -94,7 +94,6 @@ fn at_point(grid: &Grid, at: &[usize], e: &OverrideError) -> String {
     format!("at {}: {e}", point.join(", "))
 }
 
-
 /// `name=value` with every character that does not belong in a file name made `_`.
 fn folder_part(name: &str, value: &str) -> String {
     let keep = |c: char| c.is_ascii_alphanumeric() || "._+=".contains(c);
@@ -108,8 +107,15 @@ fn folder_part(name: &str, value: &str) -> String {
 }
 
 fn hash(resolved: &str, hosting: Hosting, base: &Base) -> String {
-    let mode = if base.in_process { "in-process" } else { "multi-process" };
-    let opts = format!("\nlog_every={} {mode} hosting={hosting:?}\n", base.log_every);
+    let mode = if base.in_process {
+        "in-process"
+    } else {
+        "multi-process"
+    };
+    let opts = format!(
+        "\nlog_every={} {mode} hosting={hosting:?}\n",
+        base.log_every
+    );
     crate::record::summary::sha256_hex([resolved, &opts].concat().as_bytes())
 }
 
@@ -127,16 +133,25 @@ mod tests {
             log_every: 100,
             in_process: true,
         };
-        let axes = axes.iter().map(|(n, l)| Axis::parse(n, l).unwrap()).collect();
+        let axes = axes
+            .iter()
+            .map(|(n, l)| Axis::parse(n, l).unwrap())
+            .collect();
         let grid = Grid::new(axes, &[])?;
-        (0..grid.size().unwrap()).map(|k| job(&base, &grid, k)).collect()
+        (0..grid.size().unwrap())
+            .map(|k| job(&base, &grid, k))
+            .collect()
     }
 
     #[test]
     fn every_point_gets_its_values_a_folder_and_a_hash_of_what_it_runs() {
         let j = jobs(
             "paper-triangle",
-            &[("gains.unified.c1", "0.5,2"), ("latency", "0,20ms"), ("seed", "0..2")],
+            &[
+                ("gains.unified.c1", "0.5,2"),
+                ("latency", "0,20ms"),
+                ("seed", "0..2"),
+            ],
         )
         .unwrap();
         assert_eq!(j.len(), 8);
@@ -148,14 +163,29 @@ mod tests {
         hashes.sort_unstable();
         hashes.dedup();
         assert_eq!(hashes.len(), 8, "every run differs");
-        let again = jobs("paper-triangle", &[("gains.unified.c1", "0.5,2"), ("latency", "0,20ms"), ("seed", "0..2")]).unwrap();
+        let again = jobs(
+            "paper-triangle",
+            &[
+                ("gains.unified.c1", "0.5,2"),
+                ("latency", "0,20ms"),
+                ("seed", "0..2"),
+            ],
+        )
+        .unwrap();
         assert_eq!(again[5].hash, j[5].hash, "the same run, the same hash");
     }
 
     #[test]
     fn a_point_the_scenario_refuses_is_named() {
-        let e = jobs("paper-triangle", &[("seed", "0,1"), ("gains.unified.c1", "1,-1")]).unwrap_err();
-        assert!(e.starts_with("at seed=0, gains.unified.c1=-1: gains.unified.c1: "), "{e}");
+        let e = jobs(
+            "paper-triangle",
+            &[("seed", "0,1"), ("gains.unified.c1", "1,-1")],
+        )
+        .unwrap_err();
+        assert!(
+            e.starts_with("at seed=0, gains.unified.c1=-1: gains.unified.c1: "),
+            "{e}"
+        );
         let e = jobs("paper-triangle", &[("gains.unifed.c1", "1")]).unwrap_err();
         assert!(e.contains("did you mean gains.unified?"), "{e}");
     }

@@ -132,7 +132,10 @@ pub struct SweepArgs {
 /// Parses `0,10,50,100ms` or `0,40 steps` (a unit at the end applies to every bare number);
 /// every latency must be >= 0.
 pub fn parse_latencies(s: &str) -> Result<Vec<crate::scenario::Dur>, String> {
-    match Axis::parse("latency", s).map_err(|e| format!("--latency: {e}"))?.values {
+    match Axis::parse("latency", s)
+        .map_err(|e| format!("--latency: {e}"))?
+        .values
+    {
         axes::Values::Latency(v) => Ok(v),
         _ => unreachable!("the latency axis holds durations"),
     }
@@ -158,7 +161,9 @@ fn load_jobs(plan: &Plan, max_runs: usize) -> Result<(Vec<String>, Vec<Job>), St
         log_every: s.log_every,
         in_process: s.in_process,
     };
-    let jobs = (0..n).map(|k| jobs::job(&base, &grid, k)).collect::<Result<Vec<_>, _>>()?;
+    let jobs = (0..n)
+        .map(|k| jobs::job(&base, &grid, k))
+        .collect::<Result<Vec<_>, _>>()?;
     let specs: Vec<&crate::spec::RunSpec> = jobs.iter().map(|j| &j.loaded.spec).collect();
     let agent_processes = (!s.in_process).then(|| {
         jobs.iter()
@@ -192,7 +197,12 @@ fn write_tables(out: &Path, columns: &[String], points: &[Point]) -> Result<(), 
 }
 
 /// Writes the tables and the sweep figures, prints the table (and the JSON with `--json`).
-fn write_outputs(a: &SweepArgs, s: &Settings, columns: &[String], points: &[Point]) -> Result<(), String> {
+fn write_outputs(
+    a: &SweepArgs,
+    s: &Settings,
+    columns: &[String],
+    points: &[Point],
+) -> Result<(), String> {
     write_tables(&s.out, columns, points)?;
     let files = crate::plot::sweep::write_sweep_plots(&s.out, points)
         .map_err(|e| format!("sweep plots: {e}"))?;

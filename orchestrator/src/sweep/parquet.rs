@@ -23,10 +23,14 @@ fn schema(t: &Table) -> parquet::errors::Result<Type> {
                 Ty::Text => Type::primitive_type_builder(name, Physical::BYTE_ARRAY)
                     .with_logical_type(Some(LogicalType::String)),
             };
-            b.with_repetition(Repetition::OPTIONAL).build().map(Arc::new)
+            b.with_repetition(Repetition::OPTIONAL)
+                .build()
+                .map(Arc::new)
         })
         .collect::<parquet::errors::Result<Vec<_>>>()?;
-    Type::group_type_builder("sweep").with_fields(fields).build()
+    Type::group_type_builder("sweep")
+        .with_fields(fields)
+        .build()
 }
 
 /// `t` as the bytes of a Parquet file.
@@ -43,22 +47,37 @@ pub fn to_parquet(t: &Table) -> parquet::errors::Result<Vec<u8>> {
         let mut col = group.next_column()?.expect("one writer per column");
         match ty {
             Ty::I64 => {
-                let v: Vec<i64> = cells.filter_map(|v| if let Val::I(n) = v { Some(*n) } else { None }).collect();
-                col.typed::<Int64Type>().write_batch(&v, Some(&defs), None)?;
+                let v: Vec<i64> = cells
+                    .filter_map(|v| if let Val::I(n) = v { Some(*n) } else { None })
+                    .collect();
+                col.typed::<Int64Type>()
+                    .write_batch(&v, Some(&defs), None)?;
             }
             Ty::F64 => {
-                let v: Vec<f64> = cells.filter_map(|v| if let Val::F(x) = v { Some(*x) } else { None }).collect();
-                col.typed::<DoubleType>().write_batch(&v, Some(&defs), None)?;
+                let v: Vec<f64> = cells
+                    .filter_map(|v| if let Val::F(x) = v { Some(*x) } else { None })
+                    .collect();
+                col.typed::<DoubleType>()
+                    .write_batch(&v, Some(&defs), None)?;
             }
             Ty::Bool => {
-                let v: Vec<bool> = cells.filter_map(|v| if let Val::B(b) = v { Some(*b) } else { None }).collect();
+                let v: Vec<bool> = cells
+                    .filter_map(|v| if let Val::B(b) = v { Some(*b) } else { None })
+                    .collect();
                 col.typed::<BoolType>().write_batch(&v, Some(&defs), None)?;
             }
             Ty::Text => {
                 let v: Vec<ByteArray> = cells
-                    .filter_map(|v| if let Val::S(s) = v { Some(ByteArray::from(s.as_str())) } else { None })
+                    .filter_map(|v| {
+                        if let Val::S(s) = v {
+                            Some(ByteArray::from(s.as_str()))
+                        } else {
+                            None
+                        }
+                    })
                     .collect();
-                col.typed::<ByteArrayType>().write_batch(&v, Some(&defs), None)?;
+                col.typed::<ByteArrayType>()
+                    .write_batch(&v, Some(&defs), None)?;
             }
         }
         col.close()?;
@@ -76,7 +95,12 @@ mod tests {
     #[test]
     fn the_table_reads_back_with_its_types_and_nulls() {
         let t = Table {
-            names: vec!["gains.unified.c1".into(), "seed".into(), "ok".into(), "status".into()],
+            names: vec![
+                "gains.unified.c1".into(),
+                "seed".into(),
+                "ok".into(),
+                "status".into(),
+            ],
             types: vec![Ty::F64, Ty::I64, Ty::Bool, Ty::Text],
             rows: vec![
                 vec![Val::F(0.5), Val::I(3), Val::B(true), Val::S("ok".into())],
@@ -93,7 +117,13 @@ mod tests {
             .unwrap()
             .map(|row| row.unwrap().to_string())
             .collect();
-        assert_eq!(rows[0], "{gains.unified.c1: 0.5, seed: 3, ok: true, status: \"ok\"}");
-        assert_eq!(rows[1], "{gains.unified.c1: null, seed: 4, ok: null, status: \"failed\"}");
+        assert_eq!(
+            rows[0],
+            "{gains.unified.c1: 0.5, seed: 3, ok: true, status: \"ok\"}"
+        );
+        assert_eq!(
+            rows[1],
+            "{gains.unified.c1: null, seed: 4, ok: null, status: \"failed\"}"
+        );
     }
 }

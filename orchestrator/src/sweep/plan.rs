@@ -135,7 +135,9 @@ fn from_experiment(a: &SweepArgs, path: &Path) -> Result<Plan, String> {
             return Err(format!("{label}: sweep.scenario and [scenario]: give one"));
         }
         (None, None) => {
-            return Err(format!("{label}: sweep.scenario or a [scenario] table is needed"));
+            return Err(format!(
+                "{label}: sweep.scenario or a [scenario] table is needed"
+            ));
         }
         (None, Some(table)) => Source {
             label: format!("{label} [scenario]"),
@@ -143,7 +145,11 @@ fn from_experiment(a: &SweepArgs, path: &Path) -> Result<Plan, String> {
         },
         (Some(name), None) => {
             let beside = path.parent().unwrap_or(Path::new(".")).join(name);
-            let name = if beside.exists() { beside.display().to_string() } else { name.clone() };
+            let name = if beside.exists() {
+                beside.display().to_string()
+            } else {
+                name.clone()
+            };
             source(&name).map_err(|e| format!("{label}: sweep.scenario: {e}"))?
         }
     };

@@ -24,7 +24,10 @@ pub fn sweep_json(columns: &[String], points: &[Point]) -> String {
             row.insert("run".into(), p.name.as_str().into());
             row.insert("status".into(), p.status.into());
             row.insert("reason".into(), p.reason.as_str().into());
-            row.insert("summary".into(), serde_json::to_value(&p.summary).expect("serialisable"));
+            row.insert(
+                "summary".into(),
+                serde_json::to_value(&p.summary).expect("serialisable"),
+            );
             serde_json::Value::Object(row)
         })
         .collect();
@@ -119,6 +122,12 @@ mod tests {
             depth: vec![],
         };
         let csv = sweep_csv(&["a.b".into(), "stale".into()], &[p]);
-        assert!(csv.lines().nth(1).unwrap().starts_with("\"[1, 2]\",hold,0,"), "{csv}");
+        assert!(
+            csv.lines()
+                .nth(1)
+                .unwrap()
+                .starts_with("\"[1, 2]\",hold,0,"),
+            "{csv}"
+        );
     }
 }

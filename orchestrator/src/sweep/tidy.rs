@@ -146,7 +146,12 @@ impl Table {
     /// The table as CSV: numbers shortest round trip, empty cells for nothing, text quoted when
     /// it holds a comma, a quote, a space or a line break.
     pub fn csv(&self) -> String {
-        let mut s = self.names.iter().map(|n| csv_text(n)).collect::<Vec<_>>().join(",");
+        let mut s = self
+            .names
+            .iter()
+            .map(|n| csv_text(n))
+            .collect::<Vec<_>>()
+            .join(",");
         s.push('\n');
         for row in &self.rows {
             for (i, v) in row.iter().enumerate() {
