@@ -337,6 +337,11 @@ fn edit_distance(a: &str, b: &str) -> usize {
 mod tests {
     use super::*;
 
+    /// The label the resolved text of paper-triangle names as its origin.
+    fn src_label() -> String {
+        source("paper-triangle").unwrap().label
+    }
+
     fn load(name: &str, sets: &[(&str, &str)]) -> Result<Loaded, OverrideError> {
         let src = source(name).unwrap();
         let paths: Vec<(FieldPath, toml::Value)> = sets
@@ -401,7 +406,7 @@ mod tests {
         assert_eq!(f.spec.slots()[2].map(|s| s.0), Some(123.0));
         assert_ne!(f.spec.slots()[1].map(|s| s.0), Some(123.0));
         // The same scenario loads back bit for bit from its resolved text.
-        let again = load_str("x", &f.resolved_toml, &Overrides::default()).unwrap();
+        let again = load_str(&src_label(), &f.resolved_toml, &Overrides::default()).unwrap();
         assert_eq!(again.resolved_toml, f.resolved_toml);
     }
 
