@@ -6,6 +6,7 @@ use crate::follower::{Follower, FollowerGains, Scheme, Slot};
 use crate::leader::KanayamaGains;
 use crate::link::{BufferError, LinkModel, LinkReceiver, Stale, predict};
 use crate::reference::{Path, PathError, Sampler};
+use crate::schedule::{self, AgentEvent, Change, Cursor};
 use crate::torque::{Mrac, MracParams, RateFilter};
 use ipc_types::agents_to_plant::{Command, Mode};
 use ipc_types::plant_to_agents::RobotState;
@@ -85,6 +86,9 @@ pub struct AgentConfig {
     /// Seed of the link's random draws (the run seed).
     #[serde(default)]
     pub seed: u64,
+    /// Planned changes during the run (link, slot), in any order; empty for most runs.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<AgentEvent>,
 }
 
 /// Errors of [`Agent::new`].
@@ -138,6 +142,8 @@ pub struct Agent {
     saturation: Saturation,
     inner: Inner,
     tau_f: f64,
+    /// The planned changes still to come.
+    schedule: Cursor,
 }
 
 impl Agent {
@@ -159,8 +165,11 @@ impl Agent {
                 gains,
             } => Outer::Follower {
                 parent: *parent,
-                link: (!cfg.link.is_ideal())
-                    .then(|| LinkReceiver::try_new(cfg.link, cfg.seed, u64::from(cfg.robot)))
+                link: (!cfg.link.is_ideal() || schedule::touches_link(&cfg.events))
+                    .then(|| {
+                        let slots = schedule::ring_slots(&cfg.link, &cfg.events);
+                        LinkReceiver::try_with_slots(cfg.link, slots, cfg.seed, cfg.robot.into())
+                    })
                     .transpose()
                     .map_err(|source| AgentError::LinkBuffer {
                         robot: cfg.robot,
@@ -190,7 +199,36 @@ impl Agent {
             saturation: cfg.saturation,
             inner,
             tau_f: cfg.mrac.tau_f,
+            schedule: Cursor::new(&cfg.events),
         })
+    }
+
+    /// Applies the planned changes due at step `k`.
+    #[cold]
+    fn apply_events(&mut self, k: Step) {
+        let Outer::Follower {
+            law, link, stale, ..
+        } = &mut self.outer
+        else {
+            self.schedule.take(k);
+            return;
+        };
+        for e in self.schedule.take(k) {
+            match e.change {
+                Change::Link(m) => {
+                    if let Some(l) = link {
+                        l.set_model(m);
+                    }
+                }
+                Change::Outage(on) => {
+                    if let Some(l) = link {
+                        l.set_outage(on);
+                    }
+                }
+                Change::Stale(s) => *stale = s,
+                Change::Slot { l_d, phi_d } => law.set_slot(Slot { l_d, phi_d }),
+            }
+        }
     }
 
     /// The command of step `k` from the states of step `k` as the plant published them.
@@ -199,6 +237,9 @@ impl Agent {
     /// multi-process run: it reads only the robot's own entry and its parent's.
     #[inline]
     pub fn step(&mut self, k: Step, states: &[RobotState]) -> Command {
+        if k >= self.schedule.next_step {
+            self.apply_events(k);
+        }
         let own = states[self.robot as usize];
         match &mut self.outer {
             Outer::Leader { .. } => self.command(k, &own, None),
@@ -298,6 +339,7 @@ mod tests {
             link: LinkModel::default(),
             stale: Stale::Hold,
             seed: 0,
+            events: Vec::new(),
         }
     }
 

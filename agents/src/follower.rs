@@ -443,6 +443,11 @@ impl Follower {
         }
     }
 
+    /// Holds `slot` from now on (a formation change); the mode and its timers carry on.
+    pub fn set_slot(&mut self, slot: Slot) {
+        self.offset = slot.offset();
+    }
+
     fn case1(&self, e: &Errors) -> (f64, f64) {
         match self.scheme {
             Scheme::Paper => case1_printed(&self.gains.case1, e),

@@ -4,7 +4,8 @@
 //! * [`leader`]: the Kanayama tracking law (control-laws.md section 4);
 //! * [`follower`]: the l-phi follower laws: `paper`, `corrected` and `unified` (sections 5-8);
 //! * [`torque`]: the adaptive velocity-tracking torque law, MRAC with projection (section 10);
-//! * [`agent`]: one robot's whole controller, [`Agent::command`] per step.
+//! * [`agent`]: one robot's whole controller, [`Agent::command`] per step;
+//! * [`schedule`]: the changes planned during a run (link, slot), applied at their step.
 //!
 //! Nothing here reads a clock, a file or a global random number generator; the agent process
 //! (`src/main.rs`) only moves data between iceoryx2 and [`Agent`].
@@ -16,6 +17,7 @@ pub mod link;
 #[cfg(feature = "process")]
 pub mod process;
 pub mod reference;
+pub mod schedule;
 pub mod torque;
 
 pub use agent::{Agent, AgentConfig, AgentError, Role, Saturation};

@@ -151,6 +151,8 @@ pub struct LinkReceiver {
     held: Option<(u64, RobotState)>,
     bad: bool,
     last_deliver: u64,
+    /// Every message sent is dropped (an outage event).
+    outage: bool,
 }
 
 /// The receive ring of `model` cannot be allocated (see [`LinkReceiver::buffer_bytes`]).
@@ -194,11 +196,22 @@ impl LinkReceiver {
     /// The receiver of link `link` for a run with `seed`, or why its receive ring cannot be
     /// allocated (too large for the address space or refused by the allocator), never an abort.
     pub fn try_new(model: LinkModel, seed: u64, link: u64) -> Result<Self, BufferError> {
-        let slots = Self::ring_slots(&model);
+        Self::try_with_slots(model, Self::ring_slots(&model), seed, link)
+    }
+
+    /// [`LinkReceiver::try_new`] with a ring of `slots` (at least `ring_slots(&model)`): room for
+    /// the longer delays of models a schedule switches to later ([`LinkReceiver::set_model`]).
+    pub fn try_with_slots(
+        model: LinkModel,
+        slots: u64,
+        seed: u64,
+        link: u64,
+    ) -> Result<Self, BufferError> {
+        let slots = slots.max(Self::ring_slots(&model));
         let err = BufferError {
             slots,
-            bytes: Self::buffer_bytes(&model),
-            delay: model.delay.max(model.max_delay),
+            bytes: u128::from(slots) * Self::SLOT_BYTES as u128,
+            delay: slots - 1,
         };
         let cap = usize::try_from(slots).map_err(|_| err)?;
         let mut ring = Vec::new();
@@ -212,12 +225,34 @@ impl LinkReceiver {
             held: None,
             bad: false,
             last_deliver: 0,
+            outage: false,
         })
+    }
+
+    /// Messages sent from now on follow `model`; those in flight keep their delivery step.
+    ///
+    /// # Panics
+    /// If `model` needs more ring slots than the receiver was built with.
+    pub fn set_model(&mut self, model: LinkModel) {
+        assert!(
+            Self::ring_slots(&model) <= self.ring.len() as u64,
+            "the receive ring was sized for every model of the schedule"
+        );
+        self.model = model;
+    }
+
+    /// `true`: every message sent from now on is dropped (no draw is taken); `false`: the model
+    /// decides again.
+    pub fn set_outage(&mut self, outage: bool) {
+        self.outage = outage;
     }
 
     /// The fate of the message sent at step `k`: its delivery step, or [`DROPPED`].
     #[inline]
     pub fn fate(&mut self, k: u64) -> u64 {
+        if self.outage {
+            return DROPPED;
+        }
         let m = &self.model;
         let p = match m.loss {
             Loss::None => 0.0,
@@ -247,7 +282,8 @@ impl LinkReceiver {
         };
         // A degenerate distribution (scale 0 with an infinite tail) must not erase the delay.
         let extra = if extra.is_finite() { extra } else { 0.0 };
-        let cap = (self.ring.len() - 1) as f64;
+        // The model's own cap (the ring may be larger, for a later model of a schedule).
+        let cap = m.delay.max(m.max_delay) as f64;
         let delay = (m.delay as f64 + extra).round().clamp(0.0, cap) as u64;
         let mut d = k + delay;
         if !m.reorder {

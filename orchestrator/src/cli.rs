@@ -130,6 +130,10 @@ pub struct RunArgs {
     /// received) or predict (dead-reckon it forward over its age).
     #[arg(long, value_name = "POLICY", value_parser = ["hold", "predict"])]
     pub stale: Option<String>,
+    /// An event after the scenario's [[events]], as key=value words with the same fields, e.g.
+    /// "t=20s link=3 outage=true" or "t=30s robot=4 l_d=80" (repeatable).
+    #[arg(long = "event", value_name = "EVENT")]
+    pub events: Vec<String>,
     /// Write every K-th step to the log (metrics always use every step).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub log_every: u64,
@@ -309,6 +313,7 @@ fn overrides(a: &RunArgs) -> Overrides {
         loss: a.loss,
         reorder: a.reorder,
         stale: a.stale.clone(),
+        events: a.events.clone(),
     }
 }
 

@@ -33,6 +33,24 @@ pub struct RunSpec {
     pub band_l_frac: f64,
     /// ... and |phi - phi_d| < `band_phi` [rad].
     pub band_phi: f64,
+    /// The planned events of the run in step order (`[[events]]`, `--event`): what the log
+    /// header, `summary.json` and the figures show. Each robot's own changes are in its
+    /// [`AgentConfig::events`](agents::AgentConfig).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<EventInfo>,
+}
+
+/// One planned event of a run, as reports show it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventInfo {
+    /// The step at whose start it takes effect.
+    pub step: u64,
+    /// Its time, `step * dt` [s].
+    pub t: f64,
+    /// The robot it changes (the follower whose link or slot it sets).
+    pub robot: u32,
+    /// What it sets, in the command line's syntax: `link=3 outage=true`.
+    pub what: String,
 }
 
 impl RunSpec {

@@ -63,6 +63,7 @@ fn chain_agent(robot: u32) -> AgentConfig {
         link: LinkModel::default(),
         stale: Stale::default(),
         seed: 0,
+        events: Vec::new(),
     }
 }
 

@@ -36,6 +36,10 @@ pub struct Summary {
     pub leader: LeaderSummary,
     /// Every leader-to-follower link, in follower order: what the network did.
     pub links: Vec<LinkSummary>,
+    /// The run's planned events in step order, each with every follower's recovery (absent for
+    /// a run without events).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<EventSummary>,
     /// How the multi-process run laid out its processes (absent for an in-process run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub processes: Option<ProcessLayout>,
@@ -147,6 +151,75 @@ pub struct FollowerSummary {
     pub time_in_band: f64,
 }
 
+/// One planned event of the run and how every follower recovered from it.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct EventSummary {
+    /// The step at whose start it took effect.
+    pub step: u64,
+    /// Its time [s].
+    pub t: f64,
+    /// The robot it changed.
+    pub robot: u32,
+    /// What it set (`link=3 outage=true`).
+    pub what: String,
+    /// Every follower, in robot id order.
+    pub recovery: Vec<Recovery>,
+}
+
+/// How one follower came back after one event.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Recovery {
+    /// Robot id.
+    pub follower: u32,
+    /// Time from the event until the follower is inside the settling band for good [s]: 0 if it
+    /// never left it, `None` (JSON `null`) if it was outside at the last step.
+    pub recovery_s: Option<f64>,
+    /// Largest |l - l_d| from the event until then (until the end if it never recovered) [px].
+    pub peak_err_l: f64,
+    /// Largest |wrap(phi - phi_d)| over the same steps [rad].
+    pub peak_err_phi: f64,
+}
+
+/// Running state of one follower's recovery from one event.
+#[derive(Debug, Clone)]
+struct RecoveryAcc {
+    /// The event's step.
+    start: u64,
+    /// Peaks since the event [px], [rad].
+    peak: (f64, f64),
+    /// First step of the current stretch inside the settling band since the event, with the
+    /// peaks up to it.
+    back: Option<(u64, (f64, f64))>,
+}
+
+impl RecoveryAcc {
+    #[inline]
+    fn push(&mut self, step: u64, e_l: f64, e_phi: f64, settled: bool) {
+        self.peak = (
+            max_nan(self.peak.0, e_l.abs()),
+            max_nan(self.peak.1, e_phi.abs()),
+        );
+        if !settled {
+            self.back = None;
+        } else if self.back.is_none() {
+            self.back = Some((step, self.peak));
+        }
+    }
+
+    fn finish(&self, id: u32, dt: f64) -> Recovery {
+        let (recovery_s, (peak_err_l, peak_err_phi)) = match self.back {
+            Some((k, peak)) => (Some((k - self.start) as f64 * dt), peak),
+            None => (None, self.peak),
+        };
+        Recovery {
+            follower: id,
+            recovery_s,
+            peak_err_l,
+            peak_err_phi,
+        }
+    }
+}
+
 /// How well the leader tracked its reference path.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct LeaderSummary {
@@ -183,6 +256,16 @@ struct FollowerAcc {
     fband_left: bool,
     fband_steps: u64,
     link: LinkAcc,
+    /// Slot changes `(step, l_d, phi_d)` still to come, in step order, and the next one's step
+    /// (`u64::MAX` when none is left).
+    slot_changes: Vec<(u64, f64, f64)>,
+    next_slot: usize,
+    next_slot_step: u64,
+    /// `(settle_l_frac, band_l_frac)`: the bands as fractions of l_d, for a new slot.
+    fracs: (f64, f64),
+    /// One per event of the run, in step order; the first `started` have begun.
+    recoveries: Vec<RecoveryAcc>,
+    started: usize,
 }
 
 /// Link statistics from the commands' `link_fate` and `parent_age`.
@@ -241,6 +324,19 @@ impl LinkAcc {
     }
 }
 
+/// The slot changes `(step, l_d, phi_d)` of a robot's schedule, in step order.
+fn slot_changes(events: &[agents::schedule::AgentEvent]) -> Vec<(u64, f64, f64)> {
+    let mut v: Vec<_> = events
+        .iter()
+        .filter_map(|e| match e.change {
+            agents::schedule::Change::Slot { l_d, phi_d } => Some((e.step, l_d, phi_d)),
+            _ => None,
+        })
+        .collect();
+    v.sort_by_key(|c| c.0);
+    v
+}
+
 /// The largest of `m` and `x`, where a NaN `x` sticks: a run that blew up must not report a
 /// finite peak.
 #[inline]
@@ -249,8 +345,35 @@ fn max_nan(m: f64, x: f64) -> f64 {
 }
 
 impl FollowerAcc {
+    /// Takes the slot changes due at `step` and starts the recoveries of the events due then.
+    #[cold]
+    fn events_at(&mut self, step: u64) {
+        while let Some(&(k, l_d, phi_d)) = self.slot_changes.get(self.next_slot)
+            && k <= step
+        {
+            self.l_d = l_d;
+            self.phi_d = phi_d;
+            self.band_l = self.fracs.0 * l_d;
+            self.fband.0 = self.fracs.1 * l_d;
+            self.next_slot += 1;
+        }
+        while self
+            .recoveries
+            .get(self.started)
+            .is_some_and(|r| r.start <= step)
+        {
+            self.started += 1;
+        }
+        let next_event = self.recoveries.get(self.started).map_or(u64::MAX, |r| r.start);
+        let next_slot = self.slot_changes.get(self.next_slot).map_or(u64::MAX, |c| c.0);
+        self.next_slot_step = next_event.min(next_slot);
+    }
+
     #[inline]
     fn push(&mut self, step: u64, own: &LogEntry, parent: &LogEntry) {
+        if step >= self.next_slot_step {
+            self.events_at(step);
+        }
         // (l, phi) of eq 1 without rotating into the parent's frame: the rotation keeps the
         // length, and the bearing is the world bearing less the parent's heading (one atan2 and
         // one sqrt per follower and step, no sin_cos; equal to `separation_bearing` to rounding).
@@ -265,7 +388,11 @@ impl FollowerAcc {
         self.sum_sq_l += e_l * e_l;
         self.sum_sq_phi += e_phi * e_phi;
         // Written so that a NaN error counts as outside the band.
-        if e_l.abs() < self.band_l && e_phi.abs() < self.band_phi {
+        let settled = e_l.abs() < self.band_l && e_phi.abs() < self.band_phi;
+        for r in &mut self.recoveries[..self.started] {
+            r.push(step, e_l, e_phi, settled);
+        }
+        if settled {
             self.in_band_since.get_or_insert(step);
         } else {
             self.violated = true;
@@ -312,6 +439,7 @@ impl FollowerAcc {
 pub struct Metrics {
     scenario: String,
     dt: f64,
+    events: Vec<crate::spec::EventInfo>,
     parents: Vec<Option<u32>>,
     followers: Vec<FollowerAcc>,
     /// The leader's robot index and its reference path.
@@ -366,12 +494,30 @@ impl Metrics {
                     fband_left: false,
                     fband_steps: 0,
                     link: LinkAcc::default(),
+                    slot_changes: slot_changes(&a.events),
+                    next_slot: 0,
+                    next_slot_step: 0,
+                    fracs: (spec.settle_l_frac, spec.band_l_frac),
+                    recoveries: spec
+                        .events
+                        .iter()
+                        .map(|e| RecoveryAcc {
+                            start: e.step,
+                            peak: (0.0, 0.0),
+                            back: None,
+                        })
+                        .collect(),
+                    started: 0,
                 }),
             }
+        }
+        for f in &mut followers {
+            f.events_at(0);
         }
         Self {
             scenario: spec.name.clone(),
             dt: spec.dt,
+            events: spec.events.clone(),
             parents: spec.parents(),
             followers,
             leader,
@@ -447,6 +593,22 @@ impl Metrics {
                 .followers
                 .iter()
                 .map(|f| f.link.finish(f.id, f.parent as u32, self.dt))
+                .collect(),
+            events: self
+                .events
+                .iter()
+                .enumerate()
+                .map(|(i, e)| EventSummary {
+                    step: e.step,
+                    t: e.t,
+                    robot: e.robot,
+                    what: e.what.clone(),
+                    recovery: self
+                        .followers
+                        .iter()
+                        .map(|f| f.recoveries[i].finish(f.id, self.dt))
+                        .collect(),
+                })
                 .collect(),
             processes: None,
             realtime: None,
@@ -539,6 +701,7 @@ pub(crate) mod tests {
             dt,
             steps,
             seed: 1,
+            events: Vec::new(),
             plant: PlantConfig {
                 dt,
                 level,

@@ -35,10 +35,13 @@ pub fn summary_table(s: &Summary) -> String {
     if s.followers.is_empty() {
         return out;
     }
-    heading(&mut out);
+    let events = !s.events.is_empty();
+    heading(&mut out, events);
+    let row = |out: &mut String, f: &FollowerSummary| row(out, f, events.then(|| recovery(s, f.id)));
     let n = s.followers.len();
     if n <= FULL_TABLE_MAX {
         s.followers.iter().for_each(|f| row(&mut out, f));
+        events_lines(&mut out, s);
         return out;
     }
     s.followers[..HEAD_ROWS]
@@ -53,7 +56,41 @@ pub fn summary_table(s: &Summary) -> String {
     worst.sort_by(|a, b| larger_first(a.rms_err_l, b.rms_err_l).then(a.id.cmp(&b.id)));
     worst[..WORST_ROWS].iter().for_each(|f| row(&mut out, f));
     overview(&mut out, &s.followers);
+    events_lines(&mut out, s);
     out
+}
+
+/// Follower `id`'s slowest recovery over the run's events [s], `never` if it did not recover
+/// from one of them.
+fn recovery(s: &Summary, id: u32) -> String {
+    let mut worst = Some(0.0f64);
+    for e in &s.events {
+        let r = e.recovery.iter().find(|r| r.follower == id);
+        worst = match (worst, r.and_then(|r| r.recovery_s)) {
+            (Some(w), Some(t)) => Some(w.max(t)),
+            _ => None,
+        };
+    }
+    worst.map_or_else(|| "never".to_owned(), |t| format!("{t:.2}"))
+}
+
+/// One line per event (up to 8): its step, time and what it set.
+fn events_lines(out: &mut String, s: &Summary) {
+    const MAX_LINES: usize = 8;
+    if s.events.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        out,
+        "events ({}; recover = slowest return into the settling band for good, per follower):",
+        s.events.len()
+    );
+    for e in s.events.iter().take(MAX_LINES) {
+        let _ = writeln!(out, "  t = {:.3} s (step {}): {}", e.t, e.step, e.what);
+    }
+    if s.events.len() > MAX_LINES {
+        let _ = writeln!(out, "  ... {} more in summary.json", s.events.len() - MAX_LINES);
+    }
 }
 
 /// Orders larger values first, NaN before every number.
@@ -66,8 +103,8 @@ fn larger_first(a: f64, b: f64) -> std::cmp::Ordering {
     }
 }
 
-fn heading(out: &mut String) {
-    let _ = writeln!(
+fn heading(out: &mut String, events: bool) {
+    let _ = write!(
         out,
         "{:<6} {:>6} {:>11} {:>10} {:>10} {:>13} {:>12} {:>12} {:>10}",
         "robot",
@@ -80,18 +117,20 @@ fn heading(out: &mut String) {
         "rms e_phi",
         "settled"
     );
-    let _ = writeln!(
+    let _ = writeln!(out, "{}", if events { format!(" {:>10}", "recover") } else { String::new() });
+    let _ = write!(
         out,
         "{:<6} {:>6} {:>11} {:>10} {:>10} {:>13} {:>12} {:>12} {:>10}",
         "", "", "[px]", "[px]", "[px]", "[rad]", "[rad]", "[rad]", "[s]"
     );
+    let _ = writeln!(out, "{}", if events { format!(" {:>10}", "[s]") } else { String::new() });
 }
 
-fn row(out: &mut String, f: &FollowerSummary) {
+fn row(out: &mut String, f: &FollowerSummary, recover: Option<String>) {
     let settled = f
         .settling_time_s
         .map_or_else(|| "never".to_owned(), |t| format!("{t:.2}"));
-    let _ = writeln!(
+    let _ = write!(
         out,
         "{:<6} {:>6} {:>11.3} {:>10.3} {:>10.3} {:>13.4} {:>12.4} {:>12.4} {:>10}",
         format!("F{}", f.id),
@@ -104,6 +143,7 @@ fn row(out: &mut String, f: &FollowerSummary) {
         f.rms_err_phi,
         settled
     );
+    let _ = writeln!(out, "{}", recover.map_or_else(String::new, |r| format!(" {r:>10}")));
 }
 
 /// The middle value of `v` in f64's total order (the upper one of an even count).
@@ -171,6 +211,7 @@ mod tests {
                 max_tracking_err: 0.0,
             },
             links: Vec::new(),
+            events: Vec::new(),
             processes: None,
             realtime: None,
         }

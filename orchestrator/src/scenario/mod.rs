@@ -65,6 +65,7 @@
 //! - `raw`: the serde structs of the format; `resolve`: bodies, gains, the leader and its path;
 //! - `link`: one link's tables in steps; `net`: every follower's link, overrides applied;
 //! - `formation`: the followers and their parent graph (`[[followers]]` or `[formation]`);
+//! - `events`: `[[events]]` and `--event`, compiled into one schedule per robot;
 //! - `validate`: the scenario as a whole; `output`: the [`RunSpec`] and the resolved TOML;
 //! - `builtin`: the shipped scenarios; `fuzz` (tests only): mutated shipped scenarios must load or
 //!   fail with a located error.
@@ -72,6 +73,7 @@
 mod builtin;
 mod duration;
 mod errors;
+mod events;
 mod expr;
 mod formation;
 #[cfg(test)]
@@ -137,6 +139,9 @@ pub struct Overrides {
     pub reorder: bool,
     /// `--stale`: what every follower does without fresh data, `"hold"` or `"predict"`.
     pub stale: Option<String>,
+    /// `--event`: events after the file's `[[events]]`, each `key=value` words with the fields
+    /// of an `[[events]]` table (`"t=20s link=3 outage=true"`).
+    pub events: Vec<String>,
 }
 
 /// A scenario ready to run.

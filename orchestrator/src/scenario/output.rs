@@ -32,6 +32,8 @@ pub(super) struct Resolved {
     pub(super) gains: ResolvedGains,
     pub(super) saturation: Saturation,
     pub(super) metrics: ResolvedMetrics,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub(super) events: Vec<super::events::ResolvedEvent>,
 }
 
 #[derive(Debug, Serialize)]
@@ -70,7 +72,7 @@ pub(super) struct ResolvedLink {
     pub(super) loss: Loss,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 #[serde(tag = "kind", rename_all = "kebab-case")]
 pub(super) enum ResolvedJitter {
     None,
@@ -81,22 +83,29 @@ pub(super) enum ResolvedJitter {
 
 impl ResolvedLink {
     pub(super) fn new(link: &LinkModel, stale: Stale) -> Self {
-        let steps = |v: f64| format!("{v} steps");
         Self {
             latency: format!("{} steps", link.delay),
             reorder: link.reorder,
             stale,
             max_delay: format!("{} steps", link.max_delay),
-            jitter: match link.jitter {
-                Jitter::None => ResolvedJitter::None,
-                Jitter::Uniform { max } => ResolvedJitter::Uniform { max: steps(max) },
-                Jitter::Normal { std } => ResolvedJitter::Normal { std: steps(std) },
-                Jitter::Pareto { scale, shape } => ResolvedJitter::Pareto {
-                    scale: steps(scale),
-                    shape,
-                },
-            },
+            jitter: ResolvedJitter::new(link.jitter),
             loss: link.loss,
+        }
+    }
+}
+
+impl ResolvedJitter {
+    /// `jitter` with its scales in steps.
+    pub(super) fn new(jitter: Jitter) -> Self {
+        let steps = |v: f64| format!("{v} steps");
+        match jitter {
+            Jitter::None => Self::None,
+            Jitter::Uniform { max } => Self::Uniform { max: steps(max) },
+            Jitter::Normal { std } => Self::Normal { std: steps(std) },
+            Jitter::Pareto { scale, shape } => Self::Pareto {
+                scale: steps(scale),
+                shape,
+            },
         }
     }
 }
@@ -160,6 +169,7 @@ impl Scenario {
                 link: r.follow.map_or_else(LinkModel::default, |f| f.link),
                 stale: r.follow.map_or_else(Stale::default, |f| f.stale),
                 seed: self.seed,
+                events: self.events.schedules[i].clone(),
             })
             .collect();
         RunSpec {
@@ -178,6 +188,7 @@ impl Scenario {
             settle_phi: self.settle_phi,
             band_l_frac: self.band_l_frac,
             band_phi: self.band_phi,
+            events: self.events.infos.clone(),
         }
     }
 
@@ -242,6 +253,7 @@ impl Scenario {
                 band_l_frac: self.band_l_frac,
                 band_phi: self.band_phi,
             },
+            events: self.events.resolved.clone(),
         };
         // Seeds are checked to fit an i64 and every number is finite, so this cannot fail.
         let body = toml::to_string(&resolved).expect("a resolved scenario serialises");

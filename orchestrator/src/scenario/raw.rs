@@ -57,6 +57,8 @@ pub(super) struct RawScenario {
     /// stay within.
     #[serde(default)]
     pub(super) metrics: RawMetrics,
+    /// Changes at chosen times of the run (links, slots); see `events.rs`. Default: none.
+    pub(super) events: Option<Spanned<Vec<Spanned<super::events::RawEvent>>>>,
 }
 
 /// `[leader]`: robot 0.

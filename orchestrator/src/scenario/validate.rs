@@ -9,6 +9,7 @@ use ipc_types::Level;
 use toml::Spanned;
 
 use super::errors::{Cx, Rule, ScenarioError};
+use super::events::{Events, compile};
 use super::expr::Num;
 use super::formation::{formation_followers, listed_followers};
 use super::link::Clock;
@@ -78,6 +79,7 @@ pub(super) struct Scenario {
     pub(super) settle_phi: f64,
     pub(super) band_l_frac: f64,
     pub(super) band_phi: f64,
+    pub(super) events: Events,
 }
 
 /// Checks the raw file and the overrides, filling in every default.
@@ -110,6 +112,7 @@ pub(super) fn validate(
     let (path, leader) = resolve_leader(cx, raw.leader.as_ref(), &defaults)?;
     let mut robots = vec![leader];
     followers(cx, raw, ov, &defaults, scheme, &net, &mut robots)?;
+    let events = compile(cx, raw.events.as_ref(), &ov.events, &robots, clock, steps)?;
 
     Ok(Scenario {
         name,
@@ -129,6 +132,7 @@ pub(super) fn validate(
         settle_phi,
         band_l_frac,
         band_phi,
+        events,
     })
 }
 

@@ -55,6 +55,7 @@ fn summary(lat: f64, loss: f64, seed: u64, n: u32) -> Summary {
             max_tracking_err: 0.0,
         },
         links,
+        events: Vec::new(),
         processes: None,
         realtime: None,
     }

@@ -1,0 +1,632 @@
+//! `[[events]]` and `--event`: changes at chosen times of a run, checked and compiled into one
+//! schedule per robot ([`AgentEvent`]s by step), plus what reports show ([`EventInfo`]).
+//!
+//! An event names a time and one target, and sets fields of it that hold until a later event:
+//! ```toml
+//! [[events]]
+//! t = 20              # s (a number), or "20s", "500ms", "40000 steps"; rounded to a whole step
+//! link = 3            # robot 3's link from its parent: latency, jitter, loss, reorder, stale,
+//! outage = true       #   max_delay, outage (true: every message dropped)
+//!
+//! [[events]]
+//! t = "30s"
+//! robot = 4           # robot 4's slot: l_d, phi_d
+//! l_d = 80
+//! ```
+//! `--event "t=20s link=3 outage=true"` takes the same fields as `key=value` words. Events of one
+//! step and target are merged (setting one field twice at a step is an error), and the resolved
+//! scenario holds one event per step and target with its time in steps.
+
+use std::collections::BTreeMap;
+use std::ops::Range;
+
+use agents::link::{Jitter, LinkModel, Loss, Stale};
+use agents::schedule::{AgentEvent, Change};
+use serde::{Deserialize, Serialize};
+use toml::Spanned;
+
+use super::duration::Dur;
+use super::errors::{Cx, Rule, ScenarioError, join};
+use super::expr::Num;
+use super::link::{Clock, check_dur, parse_stale};
+use super::net::default_max_delay;
+use super::output::ResolvedJitter;
+use super::raw::{RawJitter, RawLoss};
+use super::resolve::Robot;
+use crate::spec::EventInfo;
+
+/// `[[events]]`: one change of a run at time `t`. Exactly one target: `link` or `robot`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, rename = "event")]
+pub(super) struct RawEvent {
+    /// When: a number of seconds, or a string with a unit (`"20s"`, `"500ms"`, `"40000
+    /// steps"`), rounded to a whole step; `0 <= t` and before the run's last step. *Required*.
+    pub(super) t: Option<Spanned<RawTime>>,
+    /// Target: the follower whose link from its parent changes (the link fields below).
+    pub(super) link: Option<Spanned<i64>>,
+    /// Target: the follower whose slot changes (`l_d`, `phi_d`).
+    pub(super) robot: Option<Spanned<i64>>,
+    /// New fixed delay, as `[network] latency`.
+    pub(super) latency: Option<Spanned<Dur>>,
+    /// New jitter, as `[network] jitter`.
+    pub(super) jitter: Option<Spanned<RawJitter>>,
+    /// New loss model, as `[network] loss`.
+    pub(super) loss: Option<Spanned<RawLoss>>,
+    /// New in-order / reordering delivery.
+    pub(super) reorder: Option<Spanned<bool>>,
+    /// New stale policy, `"hold"` or `"predict"`.
+    pub(super) stale: Option<Spanned<String>>,
+    /// New cap on any delay. Default: recomputed as `[network] max_delay` when `latency` or
+    /// `jitter` changes, else kept.
+    pub(super) max_delay: Option<Spanned<Dur>>,
+    /// `true`: every message sent from `t` on is dropped; `false`: the link model decides again.
+    pub(super) outage: Option<Spanned<bool>>,
+    /// New desired separation [px], positive.
+    pub(super) l_d: Option<Spanned<Num>>,
+    /// New desired bearing [rad].
+    pub(super) phi_d: Option<Spanned<Num>>,
+}
+
+/// An event's time as written: seconds, or a string with a unit.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+pub(super) enum RawTime {
+    /// Seconds.
+    Secs(f64),
+    /// `"20s"`, `"500ms"`, `"40000 steps"`.
+    Text(String),
+}
+
+/// The command line's events, parsed as a file of `[[events]]` tables.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CliEvents {
+    events: Vec<Spanned<RawEvent>>,
+}
+
+/// A scenario's events, compiled.
+#[derive(Debug, Default)]
+pub(super) struct Events {
+    /// Robot i's changes, in step order.
+    pub(super) schedules: Vec<Vec<AgentEvent>>,
+    /// Every event (merged per step and target), in step order.
+    pub(super) infos: Vec<EventInfo>,
+    /// The same, as the resolved file writes them.
+    pub(super) resolved: Vec<ResolvedEvent>,
+}
+
+/// One event of the resolved file: every value in steps, only the fields it sets.
+#[derive(Debug, Clone, Default, Serialize)]
+pub(super) struct ResolvedEvent {
+    pub(super) t: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) link: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) robot: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) latency: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) reorder: Option<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) stale: Option<Stale>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) max_delay: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) outage: Option<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) l_d: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) phi_d: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) jitter: Option<ResolvedJitter>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) loss: Option<Loss>,
+}
+
+/// What an event targets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Target {
+    Link(usize),
+    Slot(usize),
+}
+
+impl Target {
+    fn robot(self) -> usize {
+        match self {
+            Target::Link(r) | Target::Slot(r) => r,
+        }
+    }
+}
+
+/// One event's fields, checked and in steps.
+#[derive(Debug, Clone, Default)]
+struct Fields {
+    latency: Option<u64>,
+    jitter: Option<Jitter>,
+    loss: Option<Loss>,
+    reorder: Option<bool>,
+    stale: Option<Stale>,
+    max_delay: Option<u64>,
+    outage: Option<bool>,
+    l_d: Option<f64>,
+    phi_d: Option<f64>,
+}
+
+/// Where an event was written, for its errors.
+#[derive(Debug, Clone, Copy)]
+enum Origin<'a> {
+    /// `events[i]` of the file.
+    File(usize),
+    /// One `--event` argument.
+    Cli(&'a str),
+}
+
+/// One event, checked on its own.
+struct Parsed<'a> {
+    step: u64,
+    target: Target,
+    fields: Fields,
+    /// Every field given, with its span.
+    given: Vec<(&'static str, Range<usize>)>,
+    origin: Origin<'a>,
+}
+
+/// Turns an error located in a `--event` argument's generated TOML into the command line's.
+fn cli_error(arg: &str, e: ScenarioError) -> ScenarioError {
+    let what = match e {
+        ScenarioError::Invalid { field, what, .. } | ScenarioError::Missing { field, what, .. } => {
+            format!("{arg:?}: {field}: {what}")
+        }
+        ScenarioError::Syntax { what, .. } | ScenarioError::Toml { what, .. } => {
+            format!("{arg:?}: {what}")
+        }
+        other => format!("{arg:?}: {other}"),
+    };
+    ScenarioError::Override {
+        flag: "event",
+        what,
+    }
+}
+
+/// A `--event` argument as TOML: `t=20s link=3 outage=true` gives `t = "20s"`, `link = 3`,
+/// `outage = true` (a value that is not TOML is taken as a string).
+fn cli_toml(arg: &str) -> Result<String, String> {
+    let mut text = String::from("[[events]]\n");
+    for word in split_words(arg) {
+        let Some((key, value)) = word.split_once('=') else {
+            return Err(format!(
+                "`{word}` is not `key=value`; an event is written like \"t=20s link=3 \
+                 outage=true\""
+            ));
+        };
+        let (key, value) = (key.trim(), value.trim());
+        let is_toml = toml::from_str::<toml::Table>(&format!("v = {value}")).is_ok();
+        let value = if is_toml {
+            value.to_owned()
+        } else {
+            toml::Value::String(value.to_owned()).to_string()
+        };
+        text.push_str(&format!("{key} = {value}\n"));
+    }
+    Ok(text)
+}
+
+/// `arg` split at whitespace outside quotes, braces and brackets.
+fn split_words(arg: &str) -> Vec<&str> {
+    let (mut words, mut depth, mut quoted, mut start) = (Vec::new(), 0i32, false, None);
+    for (i, c) in arg.char_indices() {
+        match c {
+            '"' => quoted = !quoted,
+            '{' | '[' if !quoted => depth += 1,
+            '}' | ']' if !quoted => depth -= 1,
+            c if c.is_whitespace() && !quoted && depth <= 0 => {
+                if let Some(s) = start.take() {
+                    words.push(&arg[s..i]);
+                }
+                continue;
+            }
+            _ => {}
+        }
+        start.get_or_insert(i);
+    }
+    if let Some(s) = start {
+        words.push(&arg[s..]);
+    }
+    words
+}
+
+/// The file's `[[events]]` and the command line's `--event`s, checked against the run's
+/// robots and length and compiled.
+pub(super) fn compile(
+    cx: &Cx,
+    file: Option<&Spanned<Vec<Spanned<RawEvent>>>>,
+    cli: &[String],
+    robots: &[Robot],
+    clock: Clock,
+    steps: u64,
+) -> Result<Events, ScenarioError> {
+    let mut parsed = Vec::new();
+    for (i, ev) in file.map_or(&[][..], |f| f.get_ref()).iter().enumerate() {
+        let at = format!("events[{i}]");
+        parsed.push(parse_one(cx, ev, &at, Origin::File(i), robots, clock, steps)?);
+    }
+    for arg in cli {
+        let text = cli_toml(arg).map_err(|what| ScenarioError::Override {
+            flag: "event",
+            what: format!("{arg:?}: {what}"),
+        })?;
+        let cli_cx = Cx {
+            file: "--event",
+            text: &text,
+        };
+        let raw: CliEvents = toml::from_str(&text).map_err(|e| cli_error(arg, cli_cx.toml_error(&e)))?;
+        for ev in &raw.events {
+            let p = parse_one(&cli_cx, ev, "", Origin::Cli(arg), robots, clock, steps)
+                .map_err(|e| cli_error(arg, e))?;
+            parsed.push(p);
+        }
+    }
+    let groups = merge(cx, parsed)?;
+    build(cx, &groups, robots, clock)
+}
+
+/// The error at `span` of an event from `origin`.
+fn error_at(
+    cx: &Cx,
+    origin: Origin,
+    span: Range<usize>,
+    field: &str,
+    what: String,
+) -> ScenarioError {
+    match origin {
+        Origin::File(i) => cx.at(span, join(&format!("events[{i}]"), field), what),
+        Origin::Cli(arg) => ScenarioError::Override {
+            flag: "event",
+            what: format!("{arg:?}: {field}: {what}"),
+        },
+    }
+}
+
+/// One event checked on its own: its step, its target, its fields.
+fn parse_one<'a>(
+    cx: &Cx,
+    ev: &Spanned<RawEvent>,
+    at: &str,
+    origin: Origin<'a>,
+    robots: &[Robot],
+    clock: Clock,
+    steps: u64,
+) -> Result<Parsed<'a>, ScenarioError> {
+    let (span, raw) = (ev.span(), ev.get_ref());
+    let t = raw
+        .t
+        .as_ref()
+        .ok_or_else(|| cx.at(span.clone(), join(at, "t"), "missing; when the event happens"))?;
+    let step = event_step(cx, t, &join(at, "t"), clock.dt, steps)?;
+    let target = target(cx, raw, &span, at, robots)?;
+    let mut given: Vec<(&'static str, Range<usize>)> = Vec::new();
+    let mut note = |name: &'static str, s: Option<Range<usize>>| {
+        if let Some(s) = s {
+            given.push((name, s));
+        }
+    };
+    note("latency", raw.latency.as_ref().map(Spanned::span));
+    note("jitter", raw.jitter.as_ref().map(Spanned::span));
+    note("loss", raw.loss.as_ref().map(Spanned::span));
+    note("reorder", raw.reorder.as_ref().map(Spanned::span));
+    note("stale", raw.stale.as_ref().map(Spanned::span));
+    note("max_delay", raw.max_delay.as_ref().map(Spanned::span));
+    note("outage", raw.outage.as_ref().map(Spanned::span));
+    let link_fields = given.len();
+    note("l_d", raw.l_d.as_ref().map(Spanned::span));
+    note("phi_d", raw.phi_d.as_ref().map(Spanned::span));
+    let wrong = match target {
+        Target::Link(_) => given[link_fields..].first().map(|g| (g, "a slot field: give `robot = ID`")),
+        Target::Slot(_) => given[..link_fields].first().map(|g| (g, "a link field: give `link = ID`")),
+    };
+    if let Some(((name, s), what)) = wrong {
+        return Err(cx.at(s.clone(), join(at, name), format!("is {what} for it")));
+    }
+    if given.is_empty() {
+        return Err(cx.at(span, at.to_owned(), "sets nothing; an event needs a field to set"));
+    }
+    let fields = fields(cx, raw, at, clock)?;
+    Ok(Parsed {
+        step,
+        target,
+        fields,
+        given,
+        origin,
+    })
+}
+
+/// `t` as a step of the run: `round(seconds / dt)`, `0 <= step < steps`.
+fn event_step(
+    cx: &Cx,
+    t: &Spanned<RawTime>,
+    field: &str,
+    dt: f64,
+    steps: u64,
+) -> Result<u64, ScenarioError> {
+    let bad = |what: String| cx.at(t.span(), field, what);
+    let exact = match t.get_ref() {
+        RawTime::Secs(s) => s / dt,
+        RawTime::Text(text) => {
+            if !text.trim_end().ends_with(|c: char| c.is_ascii_alphabetic()) {
+                return Err(bad(format!(
+                    "a time written as a string needs a unit (\"20s\", \"500ms\", \"40000 \
+                     steps\"); a bare number is seconds; got {text:?}"
+                )));
+            }
+            Dur::parse(text).map_err(&bad)?.steps(dt)
+        }
+    };
+    let step = exact.round();
+    if !(step >= 0.0 && step < steps as f64) {
+        return Err(bad(format!(
+            "must be within the run, 0 <= t < {} s (steps 0 ..= {} of dt = {dt} s); got step \
+             {step}",
+            steps as f64 * dt,
+            steps - 1
+        )));
+    }
+    Ok(step as u64)
+}
+
+/// The event's one target, checked against the robots.
+fn target(
+    cx: &Cx,
+    raw: &RawEvent,
+    span: &Range<usize>,
+    at: &str,
+    robots: &[Robot],
+) -> Result<Target, ScenarioError> {
+    let (id, name, make): (&Spanned<i64>, &str, fn(usize) -> Target) = match (&raw.link, &raw.robot)
+    {
+        (Some(l), None) => (l, "link", Target::Link),
+        (None, Some(r)) => (r, "robot", Target::Slot),
+        (Some(_), Some(r)) => {
+            return Err(cx.at(
+                r.span(),
+                join(at, "robot"),
+                "an event has one target: `link = ID` or `robot = ID`, not both",
+            ));
+        }
+        (None, None) => {
+            return Err(cx.at(
+                span.clone(),
+                at.to_owned(),
+                "names no target; give `link = ID` (its link fields) or `robot = ID` (its slot)",
+            ));
+        }
+    };
+    let n = robots.len();
+    let v = *id.get_ref();
+    let field = join(at, name);
+    match usize::try_from(v) {
+        Ok(r) if r < n && robots[r].follow.is_some() => Ok(make(r)),
+        Ok(r) if r < n => Err(cx.at(
+            id.span(),
+            field,
+            format!("robot {r} is the leader, which has no {name}; a follower is 1 ..= {}", n - 1),
+        )),
+        _ => Err(cx.at(
+            id.span(),
+            field,
+            format!("robot {v} does not exist; the robots are 0 ..= {}", n - 1),
+        )),
+    }
+}
+
+/// The event's fields, checked and in steps.
+fn fields(cx: &Cx, raw: &RawEvent, at: &str, clock: Clock) -> Result<Fields, ScenarioError> {
+    let latency = raw
+        .latency
+        .as_ref()
+        .map(|v| check_dur(cx, v, &join(at, "latency")).map(|d| clock.round(d)))
+        .transpose()?;
+    let jitter = raw
+        .jitter
+        .as_ref()
+        .map(|j| j.get_ref().resolve(cx, &j.span(), &join(at, "jitter"), clock))
+        .transpose()?;
+    let loss = raw
+        .loss
+        .as_ref()
+        .map(|l| l.get_ref().resolve(cx, &l.span(), &join(at, "loss")))
+        .transpose()?;
+    let stale = raw
+        .stale
+        .as_ref()
+        .map(|s| parse_stale(s.get_ref()).map_err(|what| cx.at(s.span(), join(at, "stale"), what)))
+        .transpose()?;
+    let max_delay = raw
+        .max_delay
+        .as_ref()
+        .map(|v| check_dur(cx, v, &join(at, "max_delay")).map(|d| clock.ceil(d)))
+        .transpose()?;
+    let l_d = raw
+        .l_d
+        .as_ref()
+        .map(|v| cx.num(v, &join(at, "l_d"), Rule::Positive))
+        .transpose()?;
+    Ok(Fields {
+        latency,
+        jitter,
+        loss,
+        reorder: raw.reorder.as_ref().map(|v| *v.get_ref()),
+        stale,
+        max_delay,
+        outage: raw.outage.as_ref().map(|v| *v.get_ref()),
+        l_d,
+        phi_d: raw.phi_d.as_ref().map(|v| v.get_ref().0),
+    })
+}
+
+/// Events merged per step and target, in `(step, target)` order; a field set twice at one step
+/// is an error at the second.
+fn merge<'a>(
+    cx: &Cx,
+    mut parsed: Vec<Parsed<'a>>,
+) -> Result<Vec<(u64, Target, Fields)>, ScenarioError> {
+    parsed.sort_by_key(|p| p.step);
+    let mut groups: BTreeMap<(u64, Target), (Fields, Vec<(&'static str, Origin<'a>)>)> =
+        BTreeMap::new();
+    for p in parsed {
+        let (into, seen) = groups.entry((p.step, p.target)).or_default();
+        for (name, span) in &p.given {
+            if let Some((_, first)) = seen.iter().find(|(n, _)| n == name) {
+                let first = match first {
+                    Origin::File(i) => format!("events[{i}]"),
+                    Origin::Cli(arg) => format!("--event {arg:?}"),
+                };
+                return Err(error_at(
+                    cx,
+                    p.origin,
+                    span.clone(),
+                    name,
+                    format!(
+                        "is set twice at step {}: {first} sets it at the same step already",
+                        p.step
+                    ),
+                ));
+            }
+            seen.push((name, p.origin));
+        }
+        lay_over(into, &p.fields);
+    }
+    Ok(groups.into_iter().map(|((s, t), (f, _))| (s, t, f)).collect())
+}
+
+/// `b`'s given fields laid over `a` (they never overlap after [`merge`]'s check).
+fn lay_over(a: &mut Fields, b: &Fields) {
+    macro_rules! or {
+        ($($f:ident),*) => { $( a.$f = b.$f.or(a.$f); )* };
+    }
+    or!(latency, jitter, loss, reorder, stale, max_delay, outage, l_d, phi_d);
+}
+
+/// Every robot's current link, stale policy and slot, advanced event by event.
+fn build(
+    cx: &Cx,
+    groups: &[(u64, Target, Fields)],
+    robots: &[Robot],
+    clock: Clock,
+) -> Result<Events, ScenarioError> {
+    let mut now: Vec<_> = robots.iter().map(|r| r.follow).collect();
+    let mut out = Events {
+        schedules: vec![Vec::new(); robots.len()],
+        ..Events::default()
+    };
+    for &(step, target, ref f) in groups {
+        let r = target.robot();
+        let cur = now[r].as_mut().expect("targets are followers");
+        let mut res = ResolvedEvent {
+            t: format!("{step} steps"),
+            ..ResolvedEvent::default()
+        };
+        let mut push = |change| out.schedules[r].push(AgentEvent { step, change });
+        match target {
+            Target::Link(_) => {
+                res.link = Some(r as u32);
+                let sets_model = f.latency.is_some()
+                    || f.jitter.is_some()
+                    || f.loss.is_some()
+                    || f.reorder.is_some()
+                    || f.max_delay.is_some();
+                if sets_model {
+                    let link = new_link(cx, &cur.link, f, r, step, clock)?;
+                    cur.link = link;
+                    push(Change::Link(link));
+                    res.latency = f.latency.map(|d| format!("{d} steps"));
+                    res.jitter = f.jitter.map(ResolvedJitter::new);
+                    res.loss = f.loss;
+                    res.reorder = f.reorder;
+                    res.max_delay = Some(format!("{} steps", link.max_delay));
+                }
+                if let Some(s) = f.stale {
+                    cur.stale = s;
+                    push(Change::Stale(s));
+                    res.stale = Some(s);
+                }
+                if let Some(o) = f.outage {
+                    push(Change::Outage(o));
+                    res.outage = Some(o);
+                }
+            }
+            Target::Slot(_) => {
+                res.robot = Some(r as u32);
+                cur.l_d = f.l_d.unwrap_or(cur.l_d);
+                cur.phi_d = f.phi_d.unwrap_or(cur.phi_d);
+                push(Change::Slot {
+                    l_d: cur.l_d,
+                    phi_d: cur.phi_d,
+                });
+                res.l_d = f.l_d;
+                res.phi_d = f.phi_d;
+            }
+        }
+        out.infos.push(EventInfo {
+            step,
+            t: step as f64 * clock.dt,
+            robot: r as u32,
+            what: what(&res),
+        });
+        out.resolved.push(res);
+    }
+    Ok(out)
+}
+
+/// The link after an event that sets some of its model's fields: `max_delay` as given (at least
+/// the latency), recomputed when the latency or the jitter changes, else kept.
+fn new_link(
+    cx: &Cx,
+    old: &LinkModel,
+    f: &Fields,
+    robot: usize,
+    step: u64,
+    clock: Clock,
+) -> Result<LinkModel, ScenarioError> {
+    let delay = f.latency.unwrap_or(old.delay);
+    let jitter = f.jitter.unwrap_or(old.jitter);
+    let max_delay = match f.max_delay {
+        Some(m) if m >= delay => m,
+        Some(m) => {
+            return Err(cx.missing(
+                "events",
+                format!(
+                    "robot {robot}'s link at step {step}: max_delay ({m} steps) must be at least \
+                     the latency ({delay} steps)"
+                ),
+            ));
+        }
+        None if f.latency.is_some() || f.jitter.is_some() => {
+            default_max_delay(delay, jitter, clock.limit)
+        }
+        None => old.max_delay,
+    };
+    Ok(LinkModel {
+        delay,
+        jitter,
+        loss: f.loss.unwrap_or(old.loss),
+        reorder: f.reorder.unwrap_or(old.reorder),
+        max_delay,
+    })
+}
+
+/// An event in the command line's syntax, target first: `link=3 outage=true`.
+fn what(res: &ResolvedEvent) -> String {
+    let table = toml::Table::try_from(res).expect("a resolved event serialises");
+    let mut words: Vec<String> = Vec::new();
+    for key in ["link", "robot"] {
+        if let Some(v) = table.get(key) {
+            words.push(format!("{key}={v}"));
+        }
+    }
+    for (k, v) in &table {
+        if !["t", "link", "robot"].contains(&k.as_str()) {
+            words.push(format!("{k}={v}"));
+        }
+    }
+    words.join(" ")
+}
