@@ -423,6 +423,67 @@ mod tests {
         assert_eq!(c.link_fate, 15, "step 5's state arrives at step 15: {c:?}");
     }
 
+    #[test]
+    fn an_outage_event_drops_every_message_from_its_step_until_it_ends() {
+        use crate::link::DROPPED;
+        use crate::schedule::{AgentEvent, Change};
+        let mut cfg = config(1, a_role(), Level::Kinematic);
+        cfg.events = vec![
+            AgentEvent {
+                step: 10,
+                change: Change::Outage(true),
+            },
+            AgentEvent {
+                step: 15,
+                change: Change::Outage(false),
+            },
+        ];
+        let mut with = Agent::new(&cfg).unwrap();
+        let mut without = Agent::new(&config(1, a_role(), Level::Kinematic)).unwrap();
+        for k in 0..30u64 {
+            let parent = state(k as f64, 0.0, 0.0);
+            let own = state(0.0, 100.0, 0.0);
+            let c = with.step(k, &[parent, own]);
+            let ideal = without.step(k, &[parent, own]);
+            if (10..15).contains(&k) {
+                assert_eq!((c.link_fate, c.parent_age), (DROPPED, k - 9), "step {k}");
+            } else {
+                // An ideal link through a receiver is the ideal link, bit for bit.
+                assert_eq!(c, ideal, "step {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_slot_event_moves_the_slot_the_follower_steers_to() {
+        use crate::schedule::{AgentEvent, Change};
+        let mut cfg = config(1, a_role(), Level::Kinematic);
+        cfg.events = vec![AgentEvent {
+            step: 5,
+            change: Change::Slot {
+                l_d: 50.0,
+                phi_d: FRAC_PI_2,
+            },
+        }];
+        let mut a = Agent::new(&cfg).unwrap();
+        let mut parent = state(0.0, 0.0, 0.0);
+        parent.v = 5.0;
+        let mut slot = state(0.0, 100.0, 0.0);
+        slot.v = 5.0;
+        let before = a.step(4, &[parent, slot]);
+        assert!((before.v_d - 5.0).abs() < 1e-9 && before.w_d.abs() < 1e-9, "{before:?}");
+        // From step 5 the slot is 50 px to the left: 100 px is too far out, it corrects.
+        let after = a.step(5, &[parent, slot]);
+        assert!(
+            (after.v_d - 5.0).abs() > 1e-3 || after.w_d.abs() > 1e-3,
+            "{after:?}"
+        );
+        let mut near = state(0.0, 50.0, 0.0);
+        near.v = 5.0;
+        let at = a.step(6, &[parent, near]);
+        assert!((at.v_d - 5.0).abs() < 1e-9 && at.w_d.abs() < 1e-9, "{at:?}");
+    }
+
     /// A unified-law follower of robot 0 holding a slot 100 px to its left.
     fn a_role() -> Role {
         Role::Follower {

@@ -107,6 +107,8 @@ pub struct LogHeader {
     pub slots: Vec<Option<(f64, f64)>>,
     /// `"kinematic"` or `"dynamic"`.
     pub level: String,
+    /// The run's planned events in step order (`[[events]]`, `--event`).
+    pub events: Vec<crate::spec::EventInfo>,
 }
 
 impl LogHeader {
@@ -142,6 +144,9 @@ struct HeaderJson {
     entry_bytes: usize,
     record: Vec<FieldJson>,
     entry: Vec<FieldJson>,
+    /// Absent for a run without events.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    events: Vec<crate::spec::EventInfo>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -188,6 +193,7 @@ impl From<&LogHeader> for HeaderJson {
             entry_bytes: ENTRY_BYTES,
             record: vec![FieldJson::from(&f("step", "<u8", 0))],
             entry: ENTRY_FIELDS.iter().map(FieldJson::from).collect(),
+            events: h.events.clone(),
         }
     }
 }
@@ -208,6 +214,7 @@ impl HeaderJson {
             parents: self.robots.iter().map(|r| r.parent).collect(),
             slots: self.robots.iter().map(|r| r.l_d.zip(r.phi_d)).collect(),
             level: self.level,
+            events: self.events,
         };
         if self.record_bytes != h.record_bytes() {
             return Err(LogError::Header(format!(

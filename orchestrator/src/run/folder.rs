@@ -27,6 +27,7 @@ pub fn log_header(spec: &RunSpec, log_every: u64) -> LogHeader {
             Level::Kinematic => "kinematic".into(),
             Level::Dynamic => "dynamic".into(),
         },
+        events: spec.events.clone(),
     }
 }
 

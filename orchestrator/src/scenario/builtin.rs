@@ -42,6 +42,11 @@ pub(super) const BUILTIN: &[(&str, &str, &str)] = &[
         include_str!("../../../scenarios/chain-10.toml"),
     ),
     (
+        "chain-10-outage",
+        "chain-10 started in formation, robot 3's link dark from 20 s to 25 s: how the error travels down the chain.",
+        include_str!("../../../scenarios/chain-10-outage.toml"),
+    ),
+    (
         "chain-100",
         "The chain-10 start pattern for 100 robots, written with the [formation] shorthand.",
         include_str!("../../../scenarios/chain-100.toml"),

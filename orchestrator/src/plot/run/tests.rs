@@ -25,6 +25,7 @@ fn header(spec: &RunSpec, log_every: u64) -> LogHeader {
             "kinematic"
         }
         .into(),
+        events: spec.events.clone(),
     }
 }
 
@@ -123,6 +124,7 @@ fn long_logs_are_thinned_to_at_most_max_points_and_keep_the_last_step() {
         parents: spec.parents(),
         slots: spec.slots(),
         level: "dynamic".into(),
+        events: Vec::new(),
     };
     let mut tr = Traces::new(&header, true, (0.05, 0.05));
     let mut pending = None;
@@ -178,6 +180,7 @@ fn many_followers_get_lines_for_the_first_ten_and_an_envelope() {
         parents: spec.parents(),
         slots: spec.slots(),
         level: "kinematic".into(),
+        events: Vec::new(),
     };
     let mut w = LogWriter::create(&dir.join("log.bin"), &header).unwrap();
     for k in 0..=spec.steps {
@@ -243,6 +246,7 @@ fn write_errors_log(
             "kinematic"
         }
         .into(),
+        events: spec.events.clone(),
     };
     let slots = spec.slots();
     let mut w = LogWriter::create(path, &header).unwrap();

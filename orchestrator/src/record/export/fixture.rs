@@ -14,6 +14,7 @@ pub fn header(steps: u64) -> LogHeader {
         parents: vec![None, Some(0)],
         slots: vec![None, Some((100.0, std::f64::consts::FRAC_PI_2))],
         level: "dynamic".into(),
+        events: Vec::new(),
     }
 }
 

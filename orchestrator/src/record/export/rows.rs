@@ -115,6 +115,7 @@ mod tests {
             parents: vec![None, Some(0)],
             slots: vec![None, Some((100.0, std::f64::consts::FRAC_PI_2))],
             level: "dynamic".into(),
+            events: Vec::new(),
         };
         let mut e = vec![LogEntry::default(); 2];
         e[0].state.theta = std::f64::consts::FRAC_PI_2; // leader faces +y

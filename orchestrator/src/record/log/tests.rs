@@ -10,6 +10,7 @@ fn header(steps: u64) -> LogHeader {
         parents: vec![None, Some(0)],
         slots: vec![None, Some((100.0, 1.5))],
         level: "dynamic".into(),
+        events: Vec::new(),
     }
 }
 
