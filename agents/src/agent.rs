@@ -471,7 +471,10 @@ mod tests {
         let mut slot = state(0.0, 100.0, 0.0);
         slot.v = 5.0;
         let before = a.step(4, &[parent, slot]);
-        assert!((before.v_d - 5.0).abs() < 1e-9 && before.w_d.abs() < 1e-9, "{before:?}");
+        assert!(
+            (before.v_d - 5.0).abs() < 1e-9 && before.w_d.abs() < 1e-9,
+            "{before:?}"
+        );
         // From step 5 the slot is 50 px to the left: 100 px is too far out, it corrects.
         let after = a.step(5, &[parent, slot]);
         assert!(

@@ -23,7 +23,10 @@ fn same_log_in_every_mode(tag: &str, scen: &str, extra: &[&str]) -> Vec<u8> {
         logs.push((what, log_bytes(&d)));
     }
     for (what, log) in &logs[1..] {
-        assert!(*log == logs[0].1, "{what}: the log differs from the in-process one");
+        assert!(
+            *log == logs[0].1,
+            "{what}: the log differs from the in-process one"
+        );
     }
     logs.swap_remove(0).1
 }
@@ -35,11 +38,18 @@ fn an_outage_gives_the_same_log_in_process_and_multi_process_and_changes_it() {
     // The same run without the outage (it starts at 20 s): another log.
     let tmp = temp_dir("ev-outage-none");
     let d = tmp.path().join("plain");
-    assert_ok(&short_run(&scenario("chain-10"), &d, &["--duration", "22", "--in-process"]));
+    assert_ok(&short_run(
+        &scenario("chain-10"),
+        &d,
+        &["--duration", "22", "--in-process"],
+    ));
     let plain = log_bytes(&d);
     assert!(plain.len() < with.len(), "the header lists the events");
     let records = |log: &[u8]| log[data_offset(log)..].to_vec();
-    assert!(records(&plain) != records(&with), "the outage changed nothing");
+    assert!(
+        records(&plain) != records(&with),
+        "the outage changed nothing"
+    );
 }
 
 #[test]
@@ -154,9 +164,16 @@ fn check_recovery(d: &Path) {
     let events = summary["events"].as_array().expect("summary.json events");
     assert_eq!(events.len(), 2);
     assert_eq!(events[0]["what"], "link=3 outage=true");
-    assert_eq!((events[0]["step"].as_u64(), events[1]["step"].as_u64()), (Some(40_000), Some(50_000)));
+    assert_eq!(
+        (events[0]["step"].as_u64(), events[1]["step"].as_u64()),
+        (Some(40_000), Some(50_000))
+    );
     let records = poses(&log, n);
-    assert_eq!(records.len() as u64, h["steps"].as_u64().unwrap() + 1, "every step is logged");
+    assert_eq!(
+        records.len() as u64,
+        h["steps"].as_u64().unwrap() + 1,
+        "every step is logged"
+    );
     // The settling band of the scenario: the defaults of [metrics], 1 % of l_d and 0.01 rad.
     let (frac, band_phi) = (0.01, 0.01);
     let mut recovered_late = 0;
@@ -166,23 +183,33 @@ fn check_recovery(d: &Path) {
             let id = r["follower"].as_u64().unwrap() as usize;
             assert_eq!(id, k + 1);
             let parent = robots[id]["parent"].as_u64().unwrap() as usize;
-            let (l_d, phi_d) = (robots[id]["l_d"].as_f64().unwrap(), robots[id]["phi_d"].as_f64().unwrap());
+            let (l_d, phi_d) = (
+                robots[id]["l_d"].as_f64().unwrap(),
+                robots[id]["phi_d"].as_f64().unwrap(),
+            );
             let errs: Vec<(f64, f64)> = records[start..]
                 .iter()
                 .map(|(_, p)| errors(p[id], p[parent], l_d, phi_d))
                 .collect();
             let inside = |e: &(f64, f64)| e.0.abs() < frac * l_d && e.1.abs() < band_phi;
             // The first step from which every later one is inside the band.
-            let back = errs.iter().rposition(|e| !inside(e)).map_or(Some(0), |last_out| {
-                (last_out + 1 < errs.len()).then_some(last_out + 1)
-            });
+            let back = errs
+                .iter()
+                .rposition(|e| !inside(e))
+                .map_or(Some(0), |last_out| {
+                    (last_out + 1 < errs.len()).then_some(last_out + 1)
+                });
             let until = back.map_or(errs.len(), |b| b + 1);
             let peak_l = errs[..until].iter().map(|e| e.0.abs()).fold(0.0, f64::max);
             let peak_phi = errs[..until].iter().map(|e| e.1.abs()).fold(0.0, f64::max);
             let got = r["recovery_s"].as_f64();
             match (back, got) {
                 (Some(b), Some(g)) => {
-                    assert!((b as f64 * dt - g).abs() <= dt * 1.001, "F{id}: {g} s vs {} s", b as f64 * dt);
+                    assert!(
+                        (b as f64 * dt - g).abs() <= dt * 1.001,
+                        "F{id}: {g} s vs {} s",
+                        b as f64 * dt
+                    );
                     if b > 0 {
                         recovered_late += 1;
                     }
@@ -190,9 +217,18 @@ fn check_recovery(d: &Path) {
                 (None, None) => {}
                 other => panic!("F{id} after step {start}: log and summary disagree: {other:?}"),
             }
-            let (gl, gp) = (r["peak_err_l"].as_f64().unwrap(), r["peak_err_phi"].as_f64().unwrap());
-            assert!((gl - peak_l).abs() <= 1e-9 * peak_l.max(1.0), "F{id}: peak e_l {gl} vs {peak_l}");
-            assert!((gp - peak_phi).abs() <= 1e-9, "F{id}: peak e_phi {gp} vs {peak_phi}");
+            let (gl, gp) = (
+                r["peak_err_l"].as_f64().unwrap(),
+                r["peak_err_phi"].as_f64().unwrap(),
+            );
+            assert!(
+                (gl - peak_l).abs() <= 1e-9 * peak_l.max(1.0),
+                "F{id}: peak e_l {gl} vs {peak_l}"
+            );
+            assert!(
+                (gp - peak_phi).abs() <= 1e-9,
+                "F{id}: peak e_phi {gp} vs {peak_phi}"
+            );
         }
     }
     // Robot 3 lost its parent for 5 s: it left the band and came back, and so did some behind it.

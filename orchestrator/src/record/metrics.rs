@@ -364,8 +364,14 @@ impl FollowerAcc {
         {
             self.started += 1;
         }
-        let next_event = self.recoveries.get(self.started).map_or(u64::MAX, |r| r.start);
-        let next_slot = self.slot_changes.get(self.next_slot).map_or(u64::MAX, |c| c.0);
+        let next_event = self
+            .recoveries
+            .get(self.started)
+            .map_or(u64::MAX, |r| r.start);
+        let next_slot = self
+            .slot_changes
+            .get(self.next_slot)
+            .map_or(u64::MAX, |c| c.0);
         self.next_slot_step = next_event.min(next_slot);
     }
 

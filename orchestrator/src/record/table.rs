@@ -37,7 +37,8 @@ pub fn summary_table(s: &Summary) -> String {
     }
     let events = !s.events.is_empty();
     heading(&mut out, events);
-    let row = |out: &mut String, f: &FollowerSummary| row(out, f, events.then(|| recovery(s, f.id)));
+    let row =
+        |out: &mut String, f: &FollowerSummary| row(out, f, events.then(|| recovery(s, f.id)));
     let n = s.followers.len();
     if n <= FULL_TABLE_MAX {
         s.followers.iter().for_each(|f| row(&mut out, f));
@@ -89,7 +90,11 @@ fn events_lines(out: &mut String, s: &Summary) {
         let _ = writeln!(out, "  t = {:.3} s (step {}): {}", e.t, e.step, e.what);
     }
     if s.events.len() > MAX_LINES {
-        let _ = writeln!(out, "  ... {} more in summary.json", s.events.len() - MAX_LINES);
+        let _ = writeln!(
+            out,
+            "  ... {} more in summary.json",
+            s.events.len() - MAX_LINES
+        );
     }
 }
 
@@ -117,13 +122,29 @@ fn heading(out: &mut String, events: bool) {
         "rms e_phi",
         "settled"
     );
-    let _ = writeln!(out, "{}", if events { format!(" {:>10}", "recover") } else { String::new() });
+    let _ = writeln!(
+        out,
+        "{}",
+        if events {
+            format!(" {:>10}", "recover")
+        } else {
+            String::new()
+        }
+    );
     let _ = write!(
         out,
         "{:<6} {:>6} {:>11} {:>10} {:>10} {:>13} {:>12} {:>12} {:>10}",
         "", "", "[px]", "[px]", "[px]", "[rad]", "[rad]", "[rad]", "[s]"
     );
-    let _ = writeln!(out, "{}", if events { format!(" {:>10}", "[s]") } else { String::new() });
+    let _ = writeln!(
+        out,
+        "{}",
+        if events {
+            format!(" {:>10}", "[s]")
+        } else {
+            String::new()
+        }
+    );
 }
 
 fn row(out: &mut String, f: &FollowerSummary, recover: Option<String>) {
@@ -143,7 +164,11 @@ fn row(out: &mut String, f: &FollowerSummary, recover: Option<String>) {
         f.rms_err_phi,
         settled
     );
-    let _ = writeln!(out, "{}", recover.map_or_else(String::new, |r| format!(" {r:>10}")));
+    let _ = writeln!(
+        out,
+        "{}",
+        recover.map_or_else(String::new, |r| format!(" {r:>10}"))
+    );
 }
 
 /// The middle value of `v` in f64's total order (the upper one of an even count).

@@ -248,7 +248,15 @@ pub(super) fn compile(
     let mut parsed = Vec::new();
     for (i, ev) in file.map_or(&[][..], |f| f.get_ref()).iter().enumerate() {
         let at = format!("events[{i}]");
-        parsed.push(parse_one(cx, ev, &at, Origin::File(i), robots, clock, steps)?);
+        parsed.push(parse_one(
+            cx,
+            ev,
+            &at,
+            Origin::File(i),
+            robots,
+            clock,
+            steps,
+        )?);
     }
     for arg in cli {
         let text = cli_toml(arg).map_err(|what| ScenarioError::Override {
@@ -259,7 +267,8 @@ pub(super) fn compile(
             file: "--event",
             text: &text,
         };
-        let raw: CliEvents = toml::from_str(&text).map_err(|e| cli_error(arg, cli_cx.toml_error(&e)))?;
+        let raw: CliEvents =
+            toml::from_str(&text).map_err(|e| cli_error(arg, cli_cx.toml_error(&e)))?;
         for ev in &raw.events {
             let p = parse_one(&cli_cx, ev, "", Origin::Cli(arg), robots, clock, steps)
                 .map_err(|e| cli_error(arg, e))?;
@@ -298,10 +307,13 @@ fn parse_one<'a>(
     steps: u64,
 ) -> Result<Parsed<'a>, ScenarioError> {
     let (span, raw) = (ev.span(), ev.get_ref());
-    let t = raw
-        .t
-        .as_ref()
-        .ok_or_else(|| cx.at(span.clone(), join(at, "t"), "missing; when the event happens"))?;
+    let t = raw.t.as_ref().ok_or_else(|| {
+        cx.at(
+            span.clone(),
+            join(at, "t"),
+            "missing; when the event happens",
+        )
+    })?;
     let step = event_step(cx, t, &join(at, "t"), clock.dt, steps)?;
     let target = target(cx, raw, &span, at, robots)?;
     let sp = |v: Option<Range<usize>>| v;
@@ -318,23 +330,32 @@ fn parse_one<'a>(
         ("l_d", sp(raw.l_d.as_ref().map(Spanned::span))),
         ("phi_d", sp(raw.phi_d.as_ref().map(Spanned::span))),
     ];
-    let present = |list: &[(&'static str, Option<Range<usize>>)]| -> Vec<(&'static str, Range<usize>)> {
-        list.iter()
-            .filter_map(|(n, s)| s.clone().map(|s| (*n, s)))
-            .collect()
-    };
+    let present =
+        |list: &[(&'static str, Option<Range<usize>>)]| -> Vec<(&'static str, Range<usize>)> {
+            list.iter()
+                .filter_map(|(n, s)| s.clone().map(|s| (*n, s)))
+                .collect()
+        };
     let mut given = present(&link_spans);
     let link_fields = given.len();
     given.extend(present(&slot_spans));
     let wrong = match target {
-        Target::Link(_) => given[link_fields..].first().map(|g| (g, "a slot field: give `robot = ID`")),
-        Target::Slot(_) => given[..link_fields].first().map(|g| (g, "a link field: give `link = ID`")),
+        Target::Link(_) => given[link_fields..]
+            .first()
+            .map(|g| (g, "a slot field: give `robot = ID`")),
+        Target::Slot(_) => given[..link_fields]
+            .first()
+            .map(|g| (g, "a link field: give `link = ID`")),
     };
     if let Some(((name, s), what)) = wrong {
         return Err(cx.at(s.clone(), join(at, name), format!("is {what} for it")));
     }
     if given.is_empty() {
-        return Err(cx.at(span, at.to_owned(), "sets nothing; an event needs a field to set"));
+        return Err(cx.at(
+            span,
+            at.to_owned(),
+            "sets nothing; an event needs a field to set",
+        ));
     }
     let fields = fields(cx, raw, at, clock)?;
     Ok(Parsed {
@@ -414,7 +435,10 @@ fn target(
         Ok(r) if r < n => Err(cx.at(
             id.span(),
             field,
-            format!("robot {r} is the leader, which has no {name}; a follower is 1 ..= {}", n - 1),
+            format!(
+                "robot {r} is the leader, which has no {name}; a follower is 1 ..= {}",
+                n - 1
+            ),
         )),
         _ => Err(cx.at(
             id.span(),
@@ -434,7 +458,10 @@ fn fields(cx: &Cx, raw: &RawEvent, at: &str, clock: Clock) -> Result<Fields, Sce
     let jitter = raw
         .jitter
         .as_ref()
-        .map(|j| j.get_ref().resolve(cx, &j.span(), &join(at, "jitter"), clock))
+        .map(|j| {
+            j.get_ref()
+                .resolve(cx, &j.span(), &join(at, "jitter"), clock)
+        })
         .transpose()?;
     let loss = raw
         .loss
@@ -501,7 +528,10 @@ fn merge<'a>(
         }
         lay_over(into, &p.fields);
     }
-    Ok(groups.into_iter().map(|((s, t), (f, _))| (s, t, f)).collect())
+    Ok(groups
+        .into_iter()
+        .map(|((s, t), (f, _))| (s, t, f))
+        .collect())
 }
 
 /// `b`'s given fields laid over `a` (they never overlap after [`merge`]'s check).
@@ -509,7 +539,9 @@ fn lay_over(a: &mut Fields, b: &Fields) {
     macro_rules! or {
         ($($f:ident),*) => { $( a.$f = b.$f.or(a.$f); )* };
     }
-    or!(latency, jitter, loss, reorder, stale, max_delay, outage, l_d, phi_d);
+    or!(
+        latency, jitter, loss, reorder, stale, max_delay, outage, l_d, phi_d
+    );
 }
 
 /// Every robot's current link, stale policy and slot, advanced event by event.
@@ -647,7 +679,10 @@ mod tests {
 
     /// A leader and two followers, 10 s of dt = 0.01 s, with `events` appended.
     fn with_events(events: &str) -> String {
-        format!("duration = 10\ndt = 0.01\n{}", two_followers("", "", events))
+        format!(
+            "duration = 10\ndt = 0.01\n{}",
+            two_followers("", "", events)
+        )
     }
 
     fn cli(text: &str, events: &[&str]) -> Result<crate::scenario::Loaded, String> {
@@ -718,7 +753,10 @@ mod tests {
         };
         let loaded = load_str(LABEL, &text, &ov).unwrap();
         let toml = &loaded.resolved_toml;
-        assert!(toml.contains("[[events]]\nt = \"123 steps\"\nlink = 2\n"), "{toml}");
+        assert!(
+            toml.contains("[[events]]\nt = \"123 steps\"\nlink = 2\n"),
+            "{toml}"
+        );
         assert!(toml.contains("t = \"400 steps\"\nlink = 1\n"), "{toml}");
         // The two events of step 123 on link 2 are one in the resolved file.
         assert_eq!(toml.matches("[[events]]").count(), 3, "{toml}");
@@ -731,23 +769,82 @@ mod tests {
     #[test]
     fn a_bad_event_is_refused_at_its_field() {
         let ev = |body: &str| with_events(&format!("[[events]]\n{body}\n"));
-        assert_error(&ev("t = 1\nlink = 7\noutage = true"), 16, "events[0].link", "robot 7 does not exist; the robots are 0 ..= 2");
-        assert_error(&ev("t = 1\nlink = 0\noutage = true"), 16, "events[0].link", "robot 0 is the leader");
-        assert_error(&ev("t = 10\nlink = 1\noutage = true"), 15, "events[0].t", "must be within the run, 0 <= t < 10 s");
-        assert_error(&ev("t = -1\nlink = 1\noutage = true"), 15, "events[0].t", "must be within the run");
-        assert_error(&ev("t = \"2\"\nlink = 1\noutage = true"), 15, "events[0].t", "needs a unit");
-        assert_error(&ev("t = 1\nrobot = 1\noutage = true"), 17, "events[0].outage", "is a link field");
-        assert_error(&ev("t = 1\nlink = 1\nl_d = 5"), 17, "events[0].l_d", "is a slot field");
-        assert_error(&ev("t = 1\nrobot = 1\nl_d = -5"), 17, "events[0].l_d", "must be positive");
+        assert_error(
+            &ev("t = 1\nlink = 7\noutage = true"),
+            16,
+            "events[0].link",
+            "robot 7 does not exist; the robots are 0 ..= 2",
+        );
+        assert_error(
+            &ev("t = 1\nlink = 0\noutage = true"),
+            16,
+            "events[0].link",
+            "robot 0 is the leader",
+        );
+        assert_error(
+            &ev("t = 10\nlink = 1\noutage = true"),
+            15,
+            "events[0].t",
+            "must be within the run, 0 <= t < 10 s",
+        );
+        assert_error(
+            &ev("t = -1\nlink = 1\noutage = true"),
+            15,
+            "events[0].t",
+            "must be within the run",
+        );
+        assert_error(
+            &ev("t = \"2\"\nlink = 1\noutage = true"),
+            15,
+            "events[0].t",
+            "needs a unit",
+        );
+        assert_error(
+            &ev("t = 1\nrobot = 1\noutage = true"),
+            17,
+            "events[0].outage",
+            "is a link field",
+        );
+        assert_error(
+            &ev("t = 1\nlink = 1\nl_d = 5"),
+            17,
+            "events[0].l_d",
+            "is a slot field",
+        );
+        assert_error(
+            &ev("t = 1\nrobot = 1\nl_d = -5"),
+            17,
+            "events[0].l_d",
+            "must be positive",
+        );
         assert_error(&ev("link = 1\noutage = true"), 12, "events[0].t", "missing");
-        assert_error(&ev("t = 1\noutage = true"), 12, "events[0]", "names no target");
+        assert_error(
+            &ev("t = 1\noutage = true"),
+            12,
+            "events[0]",
+            "names no target",
+        );
         assert_error(&ev("t = 1\nlink = 1"), 12, "events[0]", "sets nothing");
-        assert_error(&ev("t = 1\nlink = 1\nlatency = -3"), 17, "events[0].latency", "zero or positive");
+        assert_error(
+            &ev("t = 1\nlink = 1\nlatency = -3"),
+            17,
+            "events[0].latency",
+            "zero or positive",
+        );
         // The same thing twice at one step (1 s and 1.004 s round to step 100).
-        let twice = ev("t = 1\nlink = 2\noutage = true\n[[events]]\nt = 1.004\nlink = 2\noutage = false");
-        assert_error(&twice, 21, "events[1].outage", "is set twice at step 100: events[0] sets it");
+        let twice =
+            ev("t = 1\nlink = 2\noutage = true\n[[events]]\nt = 1.004\nlink = 2\noutage = false");
+        assert_error(
+            &twice,
+            21,
+            "events[1].outage",
+            "is set twice at step 100: events[0] sets it",
+        );
         // Two different things at one step are fine.
-        load(&ev("t = 1\nlink = 2\noutage = true\n[[events]]\nt = 1\nlink = 2\nstale = \"predict\"")).unwrap();
+        load(&ev(
+            "t = 1\nlink = 2\noutage = true\n[[events]]\nt = 1\nlink = 2\nstale = \"predict\"",
+        ))
+        .unwrap();
     }
 
     #[test]
@@ -762,10 +859,18 @@ mod tests {
         let e = cli(&text, &["t=1s link=2 outage=false"]).unwrap_err();
         assert!(e.starts_with("command line: --event: \"t=1s link=2 outage=false\": outage: is set twice at step 100: events[0]"), "{e}");
         let e = cli(&text, &["t=1s link=2 speed=3"]).unwrap_err();
-        assert!(e.starts_with("command line: --event: \"t=1s link=2 speed=3\": ") && e.contains("speed"), "{e}");
+        assert!(
+            e.starts_with("command line: --event: \"t=1s link=2 speed=3\": ")
+                && e.contains("speed"),
+            "{e}"
+        );
         let e = cli(&text, &["t=1s link=2 outage"]).unwrap_err();
         assert!(e.contains("`outage` is not `key=value`"), "{e}");
-        let ok = cli(&text, &["t=2s link=1 loss={ kind = \"bernoulli\", p = 0.25 }"]).unwrap();
+        let ok = cli(
+            &text,
+            &["t=2s link=1 loss={ kind = \"bernoulli\", p = 0.25 }"],
+        )
+        .unwrap();
         assert_eq!(
             ok.spec.agents[1].events[0].change,
             Change::Link(LinkModel {

@@ -162,6 +162,36 @@ impl Figure {
             };
             trace(&chart, &runs, self.error_pen(j), joined)?;
         }
+        self.event_marks(&chart, (ylo, yhi), c == 0, joined)
+    }
+
+    /// A dotted vertical line at each planned event, labelled with what it set on the top panels
+    /// (`label`).
+    fn event_marks<DB: DrawingBackend>(
+        &self,
+        chart: &Chart<'_, DB>,
+        (ylo, yhi): (f64, f64),
+        label: bool,
+        joined: bool,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let st = &self.st;
+        let (t0, t1) = self.time_span();
+        let pen = Pen::new(DARK, st.ipx(0.6), Stroke::Dotted);
+        let font = (crate::plot::style::FONT, st.text())
+            .into_font()
+            .color(&DARK)
+            .pos(Pos::new(HPos::Left, VPos::Top));
+        for (t, what) in self.events.iter().filter(|(t, _)| (t0..=t1).contains(t)) {
+            trace(chart, &[vec![(*t, ylo), (*t, yhi)]], pen, joined)?;
+            if label {
+                chart
+                    .plotting_area()
+                    .draw(&Text::new(what.clone(), (*t, yhi), font.clone()))?;
+            }
+        }
         Ok(())
     }
 
@@ -240,6 +270,7 @@ impl Figure {
             };
             trace(&chart, &runs, self.error_pen(j), joined)?;
         }
+        self.event_marks(&chart, (scale.lo, scale.hi), false, joined)?;
         self.settling_marks(&chart, c, scale, joined)
     }
 

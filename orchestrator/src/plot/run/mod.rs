@@ -248,6 +248,8 @@ struct Figure {
     settling: Vec<Option<f64>>,
     /// Smallest desired separation l_d [px], to size the pose triangles.
     min_l_d: Option<f64>,
+    /// The run's planned events: `(t [s], what)`, marked on the errors figure.
+    events: Vec<(f64, String)>,
 }
 
 impl Figure {
@@ -326,6 +328,11 @@ impl Figure {
             band_phi: spec.settle_phi,
             settling,
             min_l_d,
+            events: header
+                .events
+                .iter()
+                .map(|e| (e.t, e.what.clone()))
+                .collect(),
         }
     }
 

@@ -55,6 +55,8 @@ pub(crate) struct Follower {
 pub(crate) struct Traces {
     pub(crate) robots: usize,
     pub(crate) followers: Vec<Follower>,
+    /// Planned slot changes `(step, follower index, l_d, phi_d)` not yet reached, last first.
+    slot_changes: Vec<(u64, usize, f64, f64)>,
     /// How many of the followers' errors are kept as lines.
     pub(crate) err_lines: usize,
     dynamic: bool,
@@ -91,11 +93,12 @@ pub struct TraceTap {
 impl TraceTap {
     /// An empty tap for the log `header` of a run of `spec`.
     pub fn new(header: LogHeader, spec: &RunSpec) -> Self {
-        let traces = Traces::new(
+        let mut traces = Traces::new(
             &header,
             spec.plant.level == Level::Dynamic,
             (spec.settle_l_frac, spec.settle_phi),
         );
+        traces.plan_slot_changes(spec);
         Self {
             header,
             traces,
@@ -159,6 +162,7 @@ impl Traces {
         let max_points = (POINT_BUDGET / robots.max(1)).clamp(MIN_POINTS, MAX_POINTS) & !1;
         Self {
             robots,
+            slot_changes: Vec::new(),
             err_lines: followers.len().min(ERROR_LINES),
             followers,
             dynamic,
@@ -172,6 +176,21 @@ impl Traces {
             env: Vec::new(),
             est: Vec::new(),
         }
+    }
+
+    /// The slot changes of `spec`'s events (`robot=K l_d=...`): the errors follow each from the
+    /// first record at or after its step.
+    pub(crate) fn plan_slot_changes(&mut self, spec: &RunSpec) {
+        let mut changes = Vec::new();
+        for (j, f) in self.followers.iter().enumerate() {
+            for e in spec.agents.get(f.id).map_or(&[][..], |a| &a.events[..]) {
+                if let agents::schedule::Change::Slot { l_d, phi_d } = e.change {
+                    changes.push((e.step, j, l_d, phi_d));
+                }
+            }
+        }
+        changes.sort_by(|a, b| b.0.cmp(&a.0));
+        self.slot_changes = changes;
     }
 
     pub(crate) fn samples(&self) -> usize {
@@ -220,6 +239,12 @@ impl Traces {
     /// The envelope of the followers' errors at `rec`, pushing the drawn lines' errors if `keep`;
     /// follows each follower in and out of its settling band.
     fn errors(&mut self, rec: &StepRecord, keep: bool) -> [f64; 2] {
+        while let Some(&(k, j, l_d, phi_d)) = self.slot_changes.last()
+            && k <= rec.step
+        {
+            (self.followers[j].l_d, self.followers[j].phi_d) = (l_d, phi_d);
+            self.slot_changes.pop();
+        }
         let mut env = [0.0_f64; 2];
         let (frac, band_phi) = self.settle;
         for (j, f) in self.followers.iter_mut().enumerate() {
