@@ -654,19 +654,25 @@ fn new_link(
 
 /// An event in the command line's syntax, target first: `link=3 outage=true`.
 fn what(res: &ResolvedEvent) -> String {
+    const ORDER: [&str; 11] = [
+        "link",
+        "robot",
+        "latency",
+        "jitter",
+        "loss",
+        "reorder",
+        "stale",
+        "max_delay",
+        "outage",
+        "l_d",
+        "phi_d",
+    ];
     let table = toml::Table::try_from(res).expect("a resolved event serialises");
-    let mut words: Vec<String> = Vec::new();
-    for key in ["link", "robot"] {
-        if let Some(v) = table.get(key) {
-            words.push(format!("{key}={v}"));
-        }
-    }
-    for (k, v) in &table {
-        if !["t", "link", "robot"].contains(&k.as_str()) {
-            words.push(format!("{k}={v}"));
-        }
-    }
-    words.join(" ")
+    ORDER
+        .iter()
+        .filter_map(|k| table.get(*k).map(|v| format!("{k}={v}")))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 #[cfg(test)]
@@ -817,14 +823,14 @@ mod tests {
             "events[0].l_d",
             "must be positive",
         );
-        assert_error(&ev("link = 1\noutage = true"), 12, "events[0].t", "missing");
+        assert_error(&ev("link = 1\noutage = true"), 14, "events[0].t", "missing");
         assert_error(
             &ev("t = 1\noutage = true"),
-            12,
+            14,
             "events[0]",
             "names no target",
         );
-        assert_error(&ev("t = 1\nlink = 1"), 12, "events[0]", "sets nothing");
+        assert_error(&ev("t = 1\nlink = 1"), 14, "events[0]", "sets nothing");
         assert_error(
             &ev("t = 1\nlink = 1\nlatency = -3"),
             17,
