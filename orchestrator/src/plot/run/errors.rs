@@ -7,6 +7,7 @@ use crate::plot::draw::{
 };
 use crate::plot::style::{DARK, MID, Pen, Stroke};
 use plotters::coord::Shift;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::prelude::*;
 use std::f64::consts::FRAC_PI_2;
 
