@@ -447,9 +447,12 @@ mod tests {
             let ideal = without.step(k, &[parent, own]);
             if (10..15).contains(&k) {
                 assert_eq!((c.link_fate, c.parent_age), (DROPPED, k - 9), "step {k}");
-            } else {
+            } else if k < 10 {
                 // An ideal link through a receiver is the ideal link, bit for bit.
                 assert_eq!(c, ideal, "step {k}");
+            } else {
+                // Fresh again (the controller's filters remember the outage).
+                assert_eq!((c.link_fate, c.parent_age), (k, 0), "step {k}");
             }
         }
     }
