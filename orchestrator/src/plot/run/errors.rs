@@ -7,8 +7,8 @@ use crate::plot::draw::{
 };
 use crate::plot::style::{DARK, MID, Pen, Stroke};
 use plotters::coord::Shift;
-use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::f64::consts::FRAC_PI_2;
 
 /// The semilog panels span at most this many decades below their largest value.
