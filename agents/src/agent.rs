@@ -6,6 +6,7 @@ use crate::follower::{Follower, FollowerGains, Scheme, Slot};
 use crate::leader::KanayamaGains;
 use crate::link::{BufferError, LinkModel, LinkReceiver, Stale, predict};
 use crate::reference::{Path, PathError, Sampler};
+use crate::schedule::{self, AgentEvent, Change, Cursor};
 use crate::torque::{Mrac, MracParams, RateFilter};
 use ipc_types::agents_to_plant::{Command, Mode};
 use ipc_types::plant_to_agents::RobotState;
@@ -85,6 +86,9 @@ pub struct AgentConfig {
     /// Seed of the link's random draws (the run seed).
     #[serde(default)]
     pub seed: u64,
+    /// Planned changes during the run (link, slot), in any order; empty for most runs.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<AgentEvent>,
 }
 
 /// Errors of [`Agent::new`].
@@ -138,6 +142,8 @@ pub struct Agent {
     saturation: Saturation,
     inner: Inner,
     tau_f: f64,
+    /// The planned changes still to come.
+    schedule: Cursor,
 }
 
 impl Agent {
@@ -159,8 +165,11 @@ impl Agent {
                 gains,
             } => Outer::Follower {
                 parent: *parent,
-                link: (!cfg.link.is_ideal())
-                    .then(|| LinkReceiver::try_new(cfg.link, cfg.seed, u64::from(cfg.robot)))
+                link: (!cfg.link.is_ideal() || schedule::touches_link(&cfg.events))
+                    .then(|| {
+                        let slots = schedule::ring_slots(&cfg.link, &cfg.events);
+                        LinkReceiver::try_with_slots(cfg.link, slots, cfg.seed, cfg.robot.into())
+                    })
                     .transpose()
                     .map_err(|source| AgentError::LinkBuffer {
                         robot: cfg.robot,
@@ -190,7 +199,36 @@ impl Agent {
             saturation: cfg.saturation,
             inner,
             tau_f: cfg.mrac.tau_f,
+            schedule: Cursor::new(&cfg.events),
         })
+    }
+
+    /// Applies the planned changes due at step `k`.
+    #[cold]
+    fn apply_events(&mut self, k: Step) {
+        let Outer::Follower {
+            law, link, stale, ..
+        } = &mut self.outer
+        else {
+            self.schedule.take(k);
+            return;
+        };
+        for e in self.schedule.take(k) {
+            match e.change {
+                Change::Link(m) => {
+                    if let Some(l) = link {
+                        l.set_model(m);
+                    }
+                }
+                Change::Outage(on) => {
+                    if let Some(l) = link {
+                        l.set_outage(on);
+                    }
+                }
+                Change::Stale(s) => *stale = s,
+                Change::Slot { l_d, phi_d } => law.set_slot(Slot { l_d, phi_d }),
+            }
+        }
     }
 
     /// The command of step `k` from the states of step `k` as the plant published them.
@@ -199,6 +237,9 @@ impl Agent {
     /// multi-process run: it reads only the robot's own entry and its parent's.
     #[inline]
     pub fn step(&mut self, k: Step, states: &[RobotState]) -> Command {
+        if k >= self.schedule.next_step {
+            self.apply_events(k);
+        }
         let own = states[self.robot as usize];
         match &mut self.outer {
             Outer::Leader { .. } => self.command(k, &own, None),
@@ -298,6 +339,7 @@ mod tests {
             link: LinkModel::default(),
             stale: Stale::Hold,
             seed: 0,
+            events: Vec::new(),
         }
     }
 
@@ -379,6 +421,73 @@ mod tests {
         }
         assert_eq!(c.parent_age, 5, "still the state of step 0: {c:?}");
         assert_eq!(c.link_fate, 15, "step 5's state arrives at step 15: {c:?}");
+    }
+
+    #[test]
+    fn an_outage_event_drops_every_message_from_its_step_until_it_ends() {
+        use crate::link::DROPPED;
+        use crate::schedule::{AgentEvent, Change};
+        let mut cfg = config(1, a_role(), Level::Kinematic);
+        cfg.events = vec![
+            AgentEvent {
+                step: 10,
+                change: Change::Outage(true),
+            },
+            AgentEvent {
+                step: 15,
+                change: Change::Outage(false),
+            },
+        ];
+        let mut with = Agent::new(&cfg).unwrap();
+        let mut without = Agent::new(&config(1, a_role(), Level::Kinematic)).unwrap();
+        for k in 0..30u64 {
+            let parent = state(k as f64, 0.0, 0.0);
+            let own = state(0.0, 100.0, 0.0);
+            let c = with.step(k, &[parent, own]);
+            let ideal = without.step(k, &[parent, own]);
+            if (10..15).contains(&k) {
+                assert_eq!((c.link_fate, c.parent_age), (DROPPED, k - 9), "step {k}");
+            } else if k < 10 {
+                // An ideal link through a receiver is the ideal link, bit for bit.
+                assert_eq!(c, ideal, "step {k}");
+            } else {
+                // Fresh again (the controller's filters remember the outage).
+                assert_eq!((c.link_fate, c.parent_age), (k, 0), "step {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_slot_event_moves_the_slot_the_follower_steers_to() {
+        use crate::schedule::{AgentEvent, Change};
+        let mut cfg = config(1, a_role(), Level::Kinematic);
+        cfg.events = vec![AgentEvent {
+            step: 5,
+            change: Change::Slot {
+                l_d: 50.0,
+                phi_d: FRAC_PI_2,
+            },
+        }];
+        let mut a = Agent::new(&cfg).unwrap();
+        let mut parent = state(0.0, 0.0, 0.0);
+        parent.v = 5.0;
+        let mut slot = state(0.0, 100.0, 0.0);
+        slot.v = 5.0;
+        let before = a.step(4, &[parent, slot]);
+        assert!(
+            (before.v_d - 5.0).abs() < 1e-9 && before.w_d.abs() < 1e-9,
+            "{before:?}"
+        );
+        // From step 5 the slot is 50 px to the left: 100 px is too far out, it corrects.
+        let after = a.step(5, &[parent, slot]);
+        assert!(
+            (after.v_d - 5.0).abs() > 1e-3 || after.w_d.abs() > 1e-3,
+            "{after:?}"
+        );
+        let mut near = state(0.0, 50.0, 0.0);
+        near.v = 5.0;
+        let at = a.step(6, &[parent, near]);
+        assert!((at.v_d - 5.0).abs() < 1e-9 && at.w_d.abs() < 1e-9, "{at:?}");
     }
 
     /// A unified-law follower of robot 0 holding a slot 100 px to its left.
