@@ -20,7 +20,9 @@ At the dynamic level a velocity loop with the true m, I of ipc.json turns (v, w)
 """
 
 import argparse
+import random
 import sys
+import time
 
 import numpy as np
 import iceoryx2 as iox2
@@ -54,6 +56,16 @@ def main():
     ap.add_argument("--robot", type=int, required=True, help="the follower to drive")
     ap.add_argument("--stop-at", type=int, default=None,
                     help="leave without sending the command of this step (to see the run fail)")
+    # Misbehaviours, to see the run refuse them (docs/protocol.md, "What an outside controller
+    # may send"); --jitter-ms only changes the timing, never the log.
+    ap.add_argument("--also-robot", type=int, default=None,
+                    help="also send this robot's command every step (not ours: the run stops)")
+    ap.add_argument("--ahead", type=int, default=0,
+                    help="also send commands stamped with the next AHEAD steps (the run stops)")
+    ap.add_argument("--ahead-first", action="store_true",
+                    help="send the --ahead commands before this step's own")
+    ap.add_argument("--jitter-ms", type=float, default=0.0,
+                    help="sleep a random 0..JITTER ms before each command (timing only)")
     a = ap.parse_args()
 
     ipc = load_ipc(a.run)
@@ -88,10 +100,17 @@ def main():
                 cmd.tau_l = me["mass"] * K_V * (v_d - own["v"])
                 cmd.tau_a = me["inertia"] * K_W * (w_d - own["w"])
                 cmd.m_hat, cmd.i_hat = me["mass"], me["inertia"]
-            sample = pub.loan_slice_uninit(1)
-            sample.payload()[0] = cmd
-            sample.assume_init().send()
-            ntf.notify()
+            if a.jitter_ms > 0:
+                time.sleep(random.uniform(0, a.jitter_ms) / 1e3)
+            early = [types.Command(step=step + j, robot=a.robot, v_d=v_d, w_d=w_d)
+                     for j in range(1, a.ahead + 1)]
+            extra = [] if a.also_robot is None else [
+                types.Command(step=step, robot=a.also_robot, v_d=v_d, w_d=w_d)]
+            for c in (early + [cmd] if a.ahead_first else [cmd] + early) + extra:
+                sample = pub.loan_slice_uninit(1)
+                sample.payload()[0] = c
+                sample.assume_init().send()
+                ntf.notify()
             nxt = step + 1
 
 

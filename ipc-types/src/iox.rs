@@ -89,6 +89,17 @@ pub struct Limits {
     /// (taps). The states publisher never waits for a subscriber (safe overflow), so a tap can
     /// neither slow nor stall the lockstep.
     pub taps: usize,
+    /// Robots driven from outside (`--external`): an outside controller may send one slice per
+    /// robot and step, so the plant's commands queue holds that many more than the 2 every
+    /// publisher needs, and no valid command ever waits for room or is dropped.
+    pub outside_robots: usize,
+}
+
+impl Limits {
+    /// Samples the plant's commands subscriber holds per publisher.
+    pub fn commands_buffer(&self) -> usize {
+        2 + self.outside_robots
+    }
 }
 
 /// The state pub-sub service.
@@ -168,7 +179,7 @@ impl Services {
                 .max_publishers(l.agent_processes.max(1))
                 .max_subscribers(1)
                 .max_nodes(nodes)
-                .subscriber_max_buffer_size(2)
+                .subscriber_max_buffer_size(l.commands_buffer())
                 .history_size(0)
                 .enable_safe_overflow(false)
                 .create()

@@ -91,6 +91,9 @@ pub struct RunArgs {
     /// Run folder [default: runs/<scenario name>].
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Remove the files of an earlier run in --out first (without it such a folder is refused).
+    #[arg(long)]
+    pub overwrite: bool,
     /// Override the scenario's duration [s].
     #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
@@ -402,6 +405,11 @@ fn run(a: &RunArgs) -> ExitCode {
     let agent_processes = (!a.in_process).then(|| n.div_ceil(a.agents_per_process.per_process(n)));
     if let Err(e) = crate::run::limits::check(&loaded.spec, &opts.out, a.log_every, agent_processes)
     {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
+    // The default folder (runs/<scenario>) is the run's own: an earlier run there is replaced.
+    if let Err(e) = crate::run::make_room(&opts.out, a.overwrite || a.out.is_none()) {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }

@@ -16,6 +16,7 @@ pub mod pacing;
 #[cfg(feature = "process")]
 pub mod process;
 pub mod rk4;
+pub mod senders;
 #[cfg(feature = "process")]
 pub mod split;
 

@@ -10,6 +10,7 @@
 //! After the last step's states it waits for its standard input to close: the orchestrator closes
 //! it once it has read the whole log, so no sample is lost with the publisher.
 
+use crate::senders::{Authority, Origin, Senders};
 use crate::split::SplitPlant;
 use crate::{Plant, PlantConfig};
 use anyhow::{Context, Result, bail};
@@ -78,6 +79,10 @@ pub struct PlantJob {
     /// The CPU of the second thread, if pinned.
     #[serde(default)]
     pub worker_cpu: Option<usize>,
+    /// Robots driven from outside (`--external`): only outside processes may command them,
+    /// each robot one publisher for the whole run ([`crate::senders`]).
+    #[serde(default)]
+    pub external: Vec<u32>,
 }
 
 fn one() -> usize {
@@ -108,12 +113,23 @@ pub fn main() -> std::process::ExitCode {
 }
 
 fn read_job() -> Result<PlantJob> {
+    serde_json::from_str(&read_line("the job")?).context("parse the job")
+}
+
+/// One line of standard input (the job, then the [`Senders`] once they are started).
+fn read_line(what: &str) -> Result<String> {
     let mut line = String::new();
     std::io::stdin()
         .lock()
         .read_line(&mut line)
-        .context("read the job from standard input")?;
-    serde_json::from_str(&line).context("parse the job")
+        .with_context(|| format!("read {what} from standard input"))?;
+    Ok(line)
+}
+
+/// The run's own command publishers, which the orchestrator writes on standard input once it
+/// has started them.
+fn read_senders() -> Result<Senders> {
+    serde_json::from_str(&read_line("the command senders")?).context("parse the command senders")
 }
 
 /// The plant's ports on the run's services.
@@ -144,6 +160,7 @@ impl Ports {
             cmd_sub: sv
                 .commands
                 .subscriber_builder()
+                .buffer_size(sv.commands.static_config().subscriber_max_buffer_size())
                 .create()
                 .map_err(iox::err("commands subscriber"))?,
             cmd_lst: sv
@@ -226,6 +243,7 @@ pub fn run(job: &PlantJob) -> Result<()> {
         log_pub,
         stall_pub,
     } = Ports::open(&sv, n)?;
+    let mut auth = Authority::new(n, &read_senders()?, &job.external);
     wait_for_agents(&sv, &node, job)?;
     let p = job.agent_processes;
 
@@ -270,6 +288,11 @@ pub fn run(job: &PlantJob) -> Result<()> {
             ntf: &states_ntf,
             agent_processes: p,
         };
+        if k > 0 && bell.is_none() {
+            // An outside process may send more than it should: whatever came after step k - 1's
+            // commands and before step k's states is refused now, not taken for step k.
+            fence(k - 1, &cmd_sub, &mut auth, &got)?;
+        }
         publish_states(&states_pub, &wake, k, last, plant.parts())?;
         if last {
             for (i, c) in cmds.iter_mut().enumerate() {
@@ -292,6 +315,7 @@ pub fn run(job: &PlantJob) -> Result<()> {
             collect(
                 k,
                 &cmd_sub,
+                &mut auth,
                 &wake,
                 &stall_pub,
                 stall,
@@ -425,10 +449,46 @@ enum Wake<'a> {
     },
 }
 
+/// Who sent a sample of commands: its process and publisher.
+#[inline]
+fn origin(s: &iceoryx2::sample::Sample<ipc::Service, [Command], ()>) -> Origin {
+    use iceoryx2::service::header::payload_header::PayloadHeader;
+    let h = s.header();
+    Origin {
+        pid: h
+            .node_id()
+            .pid::<ipc::Service>()
+            .map_or(0, |p| p.value() as u32),
+        publisher: h.publisher_id().value(),
+    }
+}
+
+/// Refuses every command that is waiting once step `k` is complete, before the states of step
+/// k + 1 go out: each is another step's, a second one, or not its sender's robot.
+fn fence(
+    k: u64,
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, [Command], ()>,
+    auth: &mut Authority,
+    got: &[u64],
+) -> Result<()> {
+    while let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
+        let from = origin(&s);
+        for c in s.payload() {
+            auth.check(k, from, c, got).map_err(anyhow::Error::msg)?;
+            bail!(
+                "a command of robot {} for step {k} came after that step was complete",
+                c.robot
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Collects one command of step `k` per robot into `cmds`.
 fn collect(
     k: u64,
     sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, [Command], ()>,
+    auth: &mut Authority,
     wake: &Wake<'_>,
     stall_pub: &iceoryx2::port::publisher::Publisher<ipc::Service, Stall, ()>,
     stall: Duration,
@@ -456,13 +516,13 @@ fn collect(
         let report_due = !done && since.elapsed() >= stall;
         let drain = done || report_due || matches!(wake, Wake::Events { .. });
         while drain && let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
+            let from = origin(&s);
             for c in s.payload() {
+                auth.check(k, from, c, got).map_err(anyhow::Error::msg)?;
                 let r = c.robot as usize;
-                if c.step == k && r < n && got[r] != k {
-                    got[r] = k;
-                    cmds[r] = *c;
-                    count += 1;
-                }
+                got[r] = k;
+                cmds[r] = *c;
+                count += 1;
             }
         }
         let wait = stall.min(Duration::from_millis(10));

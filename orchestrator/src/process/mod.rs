@@ -151,6 +151,7 @@ pub fn run_multi_process(
     if let Some(r) = &popts.remote {
         start::start_bridges(r, spec, &prefix, popts, &mut running)?;
     }
+    start::tell_senders(&mut running, &layout, popts.remote.as_ref())?;
 
     crate::run::signals::set_children(running.procs.iter().map(|p| p.child.id() as i32).collect());
     let mut progress = Progress::new(spec.steps, spec.dt, opts.quiet);
@@ -163,6 +164,7 @@ pub fn run_multi_process(
         popts,
         deadlines: Deadlines::of(&layout, popts, opts.realtime, spec.dt),
         steps: spec.steps,
+        all_connected: false,
     }
     .run(&mut progress, stop);
     progress.finish();

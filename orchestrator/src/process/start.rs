@@ -108,6 +108,7 @@ impl Ipc {
             agent_processes: layout.publishers,
             log_buffer,
             taps: popts.live.taps,
+            outside_robots: popts.live.external.len(),
         };
         let sv = Services::create(&node, &limits).map_err(ipc)?;
         let log_sub = sv
@@ -171,6 +172,7 @@ pub(super) fn plant_job(
             .timing_path
             .as_ref()
             .map(|p| p.to_string_lossy().into_owned()),
+        external: popts.live.external.clone(),
         realtime: opts.realtime,
         pacing_path: opts
             .realtime
@@ -214,6 +216,44 @@ pub(super) fn start_plant(
     })?;
     running.plant_stdin = Some(stdin);
     Ok(())
+}
+
+/// Tells the plant who its own command publishers are (every agent process and bridge, with
+/// their pids and robots), once they are all started: the second line of its standard input.
+pub(super) fn tell_senders(
+    running: &mut Running,
+    layout: &Layout,
+    remote: Option<&super::remote::RemotePlan>,
+) -> Result<(), RunError> {
+    use plant::senders::{Sender, Senders};
+    let agents = layout
+        .groups
+        .iter()
+        .map(|g| g.iter().map(|a| a.robot).collect());
+    let bridges = remote
+        .into_iter()
+        .flat_map(|r| r.hosts.iter().map(|h| h.robots.clone()));
+    let own = running.procs[1..]
+        .iter()
+        .zip(agents.chain(bridges))
+        .map(|(p, robots)| Sender {
+            pid: p.child.id(),
+            robots,
+            what: p.what.clone(),
+        })
+        .collect();
+    let line = serde_json::to_string(&Senders { own }).expect("senders always serialise");
+    let stdin = running
+        .plant_stdin
+        .as_mut()
+        .expect("the plant's stdin is open");
+    writeln!(stdin, "{line}").map_err(|source| {
+        ProcessError::Job {
+            what: "plant",
+            source,
+        }
+        .into()
+    })
 }
 
 /// What every agent process shares: the run's prefix, wake-up and polling budget.

@@ -56,6 +56,9 @@ pub(super) struct Watch<'a> {
     pub deadlines: Deadlines,
     /// The run's last step.
     pub steps: u64,
+    /// Every commands publisher of a run with outside controllers has connected (once seen,
+    /// it stays set).
+    pub all_connected: bool,
 }
 
 /// What the records said: go on, the run is over (cleanly or stopped by the sink), or failed.
@@ -117,7 +120,10 @@ impl Watch<'_> {
         {
             return Some(ProcessError::NotConnected(m).into());
         }
-        let limit = if next == 0 {
+        // Once every outside controller is connected, step 0 has the deadline of any step, from
+        // then on (the watch restarts its clock at that moment): a connected controller whose
+        // command is missing is a hang, not a controller still to come.
+        let limit = if next == 0 && !self.all_connected {
             self.deadlines.startup
         } else {
             self.deadlines.step
@@ -159,6 +165,14 @@ impl Watch<'_> {
                     progress.update(next);
                 }
                 Taken::None => {}
+            }
+            if next == 0
+                && !self.all_connected
+                && !self.popts.live.external.is_empty()
+                && live::commands_publishers(&self.ipc.sv) >= self.layout.publishers
+            {
+                self.all_connected = true;
+                last_progress = Instant::now();
             }
             while let Ok(Some(s)) = self.ipc.stall_sub.receive() {
                 last_stall = Some(*s.payload());

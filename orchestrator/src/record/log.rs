@@ -192,14 +192,138 @@ impl From<&LogHeader> for HeaderJson {
     }
 }
 
+/// `field {name}: {what}`, the error of one header field.
+fn bad(name: &str, what: impl std::fmt::Display) -> LogError {
+    LogError::Header(format!("field `{name}`: {what}"))
+}
+
 impl HeaderJson {
-    fn into_header(self) -> Result<LogHeader, LogError> {
-        let want: Vec<FieldJson> = ENTRY_FIELDS.iter().map(FieldJson::from).collect();
-        if self.entry != want || self.entry_bytes != ENTRY_BYTES {
-            return Err(LogError::Header(
-                "the entry layout differs from format 2's".into(),
+    /// Checks every field against format 2 and against the others: the format and version, a
+    /// positive finite `dt`, `log_every` >= 1, a known `level`, robots numbered 0..N with
+    /// parents in range and no cycle, finite slots, and the record layout of N robots.
+    fn check(&self) -> Result<(), LogError> {
+        if self.format != "formation-log" {
+            return Err(bad(
+                "format",
+                format!("{:?}, not \"formation-log\"", self.format),
             ));
         }
+        if self.version != VERSION {
+            return Err(bad(
+                "version",
+                format!("{}; this formation reads version {VERSION}", self.version),
+            ));
+        }
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return Err(bad(
+                "dt",
+                format!("{}; the step must be positive and finite [s]", self.dt),
+            ));
+        }
+        if self.log_every == 0 {
+            return Err(bad(
+                "log_every",
+                "0; every log_every-th step is logged, so it is at least 1",
+            ));
+        }
+        if self.level != "kinematic" && self.level != "dynamic" {
+            return Err(bad(
+                "level",
+                format!("{:?}; allowed: \"kinematic\", \"dynamic\"", self.level),
+            ));
+        }
+        self.check_robots()?;
+        let want: Vec<FieldJson> = ENTRY_FIELDS.iter().map(FieldJson::from).collect();
+        if self.entry != want {
+            return Err(bad("entry", "the entry layout differs from format 2's"));
+        }
+        if self.entry_bytes != ENTRY_BYTES {
+            return Err(bad(
+                "entry_bytes",
+                format!("{}; format 2 has {ENTRY_BYTES}", self.entry_bytes),
+            ));
+        }
+        if self.record != [FieldJson::from(&f("step", "<u8", 0))] {
+            return Err(bad(
+                "record",
+                "a record starts with the step (`<u8` at offset 0)",
+            ));
+        }
+        let n = self.robots.len();
+        if self.record_bytes != 8 + n * ENTRY_BYTES {
+            return Err(bad(
+                "record_bytes",
+                format!(
+                    "{} does not fit {n} robots ({} expected)",
+                    self.record_bytes,
+                    8 + n * ENTRY_BYTES
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Robots numbered 0..N in order, each parent another robot, no cycle, finite slots.
+    fn check_robots(&self) -> Result<(), LogError> {
+        let n = self.robots.len();
+        if n == 0 {
+            return Err(bad("robots", "no robot"));
+        }
+        for (i, r) in self.robots.iter().enumerate() {
+            let at = format!("robots[{i}]");
+            if r.id as usize != i {
+                return Err(bad(
+                    &format!("{at}.id"),
+                    format!("{}; robots are listed by id, from 0", r.id),
+                ));
+            }
+            match r.parent {
+                Some(p) if p as usize >= n => {
+                    return Err(bad(
+                        &format!("{at}.parent"),
+                        format!("{p}; the log has robots 0 to {}", n - 1),
+                    ));
+                }
+                Some(p) if p as usize == i => {
+                    return Err(bad(
+                        &format!("{at}.parent"),
+                        format!("{p}; a robot is not its own parent"),
+                    ));
+                }
+                _ => {}
+            }
+            for (name, v) in [("l_d", r.l_d), ("phi_d", r.phi_d)] {
+                if v.is_some_and(|v| !v.is_finite()) {
+                    return Err(bad(&format!("{at}.{name}"), "not a finite number"));
+                }
+            }
+            if r.l_d.is_some() != r.phi_d.is_some() {
+                return Err(bad(
+                    &format!("{at}.l_d"),
+                    "a slot has both l_d and phi_d, or neither",
+                ));
+            }
+        }
+        for i in 0..n {
+            let mut at = i;
+            for _ in 0..=n {
+                match self.robots[at].parent {
+                    Some(p) => at = p as usize,
+                    None => break,
+                }
+                if at == i {
+                    return Err(bad(
+                        &format!("robots[{i}].parent"),
+                        format!("robot {i} is its own ancestor (a cycle)"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn into_header(self) -> Result<LogHeader, LogError> {
+        self.check()?;
         let h = LogHeader {
             scenario: self.scenario,
             dt: self.dt,
@@ -209,13 +333,6 @@ impl HeaderJson {
             slots: self.robots.iter().map(|r| r.l_d.zip(r.phi_d)).collect(),
             level: self.level,
         };
-        if self.record_bytes != h.record_bytes() {
-            return Err(LogError::Header(format!(
-                "record_bytes {} does not fit {} robots",
-                self.record_bytes,
-                h.parents.len()
-            )));
-        }
         Ok(h)
     }
 }
@@ -235,9 +352,12 @@ pub enum LogError {
     /// The file system failed.
     #[error("log I/O: {0}")]
     Io(#[from] io::Error),
-    /// The file does not start with the log magic.
+    /// The file is empty (a run that was killed before it wrote the header, or no log at all).
+    #[error("the log is empty (0 bytes): the run wrote nothing into it")]
+    Empty,
+    /// The file does not start with the log magic (holds its first bytes, up to 8).
     #[error("not a formation log (its first bytes are {0:?}, a log starts with \"FMLOG\")")]
-    Magic([u8; 8]),
+    Magic(Vec<u8>),
     /// A format-1 (bincode) log of an earlier version.
     #[error(
         "a format-1 log (bincode frames, written before December 2026); this formation reads format 2. \
@@ -470,8 +590,11 @@ impl<R: Read> LogReader<R> {
     pub fn new(mut inp: R) -> Result<Self, LogError> {
         let mut magic = [0u8; 8];
         let got = read_full(&mut inp, &mut magic)?;
+        if got == 0 {
+            return Err(LogError::Empty);
+        }
         if got < 8 || magic[..7] != MAGIC[..7] {
-            return Err(LogError::Magic(magic));
+            return Err(LogError::Magic(magic[..got].to_vec()));
         }
         match magic[7] {
             1 => return Err(LogError::Legacy),
@@ -569,5 +692,7 @@ fn read_full<R: Read>(inp: &mut R, buf: &mut [u8]) -> io::Result<usize> {
     Ok(got)
 }
 
+#[cfg(test)]
+mod fuzz;
 #[cfg(test)]
 mod tests;

@@ -12,7 +12,72 @@ use crate::record::table::summary_table;
 use crate::scenario::Loaded;
 use crate::spec::RunSpec;
 use ipc_types::Level;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
+
+/// Files a run writes into its folder, and those `formation export`, `plot` and `summarize`
+/// add to it.
+const RUN_FILES: &[&str] = &[
+    "scenario.toml",
+    "log.bin",
+    "summary.json",
+    "ipc.json",
+    ".ipc.json.tmp",
+    ".pacing.json",
+    "log.csv",
+    "log.parquet",
+    "log.mcap",
+];
+
+/// Extensions of the figures a run draws into its folder.
+const FIGURE_EXTENSIONS: &[&str] = &["svg", "png"];
+
+/// The files of an earlier run in `out`, sorted (none when `out` does not exist).
+pub fn old_run_files(out: &Path) -> Vec<PathBuf> {
+    let Ok(rd) = std::fs::read_dir(out) else {
+        return Vec::new();
+    };
+    let mut files: Vec<PathBuf> = rd
+        .flatten()
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .map(|e| e.path())
+        .filter(|p| {
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            RUN_FILES.contains(&name)
+                || p.extension()
+                    .and_then(|x| x.to_str())
+                    .is_some_and(|x| FIGURE_EXTENSIONS.contains(&x))
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+/// Makes `out` ready to hold one run: a folder with an earlier run's files is refused, naming
+/// them, unless `replace`; then every one of those files is removed first, so the folder never
+/// holds two runs' files side by side.
+pub fn make_room(out: &Path, replace: bool) -> Result<(), String> {
+    let old = old_run_files(out);
+    if old.is_empty() {
+        return Ok(());
+    }
+    let names: Vec<String> = old
+        .iter()
+        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
+    if !replace {
+        return Err(format!(
+            "--out {} holds another run's files ({}); choose another folder, or add --overwrite \
+             to remove them first",
+            out.display(),
+            names.join(", ")
+        ));
+    }
+    for p in &old {
+        std::fs::remove_file(p).map_err(|e| format!("cannot remove {}: {e}", p.display()))?;
+    }
+    Ok(())
+}
 
 /// The log header for a run.
 pub fn log_header(spec: &RunSpec, log_every: u64) -> LogHeader {

@@ -15,7 +15,7 @@ mod process_error;
 mod progress;
 pub mod signals;
 
-pub use folder::{RunFinished, RunSink, close_run, log_header, open_run};
+pub use folder::{RunFinished, RunSink, close_run, log_header, make_room, open_run};
 pub use in_process::{run_in_process, sleep_unless_stopped};
 pub use process_error::ProcessError;
 pub use progress::Progress;

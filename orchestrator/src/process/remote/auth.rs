@@ -22,13 +22,23 @@ pub const NONCE_BYTES: usize = 32;
 /// Why a secret cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum SecretError {
-    /// The file cannot be read.
-    #[error("cannot read the secret file {path}: {source}")]
+    /// The file cannot be read. (The error is part of the message and not a `source`, so a
+    /// chain printed with `{:#}` says it once.)
+    #[error("cannot read the secret file {path}: {cause}")]
     Read {
         /// The file.
         path: PathBuf,
         /// Why.
-        source: std::io::Error,
+        cause: std::io::Error,
+    },
+    /// The path is not a regular file: a FIFO would block the read until someone writes to it,
+    /// a folder or a device holds no secret.
+    #[error("the secret file {path} is {kind}, not a regular file; write the secret into a file")]
+    NotAFile {
+        /// The file.
+        path: PathBuf,
+        /// What it is instead (`a FIFO`, `a folder`, ...).
+        kind: &'static str,
     },
     /// The secret is too short to be worth anything.
     #[error(
@@ -55,10 +65,28 @@ impl std::fmt::Debug for Secret {
 impl Secret {
     /// Reads the secret of `path`.
     pub fn read(path: &Path) -> Result<Self, SecretError> {
-        let mut bytes = std::fs::read(path).map_err(|source| SecretError::Read {
+        let read_err = |cause| SecretError::Read {
             path: path.to_path_buf(),
-            source,
-        })?;
+            cause,
+        };
+        let kind = std::fs::metadata(path).map_err(read_err)?.file_type();
+        if !kind.is_file() {
+            use std::os::unix::fs::FileTypeExt;
+            let kind = if kind.is_fifo() {
+                "a FIFO"
+            } else if kind.is_dir() {
+                "a folder"
+            } else if kind.is_socket() {
+                "a socket"
+            } else {
+                "a device"
+            };
+            return Err(SecretError::NotAFile {
+                path: path.to_path_buf(),
+                kind,
+            });
+        }
+        let mut bytes = std::fs::read(path).map_err(read_err)?;
         while matches!(bytes.last(), Some(b'\n' | b'\r')) {
             bytes.pop();
         }
@@ -176,5 +204,27 @@ mod tests {
         std::fs::write(&p, "a-long-enough-secret\n").unwrap();
         assert_eq!(Secret::read(&p).unwrap().bytes(), b"a-long-enough-secret");
         assert!(Secret::read(&dir.path().join("none")).is_err());
+        // A folder or a FIFO is named as such at once (a FIFO would block the read), and the
+        // OS error of a missing file is said once in the whole chain.
+        let e = Secret::read(dir.path()).err().unwrap();
+        assert!(
+            e.to_string().contains("is a folder, not a regular file"),
+            "{e}"
+        );
+        let fifo = dir.path().join("fifo");
+        assert!(
+            std::process::Command::new("mkfifo")
+                .arg(&fifo)
+                .status()
+                .unwrap()
+                .success()
+        );
+        let e = Secret::read(&fifo).err().unwrap();
+        assert!(
+            e.to_string().contains("is a FIFO, not a regular file"),
+            "{e}"
+        );
+        let e = anyhow::Error::from(Secret::read(&dir.path().join("none")).err().unwrap());
+        assert_eq!(format!("{e:#}").matches("os error 2").count(), 1, "{e:#}");
     }
 }

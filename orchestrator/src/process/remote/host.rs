@@ -60,6 +60,8 @@ fn stopped() -> bool {
 }
 
 fn serve(a: &HostArgs, secret: &Secret) -> Result<()> {
+    // Every pending connection (`LISTENER_LIMITS`) holds a descriptor.
+    crate::process::raise_nofile_limit();
     let session = zenoh::open(zenoh_config("peer", Some(&a.listen), None))
         .wait()
         .map_err(|e| anyhow!("cannot listen on {}: {e}", a.listen))?;

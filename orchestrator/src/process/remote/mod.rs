@@ -155,6 +155,18 @@ pub struct StartReply {
     pub message: String,
 }
 
+/// The limits of a listening session (`formation host`), against idle or slow connections that
+/// never finish zenoh's opening handshake (docs/remote.md): zenoh 1.10's defaults let 100 such
+/// connections (`accept_pending`) hold every place for 10 s (`accept_timeout`), so 100 idle TCP
+/// connections to the port kept every run out. Here 4,096 may be pending, each for 2 s at most (a
+/// handshake between two machines takes milliseconds); one run needs a handful of sessions, so
+/// 256 open ones are plenty (`max_sessions`). The host raises its open-file limit to hold them.
+pub const LISTENER_LIMITS: [(&str, u64); 3] = [
+    ("transport/unicast/accept_pending", 4096),
+    ("transport/unicast/accept_timeout", 2000),
+    ("transport/unicast/max_sessions", 256),
+];
+
 /// A zenoh configuration with nothing but the given endpoint: no multicast or gossip scouting,
 /// so a session talks to exactly the machines it is told.
 pub fn zenoh_config(mode: &str, listen: Option<&str>, connect: Option<&str>) -> zenoh::Config {
@@ -168,6 +180,9 @@ pub fn zenoh_config(mode: &str, listen: Option<&str>, connect: Option<&str>) -> 
     set(&mut c, "scouting/gossip/enabled", "false".into());
     if let Some(l) = listen {
         set(&mut c, "listen/endpoints", format!("[{l:?}]"));
+        for (k, v) in LISTENER_LIMITS {
+            set(&mut c, k, v.to_string());
+        }
     }
     if let Some(e) = connect {
         set(&mut c, "connect/endpoints", format!("[{e:?}]"));

@@ -87,6 +87,7 @@ impl LocalRun {
             agent_processes: m,
             log_buffer: 16,
             taps: 0,
+            outside_robots: 0,
         };
         let sv = Services::create(&node, &limits)?;
         let states_pub = sv

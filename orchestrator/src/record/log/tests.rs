@@ -166,6 +166,12 @@ fn a_file_that_is_not_a_log_or_of_another_version_is_refused() {
         LogReader::new(bytes.as_slice()),
         Err(LogError::Magic(_))
     ));
+    // An empty file is described as empty, a short one by the bytes it has.
+    let e = LogReader::new(&b""[..]).err().unwrap();
+    assert!(matches!(e, LogError::Empty), "{e}");
+    assert!(e.to_string().contains("empty (0 bytes)"), "{e}");
+    let e = LogReader::new(&b"FM"[..]).err().unwrap();
+    assert!(e.to_string().contains("first bytes are [70, 77]"), "{e}");
     let mut v1 = b"FMLOG\0\0\x01".to_vec();
     v1.extend_from_slice(&[9, 0, 0, 0, 1, 2, 3]);
     let e = LogReader::new(v1.as_slice()).err().unwrap();
