@@ -278,6 +278,7 @@ fn measure(
         plots: false,
         figure_size: crate::plot::FigureSize::default(),
         realtime: None,
+        view: None,
     };
     let per_process = a.agents_per_process.per_process(n);
     let (mut multi, mut p50, mut p99, mut inproc, mut baseline) =

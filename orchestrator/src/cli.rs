@@ -76,6 +76,8 @@ pub enum Cmd {
     /// Serve runs of orchestrators on other machines: start the agent processes of the robots
     /// they place here, one run at a time (`formation run --hosts`; docs/remote.md).
     Host(crate::process::remote::HostArgs),
+    /// Serve a finished run live to Foxglove at a real-time factor (docs/foxglove.md).
+    Replay(crate::live_view::ReplayArgs),
 }
 
 /// Arguments of `formation run`.
@@ -179,6 +181,9 @@ pub struct RunArgs {
     /// Robots on other machines: `--hosts`, `--place`, `--secret-file` (`crate::process::remote`).
     #[command(flatten)]
     pub remote: crate::process::remote::RemoteArgs,
+    /// The live view in Foxglove: `--foxglove`, `--foxglove-rate` (`crate::live_view`).
+    #[command(flatten)]
+    pub foxglove: crate::live_view::FoxgloveArgs,
 }
 
 /// Arguments of `formation export`.
@@ -207,7 +212,7 @@ pub struct ExportArgs {
 }
 
 /// A real-time factor: a finite number above 0.
-fn positive_factor(s: &str) -> Result<f64, String> {
+pub(crate) fn positive_factor(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(f) if f.is_finite() && f > 0.0 => Ok(f),
         _ => Err(format!(
@@ -380,7 +385,7 @@ fn run(a: &RunArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let opts = RunOptions {
+    let mut opts = RunOptions {
         out: a
             .out
             .clone()
@@ -390,6 +395,7 @@ fn run(a: &RunArgs) -> ExitCode {
         plots: !a.no_plots,
         figure_size: a.figure_size,
         realtime: a.realtime,
+        view: None,
     };
     let n = loaded.spec.robots();
     let remote = match crate::process::remote::plan(&a.remote, n, &a.live.external) {
@@ -405,6 +411,14 @@ fn run(a: &RunArgs) -> ExitCode {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }
+    let view = match crate::live_view::for_run(&a.foxglove, &loaded, a.log_every) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    opts.view = view.as_ref().map(crate::live_view::LiveView::snapshot);
     if let Err(e) = crate::run::signals::install() {
         eprintln!("warning: signal handlers not installed: {e}");
     }
@@ -457,6 +471,9 @@ fn run(a: &RunArgs) -> ExitCode {
         };
         run_multi_process(&loaded, &opts, &popts, &stop)
     };
+    if let Some(v) = view {
+        v.finish();
+    }
     report(a, loaded.spec.steps, &opts.out, result)
 }
 
@@ -549,6 +566,7 @@ pub fn main() -> ExitCode {
         Cmd::Bench(a) => crate::bench::main(&a),
         Cmd::Sweep(a) => crate::sweep::main(&a),
         Cmd::Host(a) => crate::process::remote::host::main(&a),
+        Cmd::Replay(a) => crate::live_view::main(&a),
     }
 }
 

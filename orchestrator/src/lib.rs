@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod live_view;
 pub mod plot;
 pub mod process;
 pub mod record;

@@ -194,6 +194,7 @@ fn run_point(
         plots: false,
         figure_size: crate::plot::FigureSize::default(),
         realtime: None,
+        view: None,
     };
     let r = if a.in_process {
         run_in_process(loaded, &opts, &|| false)

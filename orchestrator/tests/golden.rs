@@ -67,6 +67,7 @@ fn log_hash(name: &str) -> String {
         plots: false,
         figure_size: orchestrator::plot::FigureSize::default(),
         realtime: None,
+        view: None,
     };
     run_in_process(&loaded, &opts, &|| false).unwrap();
     sha256_hex(&std::fs::read(opts.out.join("log.bin")).unwrap())

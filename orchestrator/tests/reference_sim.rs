@@ -593,6 +593,7 @@ fn run_project(name: &str, level: Level, dt: f64) -> ProjectRun {
             plots: false,
             figure_size: orchestrator::plot::FigureSize::default(),
             realtime: None,
+            view: None,
         },
         &|| false,
     )

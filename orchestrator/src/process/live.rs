@@ -328,6 +328,8 @@ pub struct IpcInfo<'a> {
     pub live: &'a LiveArgs,
     /// The real-time factor the steps are paced at (`--realtime`), if any.
     pub realtime: Option<f64>,
+    /// Where the live view is served (`--foxglove`: `ws://HOST:PORT`), if it is.
+    pub foxglove: Option<&'a str>,
 }
 
 /// The content of `ipc.json`.
@@ -366,6 +368,7 @@ pub fn ipc_json(spec: &RunSpec, info: &IpcInfo<'_>) -> Value {
         "seed": spec.seed,
         "step_deadline_ms": info.step_deadline.as_millis() as u64,
         "realtime": info.realtime,
+        "foxglove": info.foxglove,
         "taps": info.live.taps,
         "agent_processes": info.agent_processes,
         "external": info.live.external,

@@ -12,9 +12,11 @@
 use crate::record::diverge::Divergence;
 use crate::record::log::{LogError, LogHeader, LogReader, LogWriter, StepRecord};
 use crate::record::metrics::{Metrics, Summary};
+use crate::record::snapshot::Snapshot;
 use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
 use ipc_types::LogEntry;
 use std::path::Path;
+use std::sync::Arc;
 use std::thread::JoinHandle;
 
 /// Bytes of step records that may wait for the writer; the queue holds at most this much (and
@@ -81,13 +83,21 @@ pub struct LogSink<T: Tap> {
 impl<T: Tap> LogSink<T> {
     /// Creates the log at `path` and starts the writer thread, which hands each record it has
     /// written to `tap`.
-    pub fn start(
+    pub fn start(path: &Path, header: &LogHeader, metrics: Metrics, tap: T) -> Result<Self, LogError> {
+        Self::start_with_view(path, header, metrics, tap, None)
+    }
+
+    /// [`LogSink::start`], and each written record is also offered to a live viewer's
+    /// [`Snapshot`] (before the tap takes it).
+    pub fn start_with_view(
         path: &Path,
         header: &LogHeader,
         metrics: Metrics,
         mut tap: T,
+        view: Option<Arc<Snapshot>>,
     ) -> Result<Self, LogError> {
         let robots = header.parents.len();
+        let last = header.steps;
         let mut writer = LogWriter::create(path, header)?;
         let queue = (QUEUE_BYTES / (robots.max(1) * std::mem::size_of::<LogEntry>()))
             .clamp(4, QUEUE_MAX_STEPS);
@@ -103,6 +113,9 @@ impl<T: Tap> LogSink<T> {
                 };
                 while let Some(rec) = next_record(&rx) {
                     writer.write(&rec)?;
+                    if let Some(v) = &view {
+                        v.offer(&rec, rec.step == last);
+                    }
                     tap.logged(rec, &mut recycle);
                 }
                 writer.flush()?;

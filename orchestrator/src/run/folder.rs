@@ -44,12 +44,13 @@ pub fn open_run(loaded: &Loaded, opts: &RunOptions) -> Result<RunSink, RunError>
     // A summary left from an earlier run in the same folder would be taken for this one's.
     let _ = std::fs::remove_file(&summary);
     let header = log_header(&loaded.spec, opts.log_every);
-    Ok(LogSink::start(
+    Ok(LogSink::start_with_view(
         &opts.out.join("log.bin"),
         &header,
         Metrics::new(&loaded.spec),
         opts.plots
             .then(|| TraceTap::new(header.clone(), &loaded.spec)),
+        opts.view.clone(),
     )?)
 }
 

@@ -45,6 +45,8 @@ pub struct RunOptions {
     /// Pace the steps to the wall clock at this real-time factor ([`plant::pacing::Pacer`]);
     /// `None` runs as fast as it can.
     pub realtime: Option<f64>,
+    /// A live viewer's mailbox (`--foxglove`): the log writer offers it the records it writes.
+    pub view: Option<std::sync::Arc<crate::record::snapshot::Snapshot>>,
 }
 
 /// What a finished run reports.

@@ -1,7 +1,7 @@
 //! Export of a run's log (`log.bin`) to the formats analysts and robotics tools read:
 //! CSV (`log.csv`), Parquet (`log.parquet`, pandas / polars / arrow) and MCAP (`log.mcap`,
-//! Foxglove). CSV and Parquet hold the same table ([`rows::COLUMNS`]); MCAP holds per-robot pose,
-//! command and error channels and the robots' frame transforms.
+//! Foxglove). CSV and Parquet hold the same table ([`rows::COLUMNS`]); MCAP holds the channels
+//! of the live view (`crate::record::foxglove`), protobuf encoded.
 //!
 //! Every export is written to a temporary file in the run folder and renamed into place at the
 //! end, so an error never leaves a half-written file (an earlier export stays as it was). A torn
@@ -24,7 +24,7 @@ pub enum Format {
     Csv,
     /// `log.parquet`: the same table, typed columns, nullable derived columns.
     Parquet,
-    /// `log.mcap`: Foxglove channels (poses, transforms, commands, errors), JSON encoded.
+    /// `log.mcap`: Foxglove channels (transforms, scene, poses, commands, errors, links), protobuf.
     Mcap,
 }
 
@@ -137,7 +137,10 @@ pub fn export(run_dir: &Path, format: Format, every: u64) -> Result<Exported, Ex
     let mut sink: Box<dyn Sink> = match format {
         Format::Csv => Box::new(csv::CsvSink::new(out, &header).map_err(io_err(tmp.path()))?),
         Format::Parquet => Box::new(parquet::ParquetSink::new(out, &header).map_err(enc_err)?),
-        Format::Mcap => Box::new(mcap::McapSink::new(out, &header).map_err(enc_err)?),
+        Format::Mcap => {
+            let info = crate::record::foxglove::SceneInfo::of_run_dir(run_dir, &header);
+            Box::new(mcap::McapSink::new(out, &header, info).map_err(enc_err)?)
+        }
     };
     while let Some(rec) = reader.next_record().map_err(log_err)? {
         if rec.step % every == 0 {

@@ -162,28 +162,37 @@ fn parquet_holds_a_row_per_step_and_robot() {
 
 #[test]
 fn mcap_has_every_channel_with_a_message_per_kept_step() {
+    use foxglove::Decode;
+    use foxglove::messages::{PoseInFrame, SceneUpdate};
     let dir = tempfile::tempdir().unwrap();
     write_log(dir.path(), 9, 9);
     let x = export(dir.path(), Format::Mcap, 3).unwrap();
     let bytes = std::fs::read(&x.path).unwrap();
     let mut counts: HashMap<String, u64> = HashMap::new();
     let mut last_pose = None;
+    let mut scenes = Vec::new();
     for m in ::mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
+        assert_eq!(m.channel.message_encoding, "protobuf");
         *counts.entry(m.channel.topic.clone()).or_default() += 1;
-        if m.channel.topic == "/robot_1/pose" {
-            assert_eq!(
-                m.channel.schema.as_ref().unwrap().name,
-                "foxglove.PoseInFrame"
-            );
-            last_pose = Some((
-                m.log_time,
-                serde_json::from_slice::<serde_json::Value>(&m.data).unwrap(),
-            ));
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(schema.encoding, "protobuf");
+        match m.channel.topic.as_str() {
+            "/robot_1/pose" => {
+                assert_eq!(schema.name, "foxglove.PoseInFrame");
+                last_pose = Some((m.log_time, PoseInFrame::decode(&m.data[..]).unwrap()));
+            }
+            "/scene" => {
+                assert_eq!(schema.name, "foxglove.SceneUpdate");
+                scenes.push(SceneUpdate::decode(&m.data[..]).unwrap());
+            }
+            _ => {}
         }
     }
     let want: HashMap<String, u64> = [
         "/tf",
+        "/scene",
+        "/links",
         "/robot_0/pose",
         "/robot_0/command",
         "/robot_1/pose",
@@ -194,13 +203,20 @@ fn mcap_has_every_channel_with_a_message_per_kept_step() {
     .map(|t| ((*t).to_string(), 4))
     .collect();
     assert_eq!(counts, want);
-    assert_eq!(x.count, 4 * 6);
+    assert_eq!(x.count, 4 * 8);
     let (t, pose) = last_pose.unwrap();
     assert_eq!(t, 9 * 500_000);
-    assert_eq!(
-        pose["pose"]["position"]["x"].as_f64().unwrap(),
-        entry(9, 1).state.x
-    );
+    let p = pose.pose.unwrap().position.unwrap();
+    assert_eq!(p.x.to_bits(), entry(9, 1).state.x.to_bits());
+    // Bodies of both robots and the follower's ghost slot, 100 px to its parent's left.
+    let ids: Vec<&str> = scenes[3].entities.iter().map(|e| e.id.as_str()).collect();
+    assert_eq!(ids, ["robot_0", "robot_1", "slot_1"]);
+    let leader = entry(9, 0).state;
+    let slot = scenes[3].entities[2].cubes[0].pose.unwrap().position.unwrap();
+    let (s, c) = leader.theta.sin_cos();
+    assert!((slot.x - (leader.x - 100.0 * s)).abs() < 1e-9);
+    assert!((slot.y - (leader.y + 100.0 * c)).abs() < 1e-9);
+    assert_eq!(scenes[3].entities[1].lines.len(), 1, "the line to the parent");
 }
 
 #[test]

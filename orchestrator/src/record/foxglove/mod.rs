@@ -1,0 +1,104 @@
+//! A run's steps as Foxglove channels, the same for the live view (`formation run --foxglove`,
+//! `formation replay`) and the MCAP export (`log.mcap`). Every message is protobuf encoded with
+//! its schema in the channel, and logged at `log_time` = the step's simulated time
+//! (`step * dt` in nanoseconds), so Foxglove's timeline shows seconds of the run.
+//!
+//! | topic | schema | per step |
+//! |---|---|---|
+//! | `/tf` | `foxglove.FrameTransforms`: `world` -> `robot_<i>` for every robot | 1 |
+//! | `/scene` | `foxglove.SceneUpdate` ([`scene`]): bodies, headings, parent lines, slots, path | 1 |
+//! | `/links` | `formation.Links`: follower, parent, dropped, delay, age of every link | 1 |
+//! | `/robot_<i>/pose` | `foxglove.PoseInFrame` in frame `world` | 1 per robot |
+//! | `/robot_<i>/command` | `formation.CommandMsg` | 1 per robot |
+//! | `/robot_<i>/error` | `formation.FormationError`: parent, l, phi, err_l, err_phi | 1 per follower |
+//!
+//! Building the messages is pure; logging them hands them to whatever sinks the
+//! [`foxglove::Context`] has (a WebSocket server, an MCAP writer).
+
+pub mod messages;
+pub mod scene;
+
+pub use scene::SceneInfo;
+
+use crate::record::clock::Clock;
+use crate::record::export::rows::derived;
+use crate::record::log::{LogHeader, StepRecord};
+use foxglove::messages::{FrameTransforms, PoseInFrame, SceneUpdate};
+use foxglove::{Channel, Context, PartialMetadata};
+use messages::{CommandMsg, FormationError, Links};
+use std::sync::Arc;
+
+/// The channels of one robot.
+struct RobotChannels {
+    pose: Channel<PoseInFrame>,
+    command: Channel<CommandMsg>,
+    error: Option<Channel<FormationError>>,
+}
+
+/// Every channel of a run, in one [`Context`].
+pub struct Channels {
+    tf: Channel<FrameTransforms>,
+    scene: Channel<SceneUpdate>,
+    links: Channel<Links>,
+    robots: Vec<RobotChannels>,
+    header: LogHeader,
+    clock: Clock,
+    info: SceneInfo,
+}
+
+impl Channels {
+    /// Creates (advertises) every channel of a run with `header`'s robots in `ctx`.
+    pub fn new(ctx: &Arc<Context>, header: &LogHeader, info: SceneInfo) -> Self {
+        let robots = header
+            .parents
+            .iter()
+            .enumerate()
+            .map(|(i, p)| RobotChannels {
+                pose: ctx.channel_builder(format!("/robot_{i}/pose")).build(),
+                command: ctx.channel_builder(format!("/robot_{i}/command")).build(),
+                error: p.map(|_| ctx.channel_builder(format!("/robot_{i}/error")).build()),
+            })
+            .collect();
+        Self {
+            tf: ctx.channel_builder("/tf").build(),
+            scene: ctx.channel_builder("/scene").build(),
+            links: ctx.channel_builder("/links").build(),
+            robots,
+            header: header.clone(),
+            clock: Clock::new(header.dt),
+            info,
+        }
+    }
+
+    /// The log time of `step` [ns].
+    pub fn nanos(&self, step: u64) -> u64 {
+        self.clock.nanos(step)
+    }
+
+    /// Logs every message of `rec` at its simulated time; the scene carries the reference path
+    /// when `with_reference`. Returns the messages logged.
+    pub fn log(&self, rec: &StepRecord, with_reference: bool) -> u64 {
+        let ns = self.nanos(rec.step);
+        let at = || PartialMetadata::with_log_time(ns);
+        let e = &rec.entries;
+        self.tf.log_with_meta(&messages::transforms(e, ns), at());
+        self.scene.log_with_meta(
+            &scene::scene_update(&self.info, e, ns, with_reference),
+            at(),
+        );
+        let mut links = Vec::new();
+        let mut count = 3;
+        for (i, r) in self.robots.iter().enumerate().take(e.len()) {
+            r.pose.log_with_meta(&messages::pose_in_frame(&e[i], ns), at());
+            r.command.log_with_meta(&messages::command(&e[i].cmd), at());
+            count += 2;
+            if let (Some(ch), Some(d)) = (&r.error, derived(&self.header, rec.step, i, e)) {
+                ch.log_with_meta(&messages::error(&d), at());
+                links.push(messages::link(i, &d, &e[i].cmd));
+                count += 1;
+            }
+        }
+        self.links.log_with_meta(&Links { links }, at());
+        count
+    }
+}
