@@ -46,22 +46,32 @@ def check_parquet_equals_csv(run: Path, csv: pd.DataFrame) -> None:
 
 
 def check_mcap(run: Path, csv: pd.DataFrame) -> None:
+    """log.mcap read back with the official reader and mcap-protobuf-support: every channel of
+    the live view, one protobuf message per logged step on each, final poses = summary.json."""
     from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
 
     summary = json.loads((run / "summary.json").read_text())
     robots = summary["robots"]
     followers = [r["id"] for r in robots if r["parent"] is not None]
     steps = csv["step"].nunique()
     counts, last = Counter(), {}
+    schemas = {"/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate"}
     with open(run / "log.mcap", "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages():
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert channel.message_encoding == "protobuf", channel.message_encoding
             counts[channel.topic] += 1
             if channel.topic.endswith("/pose"):
                 assert schema.name == "foxglove.PoseInFrame", schema.name
-                last[channel.topic] = json.loads(message.data)
-            if channel.topic == "/tf":
-                assert schema.name == "foxglove.FrameTransforms", schema.name
-    want = Counter({"/tf": steps})
+                last[channel.topic] = decoded
+            elif channel.topic in schemas:
+                assert schema.name == schemas[channel.topic], schema.name
+            elif channel.topic == "/links":
+                assert sorted(link.follower for link in decoded.links) == followers
+            elif channel.topic.endswith("/error"):
+                assert np.isfinite(decoded.err_l) and np.isfinite(decoded.err_phi)
+    want = Counter({"/tf": steps, "/scene": steps, "/links": steps})
     for r in robots:
         want[f"/robot_{r['id']}/pose"] = steps
         want[f"/robot_{r['id']}/command"] = steps
@@ -69,12 +79,13 @@ def check_mcap(run: Path, csv: pd.DataFrame) -> None:
         want[f"/robot_{i}/error"] = steps
     assert counts == want, (counts, want)
     for r in robots:
-        p = last[f"/robot_{r['id']}/pose"]["pose"]
+        p = last[f"/robot_{r['id']}/pose"].pose
         fp = r["final_pose"]
-        assert p["position"]["x"] == fp["x"] and p["position"]["y"] == fp["y"], (p, fp)
-        yaw = 2 * np.arctan2(p["orientation"]["z"], p["orientation"]["w"])
+        assert p.position.x == fp["x"] and p.position.y == fp["y"], (p, fp)
+        yaw = 2 * np.arctan2(p.orientation.z, p.orientation.w)
         assert abs(fl._wrap(yaw - fp["theta"])) < 1e-12, (yaw, fp["theta"])
-    print(f"mcap: {sum(counts.values())} messages on {len(counts)} channels; final poses = summary.json")
+    print(f"mcap: {sum(counts.values())} protobuf messages on {len(counts)} channels; "
+          "final poses = summary.json")
 
 
 def main() -> None:

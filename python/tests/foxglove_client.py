@@ -22,13 +22,9 @@ import struct
 import sys
 from pathlib import Path
 
-import numpy as np
 import websockets
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import formation_log as fl  # noqa: E402
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 TOPICS = {"/robot_1/pose": 1, "/scene": 2}
@@ -99,6 +95,11 @@ async def receive(url: str, drop_after: int | None) -> tuple[list, list]:
 
 
 def check(run: Path, poses: list, scenes: list, min_poses: int) -> dict:
+    # Imported once the run is over: a client that starts slowly misses less of it.
+    import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    import formation_log as fl
     log = fl.open_log(run)
     assert log.end == "complete", log.end
     dt = log.header["dt"]

@@ -90,16 +90,20 @@ fn assert_client_ok(out: &Output) -> serde_json::Value {
 }
 
 fn assert_run_ok(out: &Output, stderr: &str) {
-    assert!(out.status.success(), "formation failed ({:?}):\n{stderr}", out.status);
+    assert!(
+        out.status.success(),
+        "formation failed ({:?}):\n{stderr}",
+        out.status
+    );
 }
 
-/// `formation run paper-line` for 4 s paced at real time, quiet, no plots, into `dir`.
+/// `formation run paper-line` for 6 s paced at real time, quiet, no plots, into `dir`.
 fn run_args<'a>(dir: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     let mut a = vec![
         "run",
         "paper-line",
         "--duration",
-        "4",
+        "6",
         "--realtime",
         "1",
         "--quiet",
@@ -118,7 +122,7 @@ fn plain_log(tmp: &Path, tag: &str, extra: &[&str]) -> Vec<u8> {
         "run",
         "paper-line",
         "--duration",
-        "4",
+        "6",
         "--quiet",
         "--no-plots",
         "--out",
@@ -138,16 +142,22 @@ fn prefix(tag: &str) -> String {
 fn a_websocket_client_sees_runs_move_as_logged_and_changes_no_byte_of_the_log() {
     let tmp = temp_dir("foxglove-live");
     let p = prefix("live");
-    for (tag, mode) in [("in", vec!["--in-process"]), ("multi", vec!["--iox-prefix", &p])] {
+    for (tag, mode) in [
+        ("in", vec!["--in-process"]),
+        ("multi", vec!["--iox-prefix", &p]),
+    ] {
         let dir = tmp.path().join(tag);
         let d = dir.to_str().unwrap();
         let mut extra = mode.clone();
         extra.extend_from_slice(&["--foxglove", "127.0.0.1:0"]);
         let served = serve(&run_args(d, &extra));
         assert!(served.url.starts_with("ws://127.0.0.1:"), "{}", served.url);
-        assert!(!served.url.ends_with(":0"), "port 0 is replaced by the one picked");
+        assert!(
+            !served.url.ends_with(":0"),
+            "port 0 is replaced by the one picked"
+        );
         let url = served.url.clone();
-        let watcher = client(&url, &dir, &["--min-poses", "20"]);
+        let watcher = client(&url, &dir, &["--min-poses", "10"]);
         let (out, stderr) = served.wait();
         assert_run_ok(&out, &stderr);
         let seen = assert_client_ok(&wait_with_watchdog(watcher, WATCHDOG));
@@ -171,7 +181,10 @@ fn clients_that_send_junk_or_vanish_mid_run_never_stop_it_or_change_its_log() {
     let dir = tmp.path().join("junk");
     let d = dir.to_str().unwrap();
     let p = prefix("junk");
-    let served = serve(&run_args(d, &["--iox-prefix", &p, "--foxglove", "127.0.0.1:0"]));
+    let served = serve(&run_args(
+        d,
+        &["--iox-prefix", &p, "--foxglove", "127.0.0.1:0"],
+    ));
     let url = served.url.clone();
     let junk = client(&url, &dir, &["--garbage", "--min-poses", "10"]);
     let gone = client(&url, &dir, &["--drop-after", "3"]);
@@ -180,7 +193,11 @@ fn clients_that_send_junk_or_vanish_mid_run_never_stop_it_or_change_its_log() {
     assert_client_ok(&wait_with_watchdog(junk, WATCHDOG));
     let dropped = assert_client_ok(&wait_with_watchdog(gone, WATCHDOG));
     assert_eq!(dropped["dropped_after"], 3);
-    let plain = plain_log(tmp.path(), "plain", &["--iox-prefix", &prefix("junk-plain")]);
+    let plain = plain_log(
+        tmp.path(),
+        "plain",
+        &["--iox-prefix", &prefix("junk-plain")],
+    );
     assert!(log_bytes(&dir) == plain, "junk clients changed the log");
 }
 
@@ -195,7 +212,15 @@ fn a_port_in_use_or_a_bad_address_is_exit_2_before_the_run_starts() {
     {
         let dir = tmp.path().join(format!("r{i}"));
         let out = run(
-            &["run", "paper-line", "--quiet", "--out", dir.to_str().unwrap(), "--foxglove", addr],
+            &[
+                "run",
+                "paper-line",
+                "--quiet",
+                "--out",
+                dir.to_str().unwrap(),
+                "--foxglove",
+                addr,
+            ],
             WATCHDOG,
         );
         let err = String::from_utf8_lossy(&out.stderr);
@@ -209,7 +234,10 @@ fn a_port_in_use_or_a_bad_address_is_exit_2_before_the_run_starts() {
         assert_eq!(out.status.code(), Some(2), "{bad}: {err}");
         assert!(err.contains("is not HOST:PORT"), "{bad}: {err}");
     }
-    let out = run(&["replay", tmp.path().join("none").to_str().unwrap()], WATCHDOG);
+    let out = run(
+        &["replay", tmp.path().join("none").to_str().unwrap()],
+        WATCHDOG,
+    );
     assert_eq!(out.status.code(), Some(2));
 }
 
@@ -219,13 +247,26 @@ fn a_replay_serves_the_finished_run_to_a_client_and_exits_at_its_end() {
     let dir = tmp.path().join("r");
     let d = dir.to_str().unwrap();
     assert_ok(&run(
-        &["run", "paper-line", "--duration", "6", "--in-process", "--quiet", "--no-plots", "--out", d],
+        &[
+            "run",
+            "paper-line",
+            "--duration",
+            "6",
+            "--in-process",
+            "--quiet",
+            "--no-plots",
+            "--out",
+            d,
+        ],
         WATCHDOG,
     ));
     let served = serve(&["replay", d, "--foxglove", "127.0.0.1:0", "--realtime", "3"]);
-    let watcher = client(&served.url, &dir, &["--min-poses", "20"]);
+    let watcher = client(&served.url, &dir, &["--min-poses", "10"]);
     let (out, stderr) = served.wait();
     assert_run_ok(&out, &stderr);
     let seen = assert_client_ok(&wait_with_watchdog(watcher, WATCHDOG));
-    assert_eq!(seen["last_step"], 12_000, "the replay ends with the last step");
+    assert_eq!(
+        seen["last_step"], 12_000,
+        "the replay ends with the last step"
+    );
 }

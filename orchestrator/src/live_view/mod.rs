@@ -118,14 +118,24 @@ mod tests {
 
     #[test]
     fn addresses_are_host_and_port() {
-        let a = |h: &str, p| Ok(Address {
-            host: h.into(),
-            port: p,
-        });
+        let a = |h: &str, p| {
+            Ok(Address {
+                host: h.into(),
+                port: p,
+            })
+        };
         assert_eq!(parse_address("127.0.0.1:8765"), a("127.0.0.1", 8765));
         assert_eq!(parse_address("localhost:0"), a("localhost", 0));
         assert_eq!(parse_address("[::1]:9000"), a("::1", 9000));
-        for bad in ["8765", "paper-line", ":8765", "host:", "host:70000", "a b:1", "h:-1"] {
+        for bad in [
+            "8765",
+            "paper-line",
+            ":8765",
+            "host:",
+            "host:70000",
+            "a b:1",
+            "h:-1",
+        ] {
             assert!(parse_address(bad).is_err(), "{bad}");
         }
     }

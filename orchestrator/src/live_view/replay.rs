@@ -8,6 +8,9 @@ use anyhow::Context as _;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+/// The reader of a log file.
+type FileReader = LogReader<std::io::BufReader<std::fs::File>>;
+
 /// Arguments of `formation replay`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ReplayArgs {
@@ -34,12 +37,14 @@ pub enum Replayed {
 }
 
 /// Binds the server for a replay of the log in `a.dir`; any error here is bad input.
-pub fn open(a: &ReplayArgs) -> anyhow::Result<(LogReader, LiveView)> {
+pub fn open(a: &ReplayArgs) -> anyhow::Result<(FileReader, LiveView)> {
     let log = a.dir.join("log.bin");
     let reader = LogReader::open(&log).with_context(|| format!("reading {}", log.display()))?;
-    let addr = a.view.foxglove.clone().unwrap_or_else(|| {
-        parse_address(DEFAULT_ADDRESS).expect("the default address parses")
-    });
+    let addr = a
+        .view
+        .foxglove
+        .clone()
+        .unwrap_or_else(|| parse_address(DEFAULT_ADDRESS).expect("the default address parses"));
     let info = SceneInfo::of_run_dir(&a.dir, &reader.header);
     let view = LiveView::bind(&addr, &reader.header, info)?;
     Ok((reader, view))
@@ -47,7 +52,7 @@ pub fn open(a: &ReplayArgs) -> anyhow::Result<(LogReader, LiveView)> {
 
 /// Serves the log at `a.realtime`, at most `a.view.foxglove_rate` frames a second (the last
 /// step always), until its end or a stop signal.
-pub fn replay(a: &ReplayArgs, mut reader: LogReader, view: &LiveView) -> anyhow::Result<Replayed> {
+pub fn replay(a: &ReplayArgs, mut reader: FileReader, view: &LiveView) -> anyhow::Result<Replayed> {
     let stopped = || {
         signals::suspend_if_asked();
         signals::stop_signal().is_some()
@@ -109,7 +114,11 @@ pub fn main(a: &ReplayArgs) -> std::process::ExitCode {
         a.dir.display(),
         a.realtime,
         view.url(),
-        if a.no_wait { "" } else { "; waiting for a client" }
+        if a.no_wait {
+            ""
+        } else {
+            "; waiting for a client"
+        }
     );
     let result = replay(a, reader, &view);
     view.finish();
@@ -117,7 +126,10 @@ pub fn main(a: &ReplayArgs) -> std::process::ExitCode {
         Ok(Replayed::Done) => ExitCode::SUCCESS,
         Ok(Replayed::Interrupted) => {
             let sig = signals::stop_signal();
-            eprintln!("replay interrupted by {}", sig.map_or("a stop request", signals::name));
+            eprintln!(
+                "replay interrupted by {}",
+                sig.map_or("a stop request", signals::name)
+            );
             ExitCode::from(sig.map_or(crate::cli::EXIT_INTERRUPTED, |s| 128 + s as u8))
         }
         Err(e) => {

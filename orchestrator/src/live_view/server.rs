@@ -84,7 +84,9 @@ impl LiveView {
 
     /// Clients connected now.
     pub fn clients(&self) -> usize {
-        self.server.as_ref().map_or(0, WebSocketServerHandle::client_count)
+        self.server
+            .as_ref()
+            .map_or(0, WebSocketServerHandle::client_count)
     }
 
     /// The mailbox the log writer offers its records to.

@@ -124,7 +124,10 @@ pub fn run_multi_process(
         agent_processes: layout.groups.len(),
         live: &popts.live,
         realtime: opts.realtime,
-        foxglove: opts.view.as_deref().map(crate::record::snapshot::Snapshot::url),
+        foxglove: opts
+            .view
+            .as_deref()
+            .map(crate::record::snapshot::Snapshot::url),
     };
     live::write_ipc_json(&opts.out, spec, &info)?;
     let cpus = popts.placement.plan(&allowed_cpus(), layout.groups.len());

@@ -83,7 +83,12 @@ pub struct LogSink<T: Tap> {
 impl<T: Tap> LogSink<T> {
     /// Creates the log at `path` and starts the writer thread, which hands each record it has
     /// written to `tap`.
-    pub fn start(path: &Path, header: &LogHeader, metrics: Metrics, tap: T) -> Result<Self, LogError> {
+    pub fn start(
+        path: &Path,
+        header: &LogHeader,
+        metrics: Metrics,
+        tap: T,
+    ) -> Result<Self, LogError> {
         Self::start_with_view(path, header, metrics, tap, None)
     }
 

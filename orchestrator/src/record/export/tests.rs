@@ -212,11 +212,19 @@ fn mcap_has_every_channel_with_a_message_per_kept_step() {
     let ids: Vec<&str> = scenes[3].entities.iter().map(|e| e.id.as_str()).collect();
     assert_eq!(ids, ["robot_0", "robot_1", "slot_1"]);
     let leader = entry(9, 0).state;
-    let slot = scenes[3].entities[2].cubes[0].pose.unwrap().position.unwrap();
+    let slot = scenes[3].entities[2].cubes[0]
+        .pose
+        .unwrap()
+        .position
+        .unwrap();
     let (s, c) = leader.theta.sin_cos();
     assert!((slot.x - (leader.x - 100.0 * s)).abs() < 1e-9);
     assert!((slot.y - (leader.y + 100.0 * c)).abs() < 1e-9);
-    assert_eq!(scenes[3].entities[1].lines.len(), 1, "the line to the parent");
+    assert_eq!(
+        scenes[3].entities[1].lines.len(),
+        1,
+        "the line to the parent"
+    );
 }
 
 #[test]

@@ -76,29 +76,46 @@ impl Channels {
     }
 
     /// Logs every message of `rec` at its simulated time; the scene carries the reference path
-    /// when `with_reference`. Returns the messages logged.
+    /// when `with_reference`. A channel nobody listens to (no client subscribed to it) is
+    /// skipped before its message is built. Returns the messages logged.
     pub fn log(&self, rec: &StepRecord, with_reference: bool) -> u64 {
         let ns = self.nanos(rec.step);
         let at = || PartialMetadata::with_log_time(ns);
         let e = &rec.entries;
-        self.tf.log_with_meta(&messages::transforms(e, ns), at());
-        self.scene.log_with_meta(
-            &scene::scene_update(&self.info, e, ns, with_reference),
-            at(),
-        );
+        let mut count = 0;
+        if self.tf.has_sinks() {
+            self.tf.log_with_meta(&messages::transforms(e, ns), at());
+            count += 1;
+        }
+        if self.scene.has_sinks() {
+            let scene = scene::scene_update(&self.info, e, ns, with_reference);
+            self.scene.log_with_meta(&scene, at());
+            count += 1;
+        }
         let mut links = Vec::new();
-        let mut count = 3;
         for (i, r) in self.robots.iter().enumerate().take(e.len()) {
-            r.pose.log_with_meta(&messages::pose_in_frame(&e[i], ns), at());
-            r.command.log_with_meta(&messages::command(&e[i].cmd), at());
-            count += 2;
-            if let (Some(ch), Some(d)) = (&r.error, derived(&self.header, rec.step, i, e)) {
-                ch.log_with_meta(&messages::error(&d), at());
-                links.push(messages::link(i, &d, &e[i].cmd));
+            if r.pose.has_sinks() {
+                r.pose
+                    .log_with_meta(&messages::pose_in_frame(&e[i], ns), at());
                 count += 1;
             }
+            if r.command.has_sinks() {
+                r.command.log_with_meta(&messages::command(&e[i].cmd), at());
+                count += 1;
+            }
+            let Some(d) = derived(&self.header, rec.step, i, e) else {
+                continue;
+            };
+            if let Some(ch) = r.error.as_ref().filter(|c| c.has_sinks()) {
+                ch.log_with_meta(&messages::error(&d), at());
+                count += 1;
+            }
+            links.push(messages::link(i, &d, &e[i].cmd));
         }
-        self.links.log_with_meta(&Links { links }, at());
+        if self.links.has_sinks() {
+            self.links.log_with_meta(&Links { links }, at());
+            count += 1;
+        }
         count
     }
 }

@@ -82,7 +82,10 @@ impl SceneInfo {
     }
 
     fn half_track(&self, i: usize) -> f64 {
-        self.half_track.get(i).copied().unwrap_or(DEFAULT_HALF_TRACK)
+        self.half_track
+            .get(i)
+            .copied()
+            .unwrap_or(DEFAULT_HALF_TRACK)
     }
 }
 
@@ -142,7 +145,8 @@ fn robot(info: &SceneInfo, entries: &[LogEntry], i: usize, ns: u64) -> SceneEnti
     let h = info.half_track(i);
     let parent = info.parents.get(i).copied().flatten();
     let mut ent = entity(format!("robot_{i}"), ns);
-    ent.cubes.push(body(pose(e), h, role_colour(parent.is_none(), 1.0)));
+    ent.cubes
+        .push(body(pose(e), h, role_colour(parent.is_none(), 1.0)));
     ent.arrows.push(ArrowPrimitive {
         pose: Some(pose(e)),
         shaft_length: 2.5 * h,
