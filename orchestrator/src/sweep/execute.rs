@@ -67,6 +67,7 @@ fn run_job(a: &Settings, job: &Job, bar: &ProgressBar) -> Option<Point> {
         plots: false,
         figure_size: crate::plot::FigureSize::default(),
         realtime: None,
+        view: None,
     };
     let r = if a.in_process {
         run_in_process(&job.loaded, &opts, &stopping)
