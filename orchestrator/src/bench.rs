@@ -17,7 +17,7 @@ use std::time::Duration;
 #[derive(Debug, Args)]
 pub struct BenchArgs {
     /// Team sizes to measure (robots, leader included). The default covers every speed target
-    /// of the README: a small team and 50 robots with one process per robot (against the
+    /// of docs/benchmarks.md: a small team and 50 robots with one process per robot (against the
     /// baseline), 1,000 and 10,000 robots hosted (against the in-process run).
     #[arg(long, value_delimiter = ',', default_value = "3,50,1000,10000")]
     pub robots: Vec<usize>,

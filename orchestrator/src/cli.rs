@@ -166,7 +166,7 @@ pub struct RunArgs {
     pub placement: crate::process::Placement,
     /// Before blocking on its doorbell (or event), a process polls for its input this long,
     /// yielding the CPU between polls [us]; 0 blocks at once (purely event-driven, slower: see
-    /// README).
+    /// docs/benchmarks.md).
     #[arg(long, default_value_t = crate::process::DEFAULT_SPIN_US, allow_negative_numbers = true, value_parser = whole::<u64>(0))]
     pub spin_us: u64,
     /// How processes wake each other every step: `futex` (a shared futex page: one system call
@@ -521,6 +521,10 @@ pub fn main() -> ExitCode {
         Some(crate::process::AGENT_SUBCOMMAND) => return agents::process::main(),
         Some(crate::process::remote::BRIDGE_SUBCOMMAND) => {
             return crate::process::remote::bridge::main();
+        }
+        Some(crate::manual::SUBCOMMAND) => {
+            use clap::CommandFactory;
+            return crate::manual::main(&Cli::command());
         }
         _ => {}
     }

@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod manual;
 pub mod plot;
 pub mod process;
 pub mod record;

@@ -25,7 +25,7 @@ pub const DEFAULT_SPIN_US: u64 = 300;
 /// less than the 300 us yielding budget), not a measured optimum. The poll itself was measured
 /// with `formation bench --robots 3 --reps 3`, three rounds against the plain yielding poll (an
 /// experiment build with the same mechanism): 100,654-109,299 against 84,136-87,007 steps/s at
-/// N = 3; README, "Lockstep speed", has the final build's figures.
+/// N = 3; docs/benchmarks.md has the final build's figures.
 pub const HOT_US: u64 = 200;
 
 /// How many robots' controllers one agent process hosts.
@@ -87,8 +87,8 @@ pub enum Placement {
     /// smaller ones first, beside the plant; with more CPUs than agent processes, each process
     /// on a CPU of its own. Each core then runs the same share of agents every step, in a fixed
     /// order, and no process migrates: a migrated process starts with cold caches and TLB. The
-    /// default: measured fastest here from N = 10 to N = 200 and on par at N = 3 (README,
-    /// "Lockstep speed").
+    /// default: measured fastest here from N = 10 to N = 200 and on par at N = 3
+    /// (docs/benchmarks.md).
     #[default]
     Spread,
 }
@@ -116,7 +116,7 @@ pub struct CpuPlan {
 /// of them idles through the plant's share of every step. The threshold is a judgement, not a
 /// measurement: at about 57 ns per robot-step (`perf record` of a 1,000-robot run) 256 robots
 /// are 15 us of integration, against a hand-off of two channel messages per step; two threads
-/// were measured only at 1,000 and 10,000 robots (README, "Lockstep speed").
+/// were measured only at 1,000 and 10,000 robots (docs/benchmarks.md).
 pub const PLANT_SPLIT_MIN: usize = 256;
 
 /// How many threads the plant steps its robots on, and the CPU of the second one.

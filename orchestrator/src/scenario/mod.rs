@@ -66,6 +66,7 @@
 //! - `link`: one link's tables in steps; `net`: every follower's link, overrides applied;
 //! - `formation`: the followers and their parent graph (`[[followers]]` or `[formation]`);
 //! - `validate`: the scenario as a whole; `output`: the [`RunSpec`] and the resolved TOML;
+//! - `reference`: every field's unit, default and bounds, rendered as docs/scenario.md;
 //! - `builtin`: the shipped scenarios; `fuzz` (tests only): mutated shipped scenarios must load or
 //!   fail with a located error.
 
@@ -81,6 +82,7 @@ pub mod names;
 mod net;
 mod output;
 mod raw;
+mod reference;
 mod resolve;
 #[cfg(test)]
 mod test_util;
@@ -100,6 +102,7 @@ use validate::validate;
 pub use builtin::builtin;
 pub use duration::{Dur, Unit};
 pub use errors::ScenarioError;
+pub use reference::markdown as reference_markdown;
 
 /// Largest number of robots, the leader included, that a scenario may describe.
 pub const MAX_ROBOTS: usize = 10_000;
