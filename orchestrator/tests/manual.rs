@@ -22,14 +22,33 @@ fn the_generated_pages_in_docs_are_current() {
 fn the_pages_list_every_subcommand_and_scenario_table() {
     let pages = pages(&Cli::command());
     let cli = &pages.iter().find(|p| p.0 == "cli.md").unwrap().1;
-    for sub in ["run", "sweep", "export", "bench", "host", "plot", "summarize"] {
+    for sub in [
+        "run",
+        "sweep",
+        "export",
+        "bench",
+        "host",
+        "plot",
+        "summarize",
+    ] {
         assert!(cli.contains(&format!("## `formation {sub}`")), "{sub}");
     }
     assert!(cli.contains("| `--log-every` `LOG_EVERY` | `1` |"), "{cli}");
-    assert!(!cli.contains("## `formation __"), "a hidden command is listed");
+    assert!(
+        !cli.contains("## `formation __"),
+        "a hidden command is listed"
+    );
     let scenario = &pages.iter().find(|p| p.0 == "scenario.md").unwrap().1;
-    for table in ["`[robot]`", "`[network.loss]`", "`[gains.mrac]`", "`[[followers]]`"] {
+    for table in [
+        "`[robot]`",
+        "`[network.loss]`",
+        "`[gains.mrac]`",
+        "`[[followers]]`",
+    ] {
         assert!(scenario.contains(&format!("## {table}")), "{table}");
     }
-    assert!(scenario.contains("| `dt` |  | s | 0.0005 | positive |"), "{scenario}");
+    assert!(
+        scenario.contains("| `dt` |  | s | 0.0005 | positive |"),
+        "{scenario}"
+    );
 }

@@ -54,8 +54,14 @@ fn the_markers_are_read() {
         "a\n```sh\necho 1\n```\n<!-- readme-test: skip (needs a host) -->\n\n```bash\nx\ny\n```\n",
     );
     assert_eq!(b.len(), 2);
-    assert_eq!((b[0].line, b[0].text.as_str(), b[0].skip.as_deref()), (2, "echo 1", None));
-    assert_eq!((b[1].text.as_str(), b[1].skip.as_deref()), ("x\ny", Some("needs a host")));
+    assert_eq!(
+        (b[0].line, b[0].text.as_str(), b[0].skip.as_deref()),
+        (2, "echo 1", None)
+    );
+    assert_eq!(
+        (b[1].text.as_str(), b[1].skip.as_deref()),
+        ("x\ny", Some("needs a host"))
+    );
 }
 
 #[test]

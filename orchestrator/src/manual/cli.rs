@@ -26,7 +26,10 @@ fn command(out: &mut String, cmd: &Command, parent: &str) {
     let mut usage = cmd.clone().bin_name(&path);
     out.push_str(&format!(
         "```text\n{}\n```\n\n",
-        usage.render_usage().to_string().trim_start_matches("Usage: ")
+        usage
+            .render_usage()
+            .to_string()
+            .trim_start_matches("Usage: ")
     ));
     let args: Vec<&Arg> = cmd
         .get_arguments()
@@ -40,7 +43,10 @@ fn command(out: &mut String, cmd: &Command, parent: &str) {
         out.push('\n');
     }
     if let Some(after) = cmd.get_after_long_help().or(cmd.get_after_help()) {
-        out.push_str(&format!("```text\n{}\n```\n\n", after.to_string().trim_end()));
+        out.push_str(&format!(
+            "```text\n{}\n```\n\n",
+            after.to_string().trim_end()
+        ));
     }
     for sub in cmd.get_subcommands().filter(|s| !s.is_hide_set()) {
         command(out, sub, &path);
@@ -69,7 +75,10 @@ fn row(a: &Arg) -> String {
         Some(v) if takes_value && a.get_long().is_some() => format!(" `{}`", v.join(" ")),
         _ => String::new(),
     };
-    let flag = matches!(a.get_action(), ArgAction::SetTrue | ArgAction::SetFalse | ArgAction::Count);
+    let flag = matches!(
+        a.get_action(),
+        ArgAction::SetTrue | ArgAction::SetFalse | ArgAction::Count
+    );
     let default = a
         .get_default_values()
         .iter()

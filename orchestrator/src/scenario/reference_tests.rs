@@ -144,7 +144,8 @@ fn every_default_a_row_states_is_the_one_the_resolved_scenario_holds() {
         )
         .replace("__unused = 0\n", "");
         let text = if fd.table.starts_with("network") || fd.table == "followers" {
-            text.replace("followers = []\n", "") + "[[followers]]\nparent = 0\nl_d = 100\nphi_d = 1\n"
+            text.replace("followers = []\n", "")
+                + "[[followers]]\nparent = 0\nl_d = 100\nphi_d = 1\n"
         } else {
             text
         };
@@ -166,7 +167,11 @@ fn every_default_a_row_states_is_the_one_the_resolved_scenario_holds() {
             Some(w) => number(got).or_else(|| steps(got)) == Some(w),
             None => got == want,
         };
-        assert!(same, "{}.{}: the page says {want}, the resolved scenario holds {got}", fd.table, fd.name);
+        assert!(
+            same,
+            "{}.{}: the page says {want}, the resolved scenario holds {got}",
+            fd.table, fd.name
+        );
         checked += 1;
     }
     assert!(checked > 50, "{checked}");
