@@ -97,7 +97,7 @@ fn every_shell_block_of_the_readme_runs_as_printed() {
             .stderr(file)
             .spawn()
             .expect("bash");
-        let out = wait_with_watchdog(child, Duration::from_secs(600));
+        let out = wait_with_watchdog(child, Duration::from_mins(10));
         assert!(
             out.status.success(),
             "README.md:{}: the block exited {:?}\n{}\noutput:\n{}",
