@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod cli;
 pub mod live_view;
+pub mod manual;
 pub mod plot;
 pub mod process;
 pub mod record;

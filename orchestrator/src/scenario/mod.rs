@@ -67,6 +67,7 @@
 //! - `formation`: the followers and their parent graph (`[[followers]]` or `[formation]`);
 //! - `events`: `[[events]]` and `--event`, compiled into one schedule per robot;
 //! - `validate`: the scenario as a whole; `output`: the [`RunSpec`] and the resolved TOML;
+//! - `reference`: every field's unit, default and bounds, rendered as docs/scenario.md;
 //! - `builtin`: the shipped scenarios; `fuzz` (tests only): mutated shipped scenarios must load or
 //!   fail with a located error.
 
@@ -84,6 +85,7 @@ mod net;
 mod output;
 pub mod overrides;
 mod raw;
+mod reference;
 mod resolve;
 #[cfg(test)]
 mod test_util;
@@ -103,6 +105,7 @@ use validate::validate;
 pub use builtin::builtin;
 pub use duration::{Dur, Unit};
 pub use errors::ScenarioError;
+pub use reference::markdown as reference_markdown;
 
 /// Largest number of robots, the leader included, that a scenario may describe. What limits a
 /// run below it is the machine, checked before anything starts (`run::limits`): about 8 kB of
