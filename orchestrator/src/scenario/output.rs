@@ -359,6 +359,10 @@ band_phi = 0.2
             .collect();
         for (name, text) in texts {
             for ov in [&Overrides::default(), &overridden] {
+                // The shortened duration would put a scenario's events outside the run (refused).
+                if std::ptr::eq(ov, &overridden) && text.contains("[[events]]") {
+                    continue;
+                }
                 let first = load_str(&format!("{name}.toml"), text, ov).unwrap();
                 let again = load_str("again.toml", &first.resolved_toml, &Overrides::default())
                     .unwrap_or_else(|e| panic!("{name}: {e}\n{}", first.resolved_toml));

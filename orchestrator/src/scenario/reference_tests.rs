@@ -32,7 +32,7 @@ fn required(table: &str, kind: &str) -> &'static [(&'static str, &'static str)] 
 fn scenario_with(fd: &Field, value: &str) -> String {
     let kind = fd.kinds.split(", ").next().unwrap_or("");
     let mut lines = Vec::new();
-    let mut set = |lines: &mut Vec<String>, table: &str| {
+    let set = |lines: &mut Vec<String>, table: &str| {
         let own = fd.table == table;
         if own && !kind.is_empty() {
             lines.push(format!("kind = \"{kind}\""));
