@@ -385,6 +385,17 @@ fn print_json(a: &RunArgs, out: &std::path::Path) {
 /// Exit code of a run that was stopped with Ctrl-C (128 + SIGINT); SIGTERM gives 143, SIGHUP 129.
 pub const EXIT_INTERRUPTED: u8 = 130;
 
+/// Whether the run fits the machine ([`crate::run::limits::check`]) and its folder is free for
+/// it: the default folder (runs/<scenario>) is the run's own, so an earlier run there is
+/// replaced; another `--out` holding a run is refused unless `--overwrite`.
+fn check_room(a: &RunArgs, loaded: &scenario::Loaded, out: &std::path::Path) -> Result<(), String> {
+    let n = loaded.spec.robots();
+    let agent_processes = (!a.in_process).then(|| n.div_ceil(a.agents_per_process.per_process(n)));
+    crate::run::limits::check(&loaded.spec, out, a.log_every, agent_processes)
+        .map_err(|e| e.to_string())?;
+    crate::run::make_room(out, a.overwrite || a.out.is_none())
+}
+
 fn run(a: &RunArgs) -> ExitCode {
     let loaded = match scenario::resolve(&a.scenario, &overrides(a)) {
         Ok(l) => l,
@@ -413,14 +424,7 @@ fn run(a: &RunArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let agent_processes = (!a.in_process).then(|| n.div_ceil(a.agents_per_process.per_process(n)));
-    if let Err(e) = crate::run::limits::check(&loaded.spec, &opts.out, a.log_every, agent_processes)
-    {
-        eprintln!("error: {e}");
-        return ExitCode::from(2);
-    }
-    // The default folder (runs/<scenario>) is the run's own: an earlier run there is replaced.
-    if let Err(e) = crate::run::make_room(&opts.out, a.overwrite || a.out.is_none()) {
+    if let Err(e) = check_room(a, &loaded, &opts.out) {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }

@@ -245,7 +245,6 @@ pub fn run(job: &PlantJob) -> Result<()> {
     } = Ports::open(&sv, n)?;
     let mut auth = Authority::new(n, &read_senders()?, &job.external);
     wait_for_agents(&sv, &node, job)?;
-    let p = job.agent_processes;
 
     let bell = job
         .doorbell_fd
@@ -267,11 +266,7 @@ pub fn run(job: &PlantJob) -> Result<()> {
     let mut cmds = vec![Command::default(); n];
     let mut got = vec![u64::MAX; n];
     let stall = Duration::from_millis(job.stall_ms.max(1));
-    let mut times: Vec<u32> = Vec::with_capacity(if job.timing_path.is_some() {
-        job.steps as usize + 1
-    } else {
-        0
-    });
+    let mut times = step_times(job);
     let loop_start = Instant::now();
     let mut t_prev = loop_start;
     let mut pacer = job
@@ -286,11 +281,11 @@ pub fn run(job: &PlantJob) -> Result<()> {
             bell: bell.as_ref(),
             ev: &sv.states_ev,
             ntf: &states_ntf,
-            agent_processes: p,
+            agent_processes: job.agent_processes,
         };
+        // An outside process may send more than it should: whatever came after step k - 1's
+        // commands and before step k's states is refused now, not taken for step k.
         if k > 0 && bell.is_none() {
-            // An outside process may send more than it should: whatever came after step k - 1's
-            // commands and before step k's states is refused now, not taken for step k.
             fence(k - 1, &cmd_sub, &mut auth, &got)?;
         }
         publish_states(&states_pub, &wake, k, last, plant.parts())?;
@@ -303,7 +298,7 @@ pub fn run(job: &PlantJob) -> Result<()> {
             let wake = match &bell {
                 Some(b) => Wake::Doorbell {
                     bell: b,
-                    processes: p as u32,
+                    processes: job.agent_processes as u32,
                     hot: job.hot,
                     terminated: &terminated,
                 },
@@ -434,7 +429,7 @@ fn notify_taps(
 
 /// How the plant learns that commands are published.
 enum Wake<'a> {
-    /// iceoryx2 events, waited on in a WaitSet.
+    /// iceoryx2 events, waited on in a `WaitSet`.
     Events {
         lst: &'a iceoryx2::port::listener::Listener<ipc::Service>,
         ws: &'a iceoryx2::waitset::WaitSet<ipc::Service>,
@@ -463,6 +458,15 @@ fn origin(s: &iceoryx2::sample::Sample<ipc::Service, [Command], ()>) -> Origin {
     }
 }
 
+/// Room for every step's wall time when the job asks for them (`timing_path`), none otherwise.
+fn step_times(job: &PlantJob) -> Vec<u32> {
+    Vec::with_capacity(if job.timing_path.is_some() {
+        job.steps as usize + 1
+    } else {
+        0
+    })
+}
+
 /// Refuses every command that is waiting once step `k` is complete, before the states of step
 /// k + 1 go out: each is another step's, a second one, or not its sender's robot.
 fn fence(
@@ -473,7 +477,7 @@ fn fence(
 ) -> Result<()> {
     while let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
         let from = origin(&s);
-        for c in s.payload() {
+        if let Some(c) = s.payload().first() {
             auth.check(k, from, c, got).map_err(anyhow::Error::msg)?;
             bail!(
                 "a command of robot {} for step {k} came after that step was complete",

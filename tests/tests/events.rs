@@ -34,14 +34,14 @@ fn same_log_in_every_mode(tag: &str, scen: &str, extra: &[&str]) -> Vec<u8> {
 #[test]
 fn an_outage_gives_the_same_log_in_process_and_multi_process_and_changes_it() {
     let s = scenario("chain-10-outage");
-    let with = same_log_in_every_mode("ev-outage", &s, &["--duration", "22"]);
-    // The same run without the outage (it starts at 20 s): another log.
+    let with = same_log_in_every_mode("ev-outage", &s, &["--duration", "26"]);
+    // The same run without the outage (20 s to 25 s): another log.
     let tmp = temp_dir("ev-outage-none");
     let d = tmp.path().join("plain");
     assert_ok(&short_run(
         &scenario("chain-10"),
         &d,
-        &["--duration", "22", "--in-process"],
+        &["--duration", "26", "--in-process"],
     ));
     let plain = log_bytes(&d);
     assert!(plain.len() < with.len(), "the header lists the events");

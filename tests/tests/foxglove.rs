@@ -5,8 +5,7 @@
 //! junk or vanish mid-run change nothing; a port in use is refused before the run starts.
 
 use formation_tests::{
-    assert_ok, formation, log_bytes, python, python_file, run, temp_dir,
-    wait_with_watchdog,
+    assert_ok, formation, log_bytes, python, python_file, run, temp_dir, wait_with_watchdog,
 };
 use std::io::{BufRead, BufReader};
 use std::path::Path;

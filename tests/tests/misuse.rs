@@ -74,7 +74,7 @@ fn an_outside_controller_that_commands_a_robot_it_was_not_given_stops_the_run_na
         let err = stderr(&out);
         assert_eq!(out.status.code(), Some(1), "stderr:\n{err}");
         assert!(
-            err.contains(&format!("the outside controller of robot(s) 1 (pid "))
+            err.contains("the outside controller of robot(s) 1 (pid ")
                 && err.contains(&format!(") sent a command for robot {other} at step 0;"))
                 && err.contains("outside controllers may command only robot(s) 1 (--external)"),
             "stderr:\n{err}"
@@ -178,7 +178,12 @@ fn a_run_folder_that_holds_another_run_is_refused_unless_overwrite_removes_it_fi
         WATCHDOG,
     ));
     let before: Vec<String> = names(&x);
-    assert!(before.iter().any(|n| n.ends_with(".svg")), "{before:?}");
+    assert!(
+        before.iter().any(|n| std::path::Path::new(n)
+            .extension()
+            .is_some_and(|e| e == "svg")),
+        "{before:?}"
+    );
     let out = run_into("chain-10", &x, &[]);
     let err = stderr(&out);
     assert_eq!(out.status.code(), Some(2), "stderr:\n{err}");

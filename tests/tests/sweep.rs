@@ -209,6 +209,8 @@ fn rows_of(csv: &str) -> Vec<std::collections::HashMap<String, String>> {
 }
 
 #[test]
+// One story told in order (run, check, run again); split, its steps would lose their thread.
+#[allow(clippy::too_many_lines)]
 fn any_field_is_an_axis_and_its_rows_are_the_runs_of_the_edited_scenario() {
     let tmp = temp_dir("sweepvary");
     let out = tmp.path().join("s");
@@ -406,6 +408,8 @@ fn complete_runs(out: &Path) -> usize {
 }
 
 #[test]
+// One story told in order (run, check, run again); split, its steps would lose their thread.
+#[allow(clippy::too_many_lines)]
 fn a_signalled_sweep_stops_cleanly_keeps_what_finished_and_the_same_command_resumes_it() {
     let tmp = temp_dir("sweepresume");
     let (out, whole) = (tmp.path().join("s"), tmp.path().join("whole"));

@@ -2,6 +2,7 @@
 //! its options, walked from clap's command tree.
 
 use clap::{Arg, ArgAction, Command};
+use std::fmt::Write as _;
 
 /// The page for `root` and every visible subcommand under it.
 pub(super) fn markdown(root: &Command) -> String {
@@ -22,15 +23,16 @@ pub(super) fn markdown(root: &Command) -> String {
 /// One subcommand's section, then its own subcommands'.
 fn command(out: &mut String, cmd: &Command, parent: &str) {
     let path = format!("{parent} {}", cmd.get_name());
-    out.push_str(&format!("## `{path}`\n\n{}\n\n", text_of(cmd)));
+    let _ = write!(out, "## `{path}`\n\n{}\n\n", text_of(cmd));
     let mut usage = cmd.clone().bin_name(&path);
-    out.push_str(&format!(
+    let _ = write!(
+        out,
         "```text\n{}\n```\n\n",
         usage
             .render_usage()
             .to_string()
             .trim_start_matches("Usage: ")
-    ));
+    );
     let args: Vec<&Arg> = cmd
         .get_arguments()
         .filter(|a| !a.is_hide_set() && !matches!(a.get_id().as_str(), "help" | "version"))
@@ -43,10 +45,7 @@ fn command(out: &mut String, cmd: &Command, parent: &str) {
         out.push('\n');
     }
     if let Some(after) = cmd.get_after_long_help().or(cmd.get_after_help()) {
-        out.push_str(&format!(
-            "```text\n{}\n```\n\n",
-            after.to_string().trim_end()
-        ));
+        let _ = write!(out, "```text\n{}\n```\n\n", after.to_string().trim_end());
     }
     for sub in cmd.get_subcommands().filter(|s| !s.is_hide_set()) {
         command(out, sub, &path);
@@ -96,7 +95,7 @@ fn row(a: &Arg) -> String {
     let help = a
         .get_long_help()
         .or(a.get_help())
-        .map(|s| s.to_string())
+        .map(ToString::to_string)
         .unwrap_or_default()
         .split_whitespace()
         .collect::<Vec<_>>()

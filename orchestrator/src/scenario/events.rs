@@ -18,6 +18,7 @@
 //! scenario holds one event per step and target with its time in steps.
 
 use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::ops::Range;
 
 use agents::link::{Jitter, LinkModel, Loss, Stale};
@@ -206,7 +207,7 @@ fn cli_toml(arg: &str) -> Result<String, String> {
         } else {
             toml::Value::String(value.to_owned()).to_string()
         };
-        text.push_str(&format!("{key} = {value}\n"));
+        let _ = writeln!(text, "{key} = {value}");
     }
     Ok(text)
 }
@@ -496,6 +497,9 @@ fn fields(cx: &Cx, raw: &RawEvent, at: &str, clock: Clock) -> Result<Fields, Sce
     })
 }
 
+/// The fields an event group sets, and where each was given.
+type Group<'a> = (Fields, Vec<(&'static str, Origin<'a>)>);
+
 /// Events merged per step and target, in `(step, target)` order; a field set twice at one step
 /// is an error at the second.
 fn merge<'a>(
@@ -503,8 +507,7 @@ fn merge<'a>(
     mut parsed: Vec<Parsed<'a>>,
 ) -> Result<Vec<(u64, Target, Fields)>, ScenarioError> {
     parsed.sort_by_key(|p| p.step);
-    let mut groups: BTreeMap<(u64, Target), (Fields, Vec<(&'static str, Origin<'a>)>)> =
-        BTreeMap::new();
+    let mut groups: BTreeMap<(u64, Target), Group<'a>> = BTreeMap::new();
     for p in parsed {
         let (into, seen) = groups.entry((p.step, p.target)).or_default();
         for (name, span) in &p.given {

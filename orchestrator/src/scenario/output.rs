@@ -358,9 +358,9 @@ band_phi = 0.2
             ])
             .collect();
         for (name, text) in texts {
-            for ov in [&Overrides::default(), &overridden] {
+            for (i, ov) in [&Overrides::default(), &overridden].into_iter().enumerate() {
                 // The shortened duration would put a scenario's events outside the run (refused).
-                if std::ptr::eq(ov, &overridden) && text.contains("[[events]]") {
+                if i == 1 && text.contains("[[events]]") {
                     continue;
                 }
                 let first = load_str(&format!("{name}.toml"), text, ov).unwrap();

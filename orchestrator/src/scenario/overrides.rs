@@ -8,6 +8,7 @@
 
 use super::builtin::BUILTIN;
 use super::{Loaded, Overrides, ScenarioError, load_str};
+use std::fmt::Write as _;
 
 /// Why an override cannot be applied.
 #[derive(Debug, thiserror::Error)]
@@ -116,7 +117,9 @@ impl FieldPath {
                     s.push('.');
                     s.push_str(k);
                 }
-                Seg::Index(i) => s.push_str(&format!("[{i}]")),
+                Seg::Index(i) => {
+                    let _ = write!(s, "[{i}]");
+                }
             }
         }
         s

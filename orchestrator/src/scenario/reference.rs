@@ -8,6 +8,7 @@
 use super::errors::Rule;
 use super::link::LOSS_KINDS;
 use super::names::{JITTER_KINDS, LEVELS, SCHEMES, STALE, allowed};
+use std::fmt::Write as _;
 
 /// What a field accepts.
 #[derive(Clone, Copy)]
@@ -239,20 +240,22 @@ pub fn markdown() -> String {
     for fd in FIELDS {
         if table != Some(fd.table) {
             table = Some(fd.table);
-            out.push_str(&format!(
+            let _ = write!(
+                out,
                 "\n## {}\n\n| field | kinds | unit | default | allowed | meaning |\n|---|---|---|---|---|---|\n",
                 heading(fd.table)
-            ));
+            );
         }
-        out.push_str(&format!(
-            "| `{}` | {} | {} | {} | {} | {} |\n",
+        let _ = writeln!(
+            out,
+            "| `{}` | {} | {} | {} | {} | {} |",
             fd.name,
             fd.kinds,
             fd.unit,
             fd.default,
             fd.allowed.words(),
             fd.doc
-        ));
+        );
     }
     out
 }

@@ -178,7 +178,6 @@ pub fn split_list(s: &str) -> Vec<String> {
     for c in s.chars() {
         match (quote, c) {
             (Some(q), c) if c == q => quote = None,
-            (Some(_), _) => {}
             (None, '"' | '\'') => quote = Some(c),
             (None, '[' | '{') => depth += 1,
             (None, ']' | '}') => depth -= 1,
@@ -254,16 +253,15 @@ impl Grid {
         for (i, g) in group.iter().enumerate() {
             match g {
                 None => dims.push(vec![i]),
-                Some(z) => match seen[*z] {
-                    Some(d) => {
+                Some(z) => {
+                    if let Some(d) = seen[*z] {
                         let d: usize = d;
                         dims[d].push(i);
-                    }
-                    None => {
+                    } else {
                         seen[*z] = Some(dims.len());
                         dims.push(vec![i]);
                     }
-                },
+                }
             }
         }
         Ok(Self { axes, dims })

@@ -189,7 +189,7 @@ impl Traces {
                 }
             }
         }
-        changes.sort_by(|a, b| b.0.cmp(&a.0));
+        changes.sort_by_key(|c| std::cmp::Reverse(c.0));
         self.slot_changes = changes;
     }
 
