@@ -1,5 +1,5 @@
-//! Golden hashes: the log of every shipped scenario (in-process, its first 2 s simulated, with
-//! link impairments where the scenario has them) must keep its exact bytes, so that no refactor
+//! Golden hashes: the log of every shipped scenario (in-process, its first 2 s simulated, or the
+//! whole run for a scenario with events, with link impairments where the scenario has them) must keep its exact bytes, so that no refactor
 //! silently changes a published experiment. The table was recorded from log format 2 at the
 //! commit that added this test; a change of these hashes must be deliberate and explained.
 //!
@@ -40,6 +40,10 @@ const GOLDEN: &[(&str, &str)] = &[
         "aea99e71dfc6e10daab8fb9795501823b1de0d4e8aafab62f2d33cdbdb6de770",
     ),
     (
+        "chain-10-outage",
+        "1db2b4b6b7fef7116348b08bf1610da25822e35854db3a2ab282b8baaee269ae",
+    ),
+    (
         "chain-100",
         "5338074c1a4680350d4f213ee1b2e2b9d2e49b0f42759cd39f09ddf030464675",
     ),
@@ -54,8 +58,11 @@ const GOLDEN: &[(&str, &str)] = &[
 ];
 
 fn log_hash(name: &str) -> String {
+    // A scenario with events runs its whole duration: its first 2 s hold none of them, and a
+    // shortened run would leave them outside (refused).
+    let text = builtin().iter().find(|b| b.0 == name).map_or("", |b| b.2);
     let ov = Overrides {
-        duration: Some(2.0),
+        duration: (!text.contains("[[events]]")).then_some(2.0),
         ..Overrides::default()
     };
     let loaded = resolve(name, &ov).unwrap();
@@ -84,7 +91,7 @@ fn every_shipped_scenario_keeps_its_golden_log_bytes() {
             println!("    (\"{n}\", \"{h}\"),");
         }
     }
-    assert_eq!(got.len(), 10, "every shipped scenario");
+    assert_eq!(got.len(), 11, "every shipped scenario");
     let want: Vec<(String, String)> = GOLDEN
         .iter()
         .map(|(n, h)| ((*n).to_string(), (*h).to_string()))
