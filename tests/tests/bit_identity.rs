@@ -65,9 +65,12 @@ fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit_over_its_whole_du
             .trim()
             .parse()
             .unwrap();
-        let duration = match (release, name.as_str()) {
-            (false, _) => 3.0,
-            (true, _) => whole,
+        // A scenario with events runs whole in a dev build too: 3 s would leave its events
+        // outside the run (refused).
+        let duration = if release || toml.contains("[[events]]") {
+            whole
+        } else {
+            3.0
         };
         let d = duration.to_string();
         let common = [

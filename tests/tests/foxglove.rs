@@ -96,13 +96,14 @@ fn assert_run_ok(out: &Output, stderr: &str) {
     );
 }
 
-/// `formation run paper-line` for 6 s paced at real time, quiet, no plots, into `dir`.
+/// `formation run paper-line` for 15 s paced at real time, quiet, no plots, into `dir`: long
+/// enough for a Python client to start and connect on a loaded machine.
 fn run_args<'a>(dir: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     let mut a = vec![
         "run",
         "paper-line",
         "--duration",
-        "6",
+        "15",
         "--realtime",
         "1",
         "--quiet",
@@ -121,7 +122,7 @@ fn plain_log(tmp: &Path, tag: &str, extra: &[&str]) -> Vec<u8> {
         "run",
         "paper-line",
         "--duration",
-        "6",
+        "15",
         "--quiet",
         "--no-plots",
         "--out",

@@ -349,7 +349,7 @@ fn impossible_axes_and_options_exit_2_with_the_reason_before_any_run() {
         (vec!["--vary", "robot.mass=heavy"], "robot.mass"),
         (
             vec!["--vary", "gains.unified.c1=1,-1"],
-            "at gains.unified.c1=-1: gains.unified.c1: ",
+            "at gains.unified.c1=-1, seed=0: gains.unified.c1: must be zero or positive",
         ),
         (
             vec!["--vary", "followers[5].l_d=1"],
@@ -360,11 +360,11 @@ fn impossible_axes_and_options_exit_2_with_the_reason_before_any_run() {
                 "--vary",
                 "dt=0.001,0.0005",
                 "--vary",
-                "duration=1,2,3",
+                "robot.mass=1,2,3",
                 "--zip",
-                "dt,duration",
+                "dt,robot.mass",
             ],
-            "dt has 2 values, duration has 3",
+            "dt has 2 values, robot.mass has 3",
         ),
         (
             vec![
