@@ -79,8 +79,11 @@ fn an_outside_controller_that_commands_a_robot_it_was_not_given_stops_the_run_na
                 && err.contains("outside controllers may command only robot(s) 1 (--external)"),
             "stderr:\n{err}"
         );
+        // The orchestrator names the step it was waiting on when it saw the exit: 0, or 1 when
+        // step 0's record had already reached it. The plant's own line above names step 0.
         assert!(
-            err.contains("plant exited with code 1 at step 0"),
+            err.contains("plant exited with code 1 at step 0")
+                || err.contains("plant exited with code 1 at step 1"),
             "stderr:\n{err}"
         );
     }
