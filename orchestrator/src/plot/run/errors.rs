@@ -185,12 +185,16 @@ impl Figure {
             .into_font()
             .color(&DARK)
             .pos(Pos::new(HPos::Left, VPos::Top));
-        for (t, what) in self.events.iter().filter(|(t, _)| (t0..=t1).contains(t)) {
+        let shown = self.events.iter().filter(|(t, _)| (t0..=t1).contains(t));
+        for (i, (t, what)) in shown.enumerate() {
             trace(chart, &[vec![(*t, ylo), (*t, yhi)]], pen, joined)?;
             if label {
+                // Labels of nearby events would overprint: each is a row below the one before
+                // (three rows, then from the top again).
+                let y = yhi - (i % 3) as f64 * 0.07 * (yhi - ylo);
                 chart
                     .plotting_area()
-                    .draw(&Text::new(what.clone(), (*t, yhi), font.clone()))?;
+                    .draw(&Text::new(what.clone(), (*t, y), font.clone()))?;
             }
         }
         Ok(())
