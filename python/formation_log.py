@@ -1,171 +1,21 @@
-"""Read a formation run's log (log.bin, format 2) with numpy alone, and its exports with pandas.
+"""The log.bin reader, kept importable as `formation_log` for the scripts beside it.
 
-    import formation_log as fl
-    log = fl.open_log("runs/paper-line")     # numpy memmap, one record per logged step
-    log.records["robots"]["x"][:, 1]          # x of robot 1 at every logged step [px]
-    df = log.to_pandas()                      # one row per (step, robot) with derived columns
-
-The whole format is in docs/log-format.md; the core of this reader is three lines:
-
-    off = int.from_bytes(open(p, "rb").read(16)[8:], "little")
-    hdr = json.loads(open(p, "rb").read(off)[16:])
-    rec = np.memmap(p, dtype=record_dtype(hdr), mode="r", offset=off, shape=(n,))
-
-A log of a killed run may end with a partial record: the reader keeps every complete one and
-says where the log ends (`Log.end`).
+The reader itself is `formation/log.py` (`formation.log`); this shim loads that file by path, so
+`import formation_log` needs neither the built extension nor the `formation` package's
+`__init__`. `python formation_log.py RUN_DIR` prints a log's gist, as `python -m formation.log`.
 """
 
-from __future__ import annotations
-
-import json
-import os
+import importlib.util
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-MAGIC = b"FMLOG\0\0"
-VERSION = 2
-
-
-def entry_dtype(hdr: dict) -> np.dtype:
-    """The numpy dtype of one robot's entry, from the header's field list."""
-    fields = hdr["entry"]
-    return np.dtype(
-        {
-            "names": [f["name"] for f in fields],
-            "formats": [f["dtype"] for f in fields],
-            "offsets": [f["offset"] for f in fields],
-            "itemsize": hdr["entry_bytes"],
-        }
-    )
-
-
-def record_dtype(hdr: dict) -> np.dtype:
-    """The numpy dtype of one record: the step, then one entry per robot."""
-    return np.dtype([("step", "<u8"), ("robots", entry_dtype(hdr), (len(hdr["robots"]),))])
-
-
-def _decimal_time(steps: np.ndarray, dt: float) -> np.ndarray:
-    """t = step * dt as the double nearest the exact decimal (what the CSV export prints).
-
-    dt = mant / 10^d; step * mant and 10^d are exact doubles (below 2^53), and one IEEE division
-    rounds their quotient correctly.
-    """
-    text = repr(float(dt))
-    if "e" in text or "." not in text:
-        return steps * dt
-    frac = text.split(".")[1].rstrip("0")
-    mant, scale = int(text.split(".")[0] + frac), 10 ** len(frac)
-    return (steps.astype(np.float64) * mant) / scale
-
-
-@dataclass
-class Log:
-    """An opened log: its JSON header, its complete records, and how it ends."""
-
-    path: Path
-    header: dict
-    records: np.ndarray
-    end: str
-
-    @property
-    def steps(self) -> np.ndarray:
-        return self.records["step"]
-
-    @property
-    def t(self) -> np.ndarray:
-        """Time of every record [s]."""
-        return _decimal_time(self.steps, self.header["dt"])
-
-    def to_pandas(self):
-        """One row per (step, robot), the CSV export's columns (derived ones included)."""
-        import pandas as pd
-
-        hdr, rec = self.header, self.records
-        n = len(hdr["robots"])
-        ent = rec["robots"]
-        cols = {
-            "step": np.repeat(rec["step"], n).astype(np.int64),
-            "t": np.repeat(self.t, n),
-            "robot": np.tile(np.arange(n), len(rec)),
-        }
-        parent = np.array([np.nan if r["parent"] is None else r["parent"] for r in hdr["robots"]])
-        cols["parent"] = np.tile(parent, len(rec))
-        for name in ["x", "y", "theta", "v", "w", "a_v", "a_w", "mode", "v_d", "w_d", "r_v",
-                     "r_w", "tau_l", "tau_a", "m_hat", "i_hat", "parent_age"]:
-            cols[name] = ent[name].reshape(-1)
-        cols.update(_derived(hdr, rec))
-        return pd.DataFrame(cols)
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Wrap to (-pi, pi], as the simulator does (one whole turn, then atan2)."""
-    a = np.asarray(a, dtype=float)
-    out = np.where(a > np.pi, a - 2 * np.pi, np.where(a <= -np.pi, a + 2 * np.pi, a))
-    bad = (out <= -np.pi) | (out > np.pi)
-    if bad.any():
-        w = np.arctan2(np.sin(a[bad]), np.cos(a[bad]))
-        out[bad] = np.where(w <= -np.pi, np.pi, w)
-    return out
-
-
-def _derived(hdr: dict, rec: np.ndarray) -> dict:
-    """l, phi, errors and link fate per (step, robot), NaN for the leader."""
-    ent = rec["robots"]
-    k, n = len(rec), len(hdr["robots"])
-    out = {c: np.full((k, n), np.nan) for c in
-           ["link_dropped", "link_delay", "l", "phi", "err_l", "err_phi"]}
-    for i, r in enumerate(hdr["robots"]):
-        if r["parent"] is None:
-            continue
-        own, par = ent[:, i], ent[:, r["parent"]]
-        s, c = np.sin(par["theta"]), np.cos(par["theta"])
-        dx, dy = own["x"] - par["x"], own["y"] - par["y"]
-        lx, ly = dx * c + dy * s, -dx * s + dy * c
-        l, phi = np.hypot(lx, ly), np.arctan2(ly, lx)
-        fate = own["link_fate"]
-        dropped = fate == np.iinfo(np.uint64).max
-        out["link_dropped"][:, i] = dropped
-        # The final step carries an idle command (fate 0): its delay saturates at 0, as in Rust.
-        delay = np.where(fate >= rec["step"], fate - np.minimum(fate, rec["step"]), 0)
-        out["link_delay"][:, i] = np.where(dropped, np.nan, delay.astype(float))
-        out["l"][:, i], out["phi"][:, i] = l, phi
-        out["err_l"][:, i] = l - r["l_d"]
-        out["err_phi"][:, i] = _wrap(phi - r["phi_d"])
-    return {name: v.reshape(-1) for name, v in out.items()}
-
-
-def open_log(path) -> Log:
-    """Opens `path` (a run folder or its log.bin) as a numpy memmap of its complete records."""
-    p = Path(path)
-    if p.is_dir():
-        p = p / "log.bin"
-    with open(p, "rb") as f:
-        head = f.read(16)
-        if len(head) < 16 or head[:7] != MAGIC:
-            raise ValueError(f"{p}: not a formation log")
-        if head[7] != VERSION:
-            raise ValueError(f"{p}: log format version {head[7]}; this reader reads version 2")
-        off = int.from_bytes(head[8:16], "little")
-        hdr = json.loads(f.read(off - 16))
-    dtype = record_dtype(hdr)
-    size = os.path.getsize(p) - off
-    count, trailing = divmod(size, dtype.itemsize)
-    records = np.memmap(p, dtype=dtype, mode="r", offset=off, shape=(count,)) if count else np.zeros(0, dtype)
-    last = int(records["step"][-1]) if count else None
-    if trailing:
-        end = f"torn: ends at step {last} of {hdr['steps']}; a partial record of {trailing} bytes left out"
-    elif last == hdr["steps"]:
-        end = "complete"
-    else:
-        end = f"stopped: ends at step {last} of {hdr['steps']}"
-    return Log(p, hdr, records, end)
-
-
+_spec = importlib.util.spec_from_file_location(
+    "formation_log", Path(__file__).resolve().parent / "formation" / "log.py")
+_module = importlib.util.module_from_spec(_spec)
 if __name__ == "__main__":
-    log = open_log(sys.argv[1] if len(sys.argv) > 1 else "runs/paper-line")
-    print(f"{log.path}: {log.header['scenario']}, {len(log.header['robots'])} robots, "
-          f"{len(log.records)} records ({log.end})")
-    print(log.to_pandas().tail(len(log.header["robots"])).to_string())
+    sys.modules["formation_log"] = _module
+    _spec.loader.exec_module(_module)
+    sys.exit(_module.main())
+# Replacing our own sys.modules entry makes `import formation_log` hand back the loaded reader.
+sys.modules[__name__] = _module
+_spec.loader.exec_module(_module)

@@ -144,6 +144,8 @@ pub struct Agent {
     tau_f: f64,
     /// The planned changes still to come.
     schedule: Cursor,
+    /// The parent state this controller used at its last step, and its age [steps].
+    seen: Option<(RobotState, u64)>,
 }
 
 impl Agent {
@@ -200,6 +202,7 @@ impl Agent {
             inner,
             tau_f: cfg.mrac.tau_f,
             schedule: Cursor::new(&cfg.events),
+            seen: None,
         })
     }
 
@@ -247,6 +250,7 @@ impl Agent {
                 parent, link: None, ..
             } => {
                 let p = states[*parent as usize];
+                self.seen = Some((p, 0));
                 let mut c = self.command(k, &own, Some((&p, 0)));
                 c.link_fate = k;
                 c
@@ -262,11 +266,35 @@ impl Agent {
                     Stale::Hold => held,
                     Stale::Predict => predict(&held, age, self.dt),
                 };
+                self.seen = Some((view, age));
                 let mut c = self.command(k, &own, Some((&view, age)));
                 c.link_fate = fate;
                 c
             }
         }
+    }
+
+    /// What a follower's controller saw of its parent at its last [`Agent::step`]: the state it
+    /// used (received over its link, held or predicted by its stale policy) and that message's age
+    /// [steps]; `None` for the leader and before the first step.
+    pub fn seen(&self) -> Option<(RobotState, u64)> {
+        self.seen
+    }
+
+    /// The slot `(l_d [px], phi_d [rad])` a follower holds now; `None` for the leader.
+    pub fn slot(&self) -> Option<(f64, f64)> {
+        match &self.outer {
+            Outer::Leader { .. } => None,
+            Outer::Follower { law, .. } => {
+                let s = law.slot();
+                Some((s.l_d, s.phi_d))
+            }
+        }
+    }
+
+    /// The robot this controller drives.
+    pub fn robot(&self) -> u32 {
+        self.robot
     }
 
     /// The command of step `k` from the robot's own state at step `k` and, for a follower, the

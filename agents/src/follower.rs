@@ -410,6 +410,8 @@ pub struct FollowerGains {
 pub struct Follower {
     /// `(L_xd, L_yd)` of the slot, computed once [px].
     offset: (f64, f64),
+    /// The slot as given.
+    slot: Slot,
     scheme: Scheme,
     gains: FollowerGains,
     dt: f64,
@@ -428,6 +430,7 @@ impl Follower {
     pub fn new(slot: Slot, scheme: Scheme, gains: FollowerGains, dt: f64) -> Self {
         Self {
             offset: slot.offset(),
+            slot,
             scheme,
             gains,
             dt,
@@ -446,6 +449,12 @@ impl Follower {
     /// Holds `slot` from now on (a formation change); the mode and its timers carry on.
     pub fn set_slot(&mut self, slot: Slot) {
         self.offset = slot.offset();
+        self.slot = slot;
+    }
+
+    /// The slot held now.
+    pub fn slot(&self) -> Slot {
+        self.slot
     }
 
     fn case1(&self, e: &Errors) -> (f64, f64) {

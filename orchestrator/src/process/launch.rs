@@ -63,17 +63,34 @@ pub(super) fn bin_dir(opts: &ProcessOptions) -> Result<PathBuf, RunError> {
 #[derive(Debug, Clone)]
 pub(super) struct Launcher {
     program: PathBuf,
+    /// Arguments before `arg`: `-m formation` when `formation` is Python's (see [`SELF_PYTHON`]).
+    prefix: Vec<String>,
     arg: Option<&'static str>,
+}
+
+/// When set, the Python interpreter whose `formation` package (the wheel of `python/`) runs
+/// this orchestrator: the plant and agent processes are then started as `$FORMATION_PYTHON -m
+/// formation __plant` (and `__agent`), since the running program is Python, not `formation`.
+/// The package sets it; nothing else should.
+pub const SELF_PYTHON: &str = "FORMATION_PYTHON";
+
+/// How to start this program again: the `formation` binary, or Python's `formation` package.
+fn this_program() -> Result<(PathBuf, Vec<String>), RunError> {
+    if let Some(py) = std::env::var_os(SELF_PYTHON) {
+        return Ok((py.into(), vec!["-m".into(), "formation".into()]));
+    }
+    let exe = std::env::current_exe()
+        .map_err(|e| ProcessError::Binary(format!("cannot locate the formation binary: {e}")))?;
+    Ok((exe, Vec::new()))
 }
 
 impl Launcher {
     /// The running `formation` binary itself, with the hidden first argument `arg`.
     pub(super) fn this_binary(arg: &'static str) -> Result<Self, RunError> {
-        let program = std::env::current_exe().map_err(|e| {
-            ProcessError::Binary(format!("cannot locate the formation binary: {e}"))
-        })?;
+        let (program, prefix) = this_program()?;
         Ok(Self {
             program,
+            prefix,
             arg: Some(arg),
         })
     }
@@ -84,16 +101,19 @@ impl Launcher {
         fallback: bool,
     ) -> Result<Self, RunError> {
         let own = dir.join(name);
-        if own.exists() {
+        // Under Python the running program's folder is Python's, whatever it holds.
+        if own.exists() && std::env::var_os(SELF_PYTHON).is_none() {
             return Ok(Self {
                 program: own,
+                prefix: Vec::new(),
                 arg: None,
             });
         }
-        let exe = std::env::current_exe().ok().filter(|_| fallback);
+        let exe = this_program().ok().filter(|_| fallback);
         match exe {
-            Some(program) => Ok(Self {
+            Some((program, prefix)) => Ok(Self {
                 program,
+                prefix,
                 arg: Some(if name == "plant" {
                     PLANT_SUBCOMMAND
                 } else {
@@ -112,7 +132,7 @@ impl Launcher {
 
 pub(super) fn spawn(bin: &Launcher, what: String, cpu: Option<usize>) -> Result<Proc, RunError> {
     let mut cmd = Command::new(&bin.program);
-    cmd.args(bin.arg);
+    cmd.args(&bin.prefix).args(bin.arg);
     if let Some(c) = cpu {
         cmd.env(iox::CPU_ENV, c.to_string());
     }

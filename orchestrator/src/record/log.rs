@@ -454,6 +454,11 @@ impl<W: Write> LogWriter<W> {
         Ok(())
     }
 
+    /// What has been written so far (the bytes of an in-memory log).
+    pub fn get_ref(&self) -> &W {
+        &self.out
+    }
+
     /// Flushes everything written so far.
     pub fn flush(&mut self) -> Result<(), LogError> {
         self.out.flush()?;

@@ -178,6 +178,16 @@ impl<T: Tap> LogSink<T> {
             .is_some_and(|tx| tx.send(StepRecord { step, entries: buf }).is_ok())
     }
 
+    /// Where the run diverged, once a recorded step did.
+    pub fn diverged(&self) -> Option<&Divergence> {
+        self.diverged.as_ref()
+    }
+
+    /// The metrics of the steps recorded so far, as [`LogSink::finish`] would give them now.
+    pub fn summary_so_far(&self) -> Summary {
+        self.metrics.clone().finish()
+    }
+
     /// Closes the channel, waits for the writer to flush, and returns the run's summary, where it
     /// diverged, if it did, and the tap.
     pub fn finish(mut self) -> Result<Finished<T>, LogError> {

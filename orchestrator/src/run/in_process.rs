@@ -1,12 +1,7 @@
 //! The whole closed loop in one process: the reference every multi-process run reproduces.
 
-use super::{Progress, RunError, RunOptions, RunReport, close_run, open_run};
-use crate::record::sink::Recorded;
+use super::{Progress, RunError, RunOptions, RunReport, Stepper, close_run};
 use crate::scenario::Loaded;
-use agents::Agent;
-use ipc_types::LogEntry;
-use ipc_types::agents_to_plant::Command;
-use plant::Plant;
 use std::time::{Duration, Instant};
 
 /// Runs the whole closed loop in this process (the reference for the multi-process run).
@@ -19,16 +14,7 @@ pub fn run_in_process(
     stop: &dyn Fn() -> bool,
 ) -> Result<RunReport, RunError> {
     let spec = &loaded.spec;
-    let mut plant = Plant::new(&spec.plant)?;
-    let mut agents = spec
-        .agents
-        .iter()
-        .map(Agent::new)
-        .collect::<Result<Vec<_>, _>>()?;
-    let mut sink = open_run(loaded, opts)?;
-    let n = spec.robots();
-    let mut cmds = vec![Command::default(); n];
-    let mut entries: Vec<LogEntry> = Vec::with_capacity(n);
+    let mut stepper = Stepper::start(loaded, opts)?;
     let mut progress = Progress::new(spec.steps, spec.dt, opts.quiet);
     let mut pacer = opts
         .realtime
@@ -37,33 +23,13 @@ pub fn run_in_process(
     let poll_every = if pacer.is_some() { 1 } else { 512 };
     let start = Instant::now();
     let mut interrupted = None;
-    for k in 0..=spec.steps {
+    loop {
+        let k = stepper.k();
         if let Some(p) = &mut pacer {
             sleep_unless_stopped(p.ready(k, start.elapsed()), stop);
         }
-        let states = plant.states();
-        if k < spec.steps {
-            for (c, a) in cmds.iter_mut().zip(agents.iter_mut()) {
-                *c = a.step(k, states);
-            }
-        } else {
-            for (i, c) in cmds.iter_mut().enumerate() {
-                *c = Command::idle(k, i as u32);
-            }
-        }
-        entries.clear();
-        entries.extend(
-            states
-                .iter()
-                .zip(&cmds)
-                .map(|(s, c)| LogEntry { state: *s, cmd: *c }),
-        );
-        match sink.record(k, &entries) {
-            Recorded::Kept => {}
-            Recorded::WriterStopped | Recorded::Diverged => break,
-        }
-        if k < spec.steps {
-            plant.step(&cmds)?;
+        if !stepper.advance()? {
+            break;
         }
         if k % 512 == 0 {
             // The bar formats its message: not on every step, even of a paced run.
@@ -76,7 +42,7 @@ pub fn run_in_process(
     }
     progress.finish();
     let wall = start.elapsed();
-    let mut done = sink.finish()?;
+    let mut done = stepper.finish()?;
     done.summary.realtime = pacer.map(|p| p.report(wall));
     if let Some(step) = interrupted {
         return Err(RunError::Interrupted {

@@ -14,11 +14,13 @@ pub mod limits;
 mod process_error;
 mod progress;
 pub mod signals;
+mod stepper;
 
 pub use folder::{RunFinished, RunSink, close_run, log_header, make_room, open_run};
 pub use in_process::{run_in_process, sleep_unless_stopped};
 pub use process_error::ProcessError;
 pub use progress::Progress;
+pub use stepper::Stepper;
 
 use crate::record::diverge::Divergence;
 use crate::record::log::LogError;

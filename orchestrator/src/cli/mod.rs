@@ -1,12 +1,13 @@
 //! The `formation` command line.
 
-use crate::process::{ProcessOptions, run_multi_process};
-use crate::run::{ProcessError, RunError, RunOptions, run_in_process};
-use crate::scenario::{self, Overrides};
+pub mod run;
+
+pub use run::{EXIT_DIVERGED, EXIT_INTERRUPTED};
+
+use crate::scenario;
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 /// Leader-follower formation control of differential-drive robots, as a real multi-process system.
 ///
@@ -307,250 +308,15 @@ fn export(a: &ExportArgs) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn overrides(a: &RunArgs) -> Overrides {
-    Overrides {
-        duration: a.duration,
-        dt: a.dt,
-        scheme: a.scheme,
-        level: a.level,
-        seed: a.seed,
-        followers: a.followers,
-        latency: a.latency.clone(),
-        jitter: a.jitter.clone(),
-        jitter_dist: a.jitter_dist.clone(),
-        loss: a.loss,
-        reorder: a.reorder,
-        stale: a.stale.clone(),
-        events: a.events.clone(),
-    }
-}
-
-/// The one line that says how the robots are hosted, e.g. "multi-process (2 agent processes of
-/// up to 500 robots, auto; the plant on 2 threads)".
-fn hosting_line(
-    h: crate::process::Hosting,
-    placement: crate::process::Placement,
-    n: usize,
-) -> String {
-    let k = h.per_process(n);
-    let procs = n.div_ceil(k);
-    let how = match h {
-        crate::process::Hosting::Auto => "auto",
-        crate::process::Hosting::Fixed(_) => "--agents-per-process",
-    };
-    let threads = placement
-        .plant_threads(&crate::process::allowed_cpus(), n)
-        .threads;
-    let plant = if threads > 1 {
-        format!("; the plant on {threads} threads")
-    } else {
-        String::new()
-    };
-    if k == 1 {
-        format!("multi-process (one agent process per robot, {how}{plant})")
-    } else {
-        format!("multi-process ({procs} agent processes of up to {k} robots, {how}{plant})")
-    }
-}
-
-/// A warning when the requested hosting starts far more processes than `auto` would, on this
-/// machine's CPUs (each extra process costs a context switch per step).
-fn hosting_warning(h: crate::process::Hosting, n: usize) -> Option<String> {
-    use crate::process::Hosting;
-    let asked = n.div_ceil(h.per_process(n));
-    let auto = n.div_ceil(Hosting::Auto.per_process(n));
-    (matches!(h, Hosting::Fixed(_)) && asked >= 4 * auto && asked > 64).then(|| {
-        format!(
-            "{asked} agent processes for {n} robots on {} CPUs will be far slower than the {auto} \
-             that --agents-per-process auto (the default) starts",
-            crate::process::allowed_cpus().len()
-        )
-    })
-}
-
-/// Exit code of a run whose state or command diverged (the program worked, the controller did
-/// not): the run stops at that step, summary.json says where.
-pub const EXIT_DIVERGED: u8 = 3;
-
-/// With `--json`, prints the run's summary.json on stdout.
-fn print_json(a: &RunArgs, out: &std::path::Path) {
-    if a.json {
-        match std::fs::read_to_string(out.join("summary.json")) {
-            Ok(s) => print!("{s}"),
-            Err(e) => eprintln!("warning: cannot read summary.json: {e}"),
-        }
-    }
-}
-
-/// Exit code of a run that was stopped with Ctrl-C (128 + SIGINT); SIGTERM gives 143, SIGHUP 129.
-pub const EXIT_INTERRUPTED: u8 = 130;
-
-/// Whether the run fits the machine ([`crate::run::limits::check`]) and its folder is free for
-/// it: the default folder (runs/<scenario>) is the run's own, so an earlier run there is
-/// replaced; another `--out` holding a run is refused unless `--overwrite`.
-fn check_room(a: &RunArgs, loaded: &scenario::Loaded, out: &std::path::Path) -> Result<(), String> {
-    let n = loaded.spec.robots();
-    let agent_processes = (!a.in_process).then(|| n.div_ceil(a.agents_per_process.per_process(n)));
-    crate::run::limits::check(&loaded.spec, out, a.log_every, agent_processes)
-        .map_err(|e| e.to_string())?;
-    crate::run::make_room(out, a.overwrite || a.out.is_none())
-}
-
-fn run(a: &RunArgs) -> ExitCode {
-    let loaded = match scenario::resolve(&a.scenario, &overrides(a)) {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    let mut opts = RunOptions {
-        out: a
-            .out
-            .clone()
-            .unwrap_or_else(|| PathBuf::from("runs").join(&loaded.spec.name)),
-        log_every: a.log_every,
-        quiet: a.quiet,
-        plots: !a.no_plots,
-        figure_size: a.figure_size,
-        realtime: a.realtime,
-        view: None,
-    };
-    let n = loaded.spec.robots();
-    let remote = match crate::process::remote::plan(&a.remote, n, &a.live.external) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    if let Err(e) = check_room(a, &loaded, &opts.out) {
-        eprintln!("error: {e}");
-        return ExitCode::from(2);
-    }
-    let view = match crate::live_view::for_run(&a.foxglove, &loaded, a.log_every) {
-        Ok(v) => v,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    opts.view = view.as_ref().map(crate::live_view::LiveView::snapshot);
-    if let Err(e) = crate::run::signals::install() {
-        eprintln!("warning: signal handlers not installed: {e}");
-    }
-    let stop = || {
-        crate::run::signals::suspend_if_asked();
-        crate::run::signals::stop_signal().is_some()
-    };
-    if !a.in_process
-        && let Some(w) = hosting_warning(a.agents_per_process, loaded.spec.robots())
-    {
-        eprintln!("warning: {w}");
-    }
-    if !a.quiet {
-        eprintln!(
-            "{}: {} robots, {} steps of {} s ({} s), {}, into {}",
-            loaded.spec.name,
-            loaded.spec.robots(),
-            loaded.spec.steps,
-            loaded.spec.dt,
-            loaded.spec.duration(),
-            if a.in_process {
-                "in-process".to_string()
-            } else {
-                hosting_line(a.agents_per_process, a.placement, loaded.spec.robots())
-            },
-            opts.out.display()
-        );
-    }
-    if !a.quiet
-        && let Some(r) = &remote
-    {
-        for h in &r.hosts {
-            let ids: Vec<String> = h.robots.iter().map(ToString::to_string).collect();
-            eprintln!("robot(s) {} on {} ({})", ids.join(", "), h.name, h.endpoint);
-        }
-    }
-    let result = if a.in_process {
-        run_in_process(&loaded, &opts, &stop)
-    } else {
-        let popts = ProcessOptions {
-            bin_dir: None,
-            step_deadline: Duration::from_millis(a.step_deadline_ms),
-            agents_per_process: a.agents_per_process,
-            placement: a.placement,
-            spin_us: a.spin_us,
-            wake: a.wake,
-            live: a.live.clone(),
-            remote,
-            ..ProcessOptions::default()
-        };
-        run_multi_process(&loaded, &opts, &popts, &stop)
-    };
-    if let Some(v) = view {
-        v.finish();
-    }
-    report(a, loaded.spec.steps, &opts.out, result)
-}
-
-/// Says how the run ended and gives its exit code (the table in the README).
-fn report(
-    a: &RunArgs,
-    steps: u64,
-    out: &std::path::Path,
-    result: Result<crate::run::RunReport, RunError>,
-) -> ExitCode {
-    match result {
-        Ok(r) if r.diverged.is_some() => {
-            let d = r.diverged.as_ref().expect("checked");
-            eprintln!(
-                "diverged: {d}; the run stopped there (the log holds steps 0 to {}); summary.json \
-                 and the plots in {} show it up to that step",
-                d.step,
-                r.out.display()
-            );
-            print_json(a, &r.out);
-            ExitCode::from(EXIT_DIVERGED)
-        }
-        Ok(r) => {
-            if !a.quiet {
-                let sps = steps as f64 / r.wall.as_secs_f64().max(1e-9);
-                let figures = r
-                    .figures
-                    .map(|d| format!(", figures in {:.2} s", d.as_secs_f64()))
-                    .unwrap_or_default();
-                eprintln!(
-                    "{} steps in {:.2} s ({:.0} steps/s){figures}; wrote {}",
-                    steps,
-                    r.wall.as_secs_f64(),
-                    sps,
-                    r.out.display()
-                );
-            }
-            print_json(a, &r.out);
-            ExitCode::SUCCESS
-        }
-        Err(e @ RunError::Interrupted { signal, .. }) => {
-            eprintln!("{e} (in {})", out.display());
-            ExitCode::from(signal.map_or(EXIT_INTERRUPTED, |s| 128 + s as u8))
-        }
-        Err(e @ RunError::Process(ProcessError::Live(_) | ProcessError::OpenFiles { .. })) => {
-            // Bad --external or --iox-prefix use, or a layout the open-file limit refuses:
-            // found before any process started.
-            eprintln!("error: {e}");
-            ExitCode::from(2)
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::FAILURE
-        }
-    }
-}
-
 /// Runs the command line; the whole of `formation`'s `main`.
 pub fn main() -> ExitCode {
-    match std::env::args().nth(1).as_deref() {
+    main_with(std::env::args_os().collect())
+}
+
+/// The command line with these arguments (the first is the program's name): what Python's
+/// `formation` command calls with its own.
+pub fn main_with(args: Vec<std::ffi::OsString>) -> ExitCode {
+    match args.get(1).and_then(|a| a.to_str()) {
         Some(crate::process::PLANT_SUBCOMMAND) => return plant::process::main(),
         Some(crate::process::AGENT_SUBCOMMAND) => return agents::process::main(),
         Some(crate::process::remote::BRIDGE_SUBCOMMAND) => {
@@ -562,9 +328,9 @@ pub fn main() -> ExitCode {
         }
         _ => {}
     }
-    let cli = Cli::parse();
+    let cli = Cli::parse_from(args);
     match cli.command {
-        Cmd::Run(a) => run(&a),
+        Cmd::Run(a) => run::run(&a),
         Cmd::Scenarios => {
             for (name, desc, _) in scenario::builtin() {
                 println!("{name:<18} {desc}");
