@@ -66,11 +66,8 @@ class Sim:
     def diverged(self) -> tuple[int, int, str] | None:
         """(robot, step, quantity) if the run diverged, else None."""
     def log_bytes(self) -> bytes:
-        """The records logged so far, in log.bin format 2's record layout (or, in builds
-        without `log_header`, the whole log.bin image so far: magic, header, records;
-        `formation.Sim.log` reads either)."""
-    def log_header(self) -> str:
-        """The log's JSON header, as in log.bin."""
+        """The whole log.bin image so far (docs/log-format.md): magic, header and the records
+        logged so far (every `--log-every`-th step, the last, a diverged one)."""
     def finish(self) -> str:
         """Ends the run (summary.json, figures unless `--no-plots`); returns the folder.
         Idempotent."""

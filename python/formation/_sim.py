@@ -180,17 +180,13 @@ class Sim:
 
     def log(self) -> np.ndarray:
         """The records logged so far: a read-only structured array, the dtype of `Run.log`."""
-        from .log import MAGIC, records_from_bytes, records_from_image
+        from .log import records_from_image
 
-        data = self.core.log_bytes()
-        if data[:len(MAGIC)] == MAGIC:  # the whole log.bin image, header included
-            return records_from_image(data)[1]
-        return records_from_bytes(self.core.log_header(), data)
+        # log_bytes() is the whole log.bin image so far: magic, header, records.
+        return records_from_image(self.core.log_bytes())[1]
 
     def log_header(self) -> dict[str, Any]:
         """The log's JSON header, parsed (as in log.bin)."""
-        if hasattr(self.core, "log_header"):
-            return json.loads(self.core.log_header())
         from .log import records_from_image
 
         return records_from_image(self.core.log_bytes())[0]

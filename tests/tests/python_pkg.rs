@@ -20,6 +20,17 @@ fn repo() -> PathBuf {
 /// `program args...` in the venv (its bin first on PATH, VIRTUAL_ENV set), from `dir`, with a
 /// watchdog; must exit 0. Returns stdout.
 fn in_venv(program: &str, args: &[&str], dir: &Path, limit: Duration) -> String {
+    in_venv_with(program, args, dir, limit, &[])
+}
+
+/// [`in_venv`] with more environment variables.
+fn in_venv_with(
+    program: &str,
+    args: &[&str],
+    dir: &Path,
+    limit: Duration,
+    env: &[(&str, &str)],
+) -> String {
     let venv = python().parent().and_then(Path::parent).expect(".venv");
     let path = format!(
         "{}:{}",
@@ -32,6 +43,7 @@ fn in_venv(program: &str, args: &[&str], dir: &Path, limit: Duration) -> String 
         .env("VIRTUAL_ENV", venv)
         .env("PATH", path)
         .env_remove("FORMATION_PYTHON")
+        .envs(env.iter().copied())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -84,13 +96,12 @@ fn the_wheel_installs_both_ways_and_passes_its_tests() {
         &py,
         &[
             "-c",
-            "import formation, pathlib; r = formation.run('paper-line', duration=0.2, plots=False); \
-               print(r.summary['summary']['steps'] if 'steps' in r.summary['summary'] else sorted(r.summary))",
+            "import formation; print(formation.run('paper-line', duration=0.2, plots=False).summary['steps'])",
         ],
         away.path(),
         Duration::from_secs(120),
     );
-    assert!(!s.trim().is_empty());
+    assert_eq!(s.trim(), "400", "0.2 s of 0.5 ms steps");
     // 2. `maturin develop`, the editable install the pytest suite runs against.
     let mut dev = vec!["develop", "--quiet", "-m", "python/Cargo.toml"];
     if release {
