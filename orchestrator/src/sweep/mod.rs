@@ -14,6 +14,7 @@
 mod axes;
 mod execute;
 mod experiment;
+mod fanout;
 mod folder;
 mod jobs;
 mod parquet;
@@ -68,7 +69,14 @@ RESUMING:
   Each run's folder appears in OUT/runs/ once complete. Stopped (Ctrl-C, SIGTERM, SIGHUP), the
   sweep lets the runs in flight stop cleanly, writes the table of what finished and exits
   128 + n; the same command again reuses every finished run of the same resolved scenario and
-  runs the rest. --fresh starts over.")]
+  runs the rest. --fresh starts over.
+
+MANY MACHINES:
+  python -m formation.distributed EXPERIMENT --scheduler tcp://HOST:8786 --out DIR   on Dask
+  formation sweep EXPERIMENT --out DIR --plan        the runs, as JSON lines
+  formation sweep EXPERIMENT --out DIR --only 3,7    one task: those runs, into DIR/runs/
+  formation sweep EXPERIMENT --out DIR --collect     sweep.csv of the finished runs
+  DIR is a folder every machine sees (a shared file system).")]
 pub struct SweepArgs {
     /// A shipped scenario name, a TOML scenario file, or an experiment file (a TOML file with a
     /// [sweep] table; see EXPERIMENTS below).
@@ -127,6 +135,18 @@ pub struct SweepArgs {
     /// reason, summary).
     #[arg(long)]
     pub json: bool,
+    /// Run nothing: list the grid's runs on stdout, one JSON object per line (index, name,
+    /// hash, done), for a driver that hands them out (see MANY MACHINES).
+    #[arg(long, conflicts_with_all = ["only", "collect", "fresh"])]
+    pub plan: bool,
+    /// Run only these grid points (indices of --plan: 3 or 0,5,7), unless finished, and write
+    /// no table: one task of a sweep spread over many machines.
+    #[arg(long, value_delimiter = ',', value_name = "I,J,...", conflicts_with_all = ["collect", "fresh"])]
+    pub only: Vec<usize>,
+    /// Run nothing: write the tables and figures of the runs finished in --out (exit 1 while
+    /// some are missing).
+    #[arg(long, conflicts_with = "fresh")]
+    pub collect: bool,
 }
 
 /// Parses `0,10,50,100ms` or `0,40 steps` (a unit at the end applies to every bare number);
@@ -236,6 +256,9 @@ pub fn main(a: &SweepArgs) -> ExitCode {
         }
     };
     let s = &plan.settings;
+    if a.plan || !a.only.is_empty() || a.collect {
+        return fanned_out(a, &plan, &columns, &jobs);
+    }
     match plan::resolved(&plan) {
         Ok(text) => {
             let path = s.out.join("experiment.toml");
@@ -287,6 +310,24 @@ pub fn main(a: &SweepArgs) -> ExitCode {
     } else {
         ExitCode::SUCCESS
     }
+}
+
+/// `--plan`, `--only`, `--collect` ([`fanout`]).
+fn fanned_out(a: &SweepArgs, plan: &Plan, columns: &[String], jobs: &[Job]) -> ExitCode {
+    let s = &plan.settings;
+    if a.plan {
+        if let Ok(text) = plan::resolved(plan) {
+            let _ = write_atomic(&s.out.join("experiment.toml"), text.as_bytes());
+        }
+        return fanout::print_plan(s, jobs);
+    }
+    if a.collect {
+        return fanout::collect(a, s, columns, jobs);
+    }
+    if let Err(e) = crate::run::signals::install() {
+        eprintln!("warning: signal handlers not installed: {e}");
+    }
+    fanout::run_only(s, jobs, &a.only)
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
