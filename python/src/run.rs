@@ -38,6 +38,8 @@ pub fn python_interrupted() -> bool {
 /// ScenarioError, UsageError, RunError or Diverged, or KeyboardInterrupt after a clean stop.
 #[pyfunction]
 #[pyo3(signature = (args, scenario_text=None))]
+// PyO3 hands Python arguments over as owned values.
+#[allow(clippy::needless_pass_by_value)]
 pub fn run(py: Python<'_>, args: Vec<String>, scenario_text: Option<String>) -> PyResult<String> {
     let a = parse_run(py, &args)?;
     let p = prepare(&a, scenario_text.as_deref()).map_err(|f| errors::failure(py, &f, None))?;

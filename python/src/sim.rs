@@ -133,6 +133,8 @@ impl Sim {
     /// A simulation of `formation run ARGS...` in this process, at step 0.
     #[new]
     #[pyo3(signature = (args, scenario_text=None))]
+    // PyO3 hands Python arguments over as owned values.
+    #[allow(clippy::needless_pass_by_value)]
     fn new(py: Python<'_>, args: Vec<String>, scenario_text: Option<String>) -> PyResult<Self> {
         let a = parse_run(py, &args)?;
         let p = prepare(&a, scenario_text.as_deref()).map_err(|f| errors::failure(py, &f, None))?;

@@ -68,7 +68,7 @@ fn the_wheel_installs_both_ways_and_passes_its_tests() {
     let py = python().display().to_string();
     let root = repo();
     let release = bin_dir().file_name().is_some_and(|n| n == "release");
-    let build = Duration::from_secs(40 * 60);
+    let build = Duration::from_mins(40);
     // 1. `pip install ./python`, as the README says, with the venv's pinned maturin.
     in_venv(
         &py,
@@ -89,7 +89,7 @@ fn the_wheel_installs_both_ways_and_passes_its_tests() {
         "formation",
         &["--version"],
         away.path(),
-        Duration::from_secs(60),
+        Duration::from_mins(1),
     );
     assert!(v.starts_with("formation "), "{v}");
     let s = in_venv(
@@ -99,7 +99,7 @@ fn the_wheel_installs_both_ways_and_passes_its_tests() {
             "import formation; print(formation.run('paper-line', duration=0.2, plots=False).summary['steps'])",
         ],
         away.path(),
-        Duration::from_secs(120),
+        Duration::from_mins(2),
     );
     assert_eq!(s.trim(), "400", "0.2 s of 0.5 ms steps");
     // 2. `maturin develop`, the editable install the pytest suite runs against.
@@ -119,14 +119,14 @@ fn the_wheel_installs_both_ways_and_passes_its_tests() {
             "python/tests",
         ],
         &root,
-        Duration::from_secs(20 * 60),
+        Duration::from_mins(20),
     );
     for example in ["compare_controllers.py", "random_search.py"] {
         let out = in_venv(
             &py,
             &[&format!("{}/python/examples/{example}", root.display())],
             away.path(),
-            Duration::from_secs(10 * 60),
+            Duration::from_mins(10),
         );
         assert!(!out.trim().is_empty(), "{example} printed nothing");
     }
