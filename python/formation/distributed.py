@@ -1,8 +1,8 @@
 """A sweep fanned out over many machines with Dask: every grid point of `formation sweep` is one
-Dask task, run on whichever worker is free, into one sweep folder every machine sees.
+Dask task, run on whichever worker is free; no file system is shared.
 
-    python -m formation.distributed experiments/chain-scale.toml --scheduler tcp://10.0.0.1:8786 \\
-        --out /shared/runs/chain-scale
+    python -m formation.distributed experiments/chain-scale.toml --scheduler tcp://10.0.0.1:8786 \
+        --out runs/chain-scale
     python -m formation.distributed paper-line --local 2 --out runs/sw -- --vary latency=0,20ms
 
 or from Python:
@@ -10,16 +10,19 @@ or from Python:
     from distributed import Client
     import formation.distributed as fd
     fd.sweep("experiments/chain-scale.toml", client=Client("tcp://10.0.0.1:8786"),
-             out="/shared/runs/chain-scale")
+             out="runs/chain-scale")
 
-Each task is `python -m formation sweep SWEEP --out OUT --only I` on its worker (the same
-`formation` package installed on every machine, the same paths): the run is written to
-`OUT/runs/.partial/` and moved into `OUT/runs/` once complete, so a task whose worker dies is
-simply run again elsewhere (Dask re-runs it; `retries` covers failures of its own), and a run
-that finished is never run again: calling `sweep` again after a kill resumes. At the end
-`formation sweep ... --collect` writes `OUT/sweep.csv`, `sweep.parquet` and the figures, the
-same table a one-machine `formation sweep` writes. Batch clusters (Slurm, PBS) are reached
-with `dask-jobqueue`'s clusters and the same client.
+Here (the client) `formation sweep SWEEP --out OUT --plan` resolves the experiment into
+`OUT/experiment.toml` (self-contained: the scenario inline) and lists its runs. Each task gets
+that text and a run's index, runs `python -m formation sweep experiment.toml --only I` in a
+temporary folder of its worker (the `formation` package installed there) and returns the run's
+folder as bytes; the client writes it to `OUT/runs/.partial/` and renames it into `OUT/runs/`,
+so every run folder is complete or absent. A task whose worker dies is run again on another one
+(Dask's own retry; `retries` covers failures of the run itself); a run already in `OUT/runs/`
+with the same hash is never run again, so calling `sweep` again after a kill resumes. At the end
+`formation sweep OUT/experiment.toml --out OUT --collect` writes `sweep.csv`, `sweep.parquet`
+and the figures: the very table a one-machine `formation sweep` writes. Batch clusters (Slurm,
+PBS) are reached with `dask-jobqueue`'s clusters and the same client (docs/sweeps.md).
 """
 
 from __future__ import annotations
@@ -27,9 +30,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -57,49 +62,90 @@ def plan(sweep_arg: str, out: str | os.PathLike, args: Sequence[str] = ()) -> li
     return [json.loads(line) for line in r.stdout.splitlines() if line.strip()]
 
 
-def run_point(sweep_arg: str, out: str, args: Sequence[str], index: int) -> dict[str, Any]:
-    """One task: grid point `index` run into `out` on this machine (nothing if already done).
-    Returns {"index", "returncode", "stderr"}; raises RuntimeError when the run failed, so Dask
-    retries it."""
-    r = subprocess.run(_formation("sweep", sweep_arg, "--out", out, "--only", str(index), "-q",
-                                  *args),
-                       capture_output=True, text=True, check=False)
-    if r.returncode != 0:
-        raise RuntimeError(f"grid point {index} failed (exit {r.returncode}): {r.stderr.strip()}")
-    return {"index": index, "returncode": r.returncode, "stderr": r.stderr}
+def run_point(experiment: str, index: int) -> dict[str, Any]:
+    """One task, on a worker: grid point `index` of the resolved experiment text `experiment`,
+    run in a temporary folder. Returns {"index", "name", "files": {relative path: bytes}} of its
+    run folder; raises RuntimeError when the run failed, so Dask retries it."""
+    with tempfile.TemporaryDirectory(prefix="formation-task-") as d:
+        exp = Path(d) / "experiment.toml"
+        exp.write_text(experiment)
+        out = Path(d) / "sweep"
+        r = subprocess.run(_formation("sweep", str(exp), "--out", str(out), "--only", str(index),
+                                      "-q"), capture_output=True, text=True, check=False)
+        if r.returncode != 0:
+            raise RuntimeError(f"grid point {index} failed (exit {r.returncode}): "
+                               f"{r.stderr.strip()}")
+        [folder] = [p for p in (out / "runs").iterdir() if p.is_dir() and p.name != ".partial"]
+        files = {str(f.relative_to(folder)): f.read_bytes()
+                 for f in sorted(folder.rglob("*")) if f.is_file()}
+        return {"index": index, "name": folder.name, "files": files, "worker": _worker()}
 
 
-def collect(sweep_arg: str, out: str | os.PathLike, args: Sequence[str] = (),
+def _worker() -> str | None:
+    """The address of the Dask worker running this task, if one is."""
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return None
+
+
+def store(out: str | os.PathLike, result: dict[str, Any]) -> Path:
+    """Writes a task's run folder into `out/runs/` whole: aside first, then renamed over any
+    older folder of that name."""
+    runs = Path(out) / "runs"
+    partial = runs / ".partial" / result["name"]
+    shutil.rmtree(partial, ignore_errors=True)
+    for rel, data in result["files"].items():
+        f = partial / rel
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_bytes(data)
+    final = runs / result["name"]
+    shutil.rmtree(final, ignore_errors=True)
+    partial.rename(final)
+    return final
+
+
+def collect(sweep_arg: str | os.PathLike, out: str | os.PathLike, args: Sequence[str] = (),
             quiet: bool = True) -> int:
     """`formation sweep ... --collect`: writes the tables of the finished runs; its exit code
     (1 while runs are missing)."""
-    words = ["sweep", _absolute(sweep_arg), "--out", os.fspath(out), "--collect", *args]
+    words = ["sweep", _absolute(os.fspath(sweep_arg)), "--out", os.fspath(out), "--collect", *args]
     if quiet:
         words.append("-q")
     return subprocess.run(_formation(*words), check=False).returncode
 
 
 def sweep(sweep_arg: str, *, client: Any, out: str | os.PathLike,
-          args: Sequence[str] = (), retries: int = 2) -> Path:
+          args: Sequence[str] = (), retries: int = 2, progress: bool = False,
+          on_stored: Callable[[dict[str, Any]], None] | None = None) -> Path:
     """Runs every unfinished grid point of `sweep_arg` (an experiment file, or a scenario with
-    `args` such as `["--vary", "latency=0,20ms"]`) as a Dask task on `client`'s cluster, then
-    writes the tables; returns the sweep folder. `out` must be a folder every worker sees.
-    Raises RuntimeError naming the points that failed after `retries` retries."""
+    `args` such as `["--vary", "latency=0,20ms"]`) as a Dask task on `client`'s cluster, writes
+    each finished run into `out` as it arrives (then calls `on_stored` with the task's result:
+    index, name, worker), then the tables; returns the sweep folder. Raises RuntimeError naming
+    the points that failed after `retries` retries."""
     from distributed import as_completed
 
-    out_s = str(Path(out).resolve())
-    sweep_s = _absolute(sweep_arg)
-    todo = [p["index"] for p in plan(sweep_s, out_s, args) if not p["done"]]
-    futures = client.map(run_point, [sweep_s] * len(todo), [out_s] * len(todo),
-                         [list(args)] * len(todo), todo, retries=retries, pure=False)
+    out_p = Path(out).resolve()
+    todo = [p["index"] for p in plan(sweep_arg, out_p, args) if not p["done"]]
+    experiment = (out_p / "experiment.toml").read_text()
+    futures = client.map(run_point, [experiment] * len(todo), todo, retries=retries, pure=False)
     failed = []
-    for f in as_completed(futures):
+    for n, f in enumerate(as_completed(futures), 1):
         if f.status == "error":
             failed.append(str(f.exception()))
-    collect(sweep_s, out_s, args)
+            continue
+        result = f.result()
+        store(out_p, result)
+        if on_stored is not None:
+            on_stored({k: v for k, v in result.items() if k != "files"})
+        if progress:
+            print(f"{n}/{len(todo)} runs", file=sys.stderr, flush=True)
+    collect(out_p / "experiment.toml", out_p)
     if failed:
         raise RuntimeError(f"{len(failed)} of {len(todo)} runs failed: " + "; ".join(failed))
-    return Path(out_s)
+    return out_p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -124,7 +170,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         cluster, client = None, Client(a.scheduler)
     try:
-        folder = sweep(a.sweep, client=client, out=a.out, args=a.args, retries=a.retries)
+        folder = sweep(a.sweep, client=client, out=a.out, args=a.args, retries=a.retries,
+                       progress=True)
     finally:
         client.close()
         if cluster is not None:

@@ -106,3 +106,21 @@ def test_stepping_past_the_end_raises(tmp_path):
         assert not sim.step(steps=sim.steps)
         with pytest.raises(RuntimeError):
             sim.step()
+
+
+def test_a_diverging_run_raises_diverged_with_robot_step_and_quantity(tmp_path):
+    # Half-second steps of the dynamic level: the torque loop runs away within three steps.
+    with pytest.raises(formation.Diverged) as e:
+        formation.run("paper-line", out=tmp_path / "d", dt=0.5, duration=200, level="dynamic",
+                      plots=False)
+    d = e.value
+    assert (d.robot, d.step, d.quantity) == (1, 3, "tau_a")
+    assert Path(d.folder) == tmp_path / "d" and (tmp_path / "d" / "summary.json").exists()
+    assert "robot 1 diverged at step 3" in str(d)
+
+
+def test_a_python_command_that_runs_away_ends_the_sim_where_it_diverged(tmp_path):
+    with Sim("paper-line", out=tmp_path / "s", duration=1, level="kinematic") as sim:
+        assert sim.step({1: (1e13, 0.0)}) is False
+        assert sim.done and sim.diverged() == (1, 0, "v_d")
+        assert len(sim.log()) == 1

@@ -1,6 +1,6 @@
 //! Running the jobs of a sweep, `--jobs` at a time, each into its folder under `runs/`.
 
-use super::jobs::Job;
+use super::jobs::{Job, point_of};
 use super::plan::Settings;
 use crate::process::{Placement, ProcessOptions, run_multi_process};
 use crate::record::sweep_point::Point;
@@ -8,44 +8,6 @@ use crate::run::{RunOptions, run_in_process};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::Mutex;
 use std::time::Duration;
-
-/// Depth of every follower in the formation tree (1 = follows the leader), by follower order.
-pub fn depths(parents: &[Option<u32>]) -> Vec<u32> {
-    parents
-        .iter()
-        .enumerate()
-        .skip(1)
-        .map(|(mut i, _)| {
-            let mut d = 0;
-            while let Some(p) = parents[i] {
-                d += 1;
-                i = p as usize;
-            }
-            d
-        })
-        .collect()
-}
-
-/// The point of `job` with no result yet: its values, no summary.
-pub fn point_of(job: &Job, status: &'static str, reason: String) -> Point {
-    let spec = &job.loaded.spec;
-    let first = spec.agents.get(1).map(|a| a.link);
-    let loss = match first.map(|l| l.loss) {
-        Some(agents::link::Loss::Bernoulli { p }) => p,
-        _ => 0.0,
-    };
-    Point {
-        name: job.name.clone(),
-        axes: job.cells.clone(),
-        latency_ms: first.map_or(0.0, |l| l.delay as f64 * spec.dt * 1e3),
-        loss,
-        seed: job.seed,
-        summary: None,
-        status,
-        reason,
-        depth: depths(&spec.parents()),
-    }
-}
 
 /// Whether a signal asked the sweep to stop (acting on a pending Ctrl-Z first).
 pub fn stopping() -> bool {
@@ -165,17 +127,4 @@ pub fn run_all(
         .into_iter()
         .flatten()
         .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn depth_counts_the_parents_up_to_the_leader() {
-        assert_eq!(
-            depths(&[None, Some(0), Some(1), Some(2), Some(0)]),
-            vec![1, 2, 3, 1]
-        );
-    }
 }

@@ -12,6 +12,8 @@ use std::process::ExitCode;
 
 /// `--plan`: one JSON object per run on stdout (index, name, hash, done), nothing run.
 pub fn print_plan(s: &Settings, jobs: &[Job]) -> ExitCode {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
     for (i, j) in jobs.iter().enumerate() {
         let line = serde_json::json!({
             "index": i,
@@ -19,7 +21,10 @@ pub fn print_plan(s: &Settings, jobs: &[Job]) -> ExitCode {
             "hash": j.hash,
             "done": folder::finished(&s.out, j).is_some(),
         });
-        println!("{line}");
+        if writeln!(stdout, "{line}").is_err() {
+            // A reader that stopped early (`| head`) is not an error of the plan.
+            break;
+        }
     }
     ExitCode::SUCCESS
 }

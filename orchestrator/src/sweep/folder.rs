@@ -155,7 +155,7 @@ pub fn finished(out: &Path, job: &Job) -> Option<Point> {
         "diverged" => "diverged",
         _ => return None,
     };
-    let mut p = super::execute::point_of(job, status, marker.reason);
+    let mut p = super::jobs::point_of(job, status, marker.reason);
     p.summary = Some(file.summary);
     Some(p)
 }

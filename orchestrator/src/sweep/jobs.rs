@@ -4,7 +4,7 @@
 
 use super::axes::{Grid, Values, dur_text};
 use crate::process::Hosting;
-use crate::record::sweep_point::Cell;
+use crate::record::sweep_point::{Cell, Point};
 use crate::scenario::overrides::{FieldPath, OverrideError, Source, load_with};
 use crate::scenario::{self, Overrides};
 
@@ -116,7 +116,52 @@ fn hash(resolved: &str, hosting: Hosting, base: &Base) -> String {
         "\nlog_every={} {mode} hosting={hosting:?}\n",
         base.log_every
     );
-    crate::record::summary::sha256_hex([resolved, &opts].concat().as_bytes())
+    // The header comment names where the scenario came from (a shipped file, an experiment's
+    // [scenario]); the same run from either is the same run.
+    let body: String = resolved
+        .lines()
+        .skip_while(|l| l.starts_with('#'))
+        .flat_map(|l| [l, "\n"])
+        .collect();
+    crate::record::summary::sha256_hex([body.as_str(), &opts].concat().as_bytes())
+}
+
+/// Depth of every follower in the formation tree (1 = follows the leader), by follower order.
+pub fn depths(parents: &[Option<u32>]) -> Vec<u32> {
+    parents
+        .iter()
+        .enumerate()
+        .skip(1)
+        .map(|(mut i, _)| {
+            let mut d = 0;
+            while let Some(p) = parents[i] {
+                d += 1;
+                i = p as usize;
+            }
+            d
+        })
+        .collect()
+}
+
+/// The point of `job` with no result yet: its values, no summary.
+pub fn point_of(job: &Job, status: &'static str, reason: String) -> Point {
+    let spec = &job.loaded.spec;
+    let first = spec.agents.get(1).map(|a| a.link);
+    let loss = match first.map(|l| l.loss) {
+        Some(agents::link::Loss::Bernoulli { p }) => p,
+        _ => 0.0,
+    };
+    Point {
+        name: job.name.clone(),
+        axes: job.cells.clone(),
+        latency_ms: first.map_or(0.0, |l| l.delay as f64 * spec.dt * 1e3),
+        loss,
+        seed: job.seed,
+        summary: None,
+        status,
+        reason,
+        depth: depths(&spec.parents()),
+    }
 }
 
 #[cfg(test)]
@@ -188,5 +233,13 @@ mod tests {
         );
         let e = jobs("paper-triangle", &[("gains.unifed.c1", "1")]).unwrap_err();
         assert!(e.contains("did you mean gains.unified?"), "{e}");
+    }
+
+    #[test]
+    fn depth_counts_the_parents_up_to_the_leader() {
+        assert_eq!(
+            depths(&[None, Some(0), Some(1), Some(2), Some(0)]),
+            vec![1, 2, 3, 1]
+        );
     }
 }

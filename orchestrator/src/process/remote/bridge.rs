@@ -11,6 +11,7 @@
 
 use super::auth::Secret;
 use super::handshake::HANDSHAKE;
+use super::job::BridgeJob;
 use super::job::HostJob;
 use super::wire::{CommandsMsg, FailureMsg, StatesMsg};
 use super::{keys, zenoh_config};
@@ -20,27 +21,11 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use ipc_types::agents_to_plant::Command;
 use ipc_types::iox::{self, Services};
-use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::{Session, Wait};
-
-/// What the orchestrator hands a bridge on its standard input.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct BridgeJob {
-    /// The run's iceoryx2 prefix.
-    pub prefix: String,
-    /// The host's zenoh endpoint.
-    pub endpoint: String,
-    /// What the host is to run.
-    pub host: HostJob,
-    /// The shared secret, hex (a pipe from the orchestrator is private to the two processes).
-    pub secret: String,
-    /// Poll for the next states this long before blocking [us].
-    pub spin_us: u64,
-}
 
 /// `formation __bridge`: the job from standard input, then the run.
 pub fn main() -> std::process::ExitCode {

@@ -74,7 +74,7 @@ fn prove(
 }
 
 /// The bridge's handshake: has the host start its share of the run.
-pub fn start(session: &Session, job: &super::bridge::BridgeJob) -> Result<()> {
+pub fn start(session: &Session, job: &super::job::BridgeJob) -> Result<()> {
     let secret = Secret::from_bytes(super::auth::unhex(&job.secret).unwrap_or_default());
     let text = serde_json::to_string(&job.host).expect("a job always serialises");
     prove(session, keys::START, text, &secret, &job.endpoint)

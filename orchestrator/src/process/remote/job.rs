@@ -1,4 +1,6 @@
-//! The run job an orchestrator's bridge sends a `formation host`, and the host's check of it.
+//! The jobs of a run on other machines: the one an orchestrator hands its bridge process
+//! ([`BridgeJob`]), and the one that bridge sends a `formation host` ([`HostJob`]), with the
+//! host's check of it.
 //!
 //! A job names only data: the robots' controller configurations (the project's own
 //! [`agents::AgentConfig`], exactly as the local agent processes get them) and the run's shape.
@@ -123,6 +125,21 @@ impl HostJob {
             .map(Agent::new)
             .collect::<Result<Vec<_>, _>>()?)
     }
+}
+
+/// What the orchestrator hands a bridge on its standard input.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BridgeJob {
+    /// The run's iceoryx2 prefix.
+    pub prefix: String,
+    /// The host's zenoh endpoint.
+    pub endpoint: String,
+    /// What the host is to run.
+    pub host: HostJob,
+    /// The shared secret, hex (a pipe from the orchestrator is private to the two processes).
+    pub secret: String,
+    /// Poll for the next states this long before blocking [us].
+    pub spin_us: u64,
 }
 
 #[cfg(test)]
