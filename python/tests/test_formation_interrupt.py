@@ -15,7 +15,10 @@ from pathlib import Path
 import formation
 
 CHILD = textwrap.dedent("""
-    import os, sys, formation
+    import os, signal, sys, formation
+    # Python's own Ctrl-C handler, as in a terminal or a notebook (a child of a background job
+    # starts with SIGINT ignored, and Python then installs none).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     kw = {"iox_prefix": sys.argv[2]} if MULTI else {}
     try:
         formation.run("chain-10", out=sys.argv[1], multi_process=MULTI, duration=600,
