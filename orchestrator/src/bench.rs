@@ -329,7 +329,7 @@ fn multi_process(
         timing_path: Some(timing.to_path_buf()),
         step_deadline: Duration::from_secs(5),
         placement: a.placement,
-        spin_us: a.spin_us,
+        spin_us: Some(a.spin_us),
         wake: a.wake,
         ..ProcessOptions::default()
     };

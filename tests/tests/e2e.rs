@@ -96,6 +96,9 @@ fn start_long_run(out: &Path) -> LongRun {
             "--no-plots",
             "--duration",
             "600",
+            // Pinned as on idle CPUs, whatever else the tests run beside it.
+            "--placement",
+            "spread",
         ],
         out,
     );
@@ -276,6 +279,8 @@ fn the_default_run_writes_the_whole_run_folder() {
             "--quiet",
             "--duration",
             "2",
+            "--placement",
+            "spread",
             "--out",
             out.to_str().unwrap(),
         ],
@@ -303,7 +308,7 @@ fn the_default_run_writes_the_whole_run_folder() {
     assert_eq!(s["scenario"], "paper-line");
     assert_eq!(s["steps"], 4000);
     assert_eq!(s["followers"].as_array().unwrap().len(), 2);
-    // The default placement, `spread`: the plant on the first allowed CPU, the three agent
+    // `spread`, the placement `auto` takes on idle CPUs: the plant on the first allowed CPU, the three agent
     // processes on CPUs of their own if there are enough, else in contiguous blocks over all,
     // the smaller ones first.
     let cpus = allowed_cpus();
@@ -669,7 +674,7 @@ fn a_too_low_open_file_limit_or_a_robot_that_does_not_exist_is_bad_input() {
     );
 }
 
-/// The CPU of each of `m` agent processes under the default placement `spread`, written out from
+/// The CPU of each of `m` agent processes under the placement `spread`, written out from
 /// its documented rule (not from the orchestrator's code): a CPU of its own after the plant's when
 /// there are more CPUs than processes, else contiguous blocks over every CPU, the smaller first.
 fn spread(m: usize, cpus: &[usize]) -> Vec<usize> {
@@ -684,7 +689,7 @@ fn spread(m: usize, cpus: &[usize]) -> Vec<usize> {
 }
 
 #[test]
-fn the_running_processes_are_pinned_where_the_default_placement_says() {
+fn the_running_processes_are_pinned_where_the_spread_placement_says() {
     let cpus = allowed_cpus();
     let tmp = temp_dir("affinity");
     let out = tmp.path().join("run");
@@ -736,6 +741,8 @@ fn the_plant_of_a_large_run_has_a_second_thread_on_the_second_cpu() {
             "1000",
             "--duration",
             "600",
+            "--placement",
+            "spread",
         ],
         &out,
     );

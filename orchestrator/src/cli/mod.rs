@@ -172,13 +172,15 @@ pub struct RunArgs {
     #[arg(long, default_value = "auto")]
     pub agents_per_process: crate::process::Hosting,
     /// Where the plant and agents run (pinned with sched_setaffinity; the summary reports it).
-    #[arg(long, value_enum, default_value_t = crate::process::Placement::Spread)]
+    /// `auto`: `spread` when the CPUs are otherwise idle, `os` when another formation run is
+    /// live or they are busy with other work.
+    #[arg(long, value_enum, default_value_t = crate::process::Placement::Auto)]
     pub placement: crate::process::Placement,
     /// Before blocking on its doorbell (or event), a process polls for its input this long,
-    /// yielding the CPU between polls [us]; 0 blocks at once (purely event-driven, slower: see
-    /// docs/benchmarks.md).
-    #[arg(long, default_value_t = crate::process::DEFAULT_SPIN_US, allow_negative_numbers = true, value_parser = whole::<u64>(0))]
-    pub spin_us: u64,
+    /// yielding the CPU between polls [us]; 0 blocks at once (purely event-driven, slower on
+    /// idle CPUs: see docs/benchmarks.md) [default: 300 on idle CPUs, 0 on busy ones].
+    #[arg(long, allow_negative_numbers = true, value_parser = whole::<u64>(0))]
+    pub spin_us: Option<u64>,
     /// How processes wake each other every step: `futex` (a shared futex page: one system call
     /// wakes every agent) or `events` (iceoryx2 events, one per agent process each way).
     #[arg(long, value_enum, default_value_t = crate::process::Wake::Futex)]

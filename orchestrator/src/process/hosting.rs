@@ -72,6 +72,12 @@ impl std::str::FromStr for Hosting {
 /// Where the plant and agent processes run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Placement {
+    /// The default: `spread` when the allowed CPUs are otherwise idle, `os` when they are busy
+    /// (another formation run is live, or they spent more than a quarter of 100 ms on other
+    /// work: [`super::load`]). Decided once when the run starts; printed, and reported in
+    /// summary.json `processes.placement`.
+    #[default]
+    Auto,
     /// Let the OS place them. What `formation sweep --jobs 2` and more uses, and what to use for
     /// runs started side by side by hand: pinned runs at once would pile onto the same CPUs.
     Os,
@@ -87,9 +93,8 @@ pub enum Placement {
     /// smaller ones first, beside the plant; with more CPUs than agent processes, each process
     /// on a CPU of its own. Each core then runs the same share of agents every step, in a fixed
     /// order, and no process migrates: a migrated process starts with cold caches and TLB. The
-    /// default: measured fastest here from N = 10 to N = 200 and on par at N = 3
-    /// (docs/benchmarks.md).
-    #[default]
+    /// choice of `auto` on idle CPUs: measured fastest here from N = 10 to N = 200 and on par
+    /// at N = 3 (docs/benchmarks.md).
     Spread,
 }
 
@@ -129,6 +134,28 @@ pub struct PlantThreads {
 }
 
 impl Placement {
+    /// The placement itself, or for `auto` the one it stands for on a machine that is `busy`
+    /// or not.
+    #[must_use]
+    pub fn resolve(self, busy: bool) -> Placement {
+        match self {
+            Placement::Auto if busy => Placement::Os,
+            Placement::Auto => Placement::Spread,
+            p => p,
+        }
+    }
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Placement::Auto => "auto",
+            Placement::Os => "os",
+            Placement::OneCore => "one-core",
+            Placement::Split => "split",
+            Placement::Spread => "spread",
+        }
+    }
+
     /// The plant's threads for `robots` robots on the allowed `cpus` (ascending): two from
     /// [`PLANT_SPLIT_MIN`] robots up when at least two CPUs are allowed and the placement does
     /// not put the plant on one core with the agents; the second thread goes to the CPU after the
@@ -145,10 +172,12 @@ impl Placement {
                 threads: 2,
                 worker_cpu: None,
             },
-            (Placement::Split | Placement::Spread, [_, second, ..]) => PlantThreads {
-                threads: 2,
-                worker_cpu: Some(*second),
-            },
+            (Placement::Split | Placement::Spread | Placement::Auto, [_, second, ..]) => {
+                PlantThreads {
+                    threads: 2,
+                    worker_cpu: Some(*second),
+                }
+            }
         }
     }
 }
@@ -183,11 +212,16 @@ impl Placement {
                 agents: rest.to_vec(),
             },
             // A core of its own for every process when there are enough.
-            (Placement::Spread, [first, rest @ ..]) if agent_processes <= rest.len() => CpuPlan {
-                plant: Some(*first),
-                agents: rest[..agent_processes].to_vec(),
-            },
-            (Placement::Spread, [first, ..]) => CpuPlan {
+            // `auto` unresolved (a library caller's): as on idle CPUs.
+            (Placement::Spread | Placement::Auto, [first, rest @ ..])
+                if agent_processes <= rest.len() =>
+            {
+                CpuPlan {
+                    plant: Some(*first),
+                    agents: rest[..agent_processes].to_vec(),
+                }
+            }
+            (Placement::Spread | Placement::Auto, [first, ..]) => CpuPlan {
                 plant: Some(*first),
                 agents: (0..agent_processes)
                     .map(|i| cpus[(i * cpus.len() + cpus.len() - 1) / agent_processes])

@@ -17,6 +17,7 @@ mod cleanup;
 mod hosting;
 mod launch;
 pub mod live;
+pub mod load;
 pub mod remote;
 mod start;
 mod supervise;
@@ -54,8 +55,9 @@ pub struct ProcessOptions {
     pub timing_path: Option<PathBuf>,
     /// Where the processes run.
     pub placement: Placement,
-    /// Poll before blocking this long [us], yielding between polls (0: block at once).
-    pub spin_us: u64,
+    /// Poll before blocking this long [us], yielding between polls (0: block at once); `None`:
+    /// [`DEFAULT_SPIN_US`] on idle CPUs, 0 when they are busy ([`load`]).
+    pub spin_us: Option<u64>,
     /// How the processes wake each other at every step.
     pub wake: Wake,
     /// Taps, prefix and external controllers (`crate::process::live`).
@@ -73,12 +75,46 @@ impl Default for ProcessOptions {
             agents_per_process: Hosting::Auto,
             timing_path: None,
             placement: Placement::default(),
-            spin_us: DEFAULT_SPIN_US,
+            spin_us: None,
             wake: Wake::default(),
             live: crate::process::live::LiveArgs::default(),
             remote: None,
         }
     }
+}
+
+impl ProcessOptions {
+    /// How long processes poll before blocking [us] (settled: see [`settle`]).
+    pub fn spin(&self) -> u64 {
+        self.spin_us.unwrap_or(DEFAULT_SPIN_US)
+    }
+}
+
+/// The options with `--placement auto` and `--spin-us auto` decided for this machine now
+/// ([`load`]): pinned and polling on idle CPUs, neither on busy ones (said on the terminal).
+fn settle(popts: &ProcessOptions, quiet: bool) -> ProcessOptions {
+    let auto = popts.placement == Placement::Auto || popts.spin_us.is_none();
+    let load = auto.then(|| load::sample(&allowed_cpus()));
+    let busy = load.is_some_and(|l| l.busy());
+    let settled = ProcessOptions {
+        placement: popts.placement.resolve(busy),
+        spin_us: Some(
+            popts
+                .spin_us
+                .unwrap_or(if busy { 0 } else { DEFAULT_SPIN_US }),
+        ),
+        ..popts.clone()
+    };
+    if let Some(l) = load.filter(|l| l.busy() && !quiet) {
+        eprintln!(
+            "{}: placement {}, --spin-us {} (pinned, polling processes would lose a time slice \
+             at every hand-off; give --placement spread to pin anyway)",
+            l.why(),
+            settled.placement.name(),
+            settled.spin()
+        );
+    }
+    settled
 }
 
 /// Runs the scenario with one plant process and agent processes, in lockstep over iceoryx2.
@@ -114,6 +150,9 @@ pub fn run_multi_process(
         prefix: prefix.clone(),
     };
     let ipc = Ipc::create(&prefix, spec.robots(), &layout, popts)?;
+    // After this run's own files exist, so that runs starting together see each other.
+    let settled = settle(popts, opts.quiet);
+    let popts = &settled;
     let bell = start::doorbell(layout.wake, &prefix)?;
     let doorbell_fd = bell.as_ref().map(ipc_types::doorbell::Doorbell::fd);
     let mut sink = open_run(loaded, opts)?;
@@ -148,7 +187,7 @@ pub fn run_multi_process(
     let common = start::AgentCommon {
         prefix: &prefix,
         robots: spec.robots(),
-        spin_us: popts.spin_us,
+        spin_us: popts.spin(),
         doorbell_fd,
     };
     start::start_agents(&agent_bin, &layout, &common, &cpus, &mut running)?;
@@ -214,6 +253,8 @@ fn finish(
             Hosting::Auto => "auto".into(),
             Hosting::Fixed(_) => "fixed".into(),
         },
+        placement: popts.placement.name().into(),
+        spin_us: Some(popts.spin()),
         plant_cpu: cpus.plant,
         plant_threads: threads.threads,
         plant_worker_cpu: threads.worker_cpu,

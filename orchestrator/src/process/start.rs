@@ -166,7 +166,7 @@ pub(super) fn plant_job(
         // read its job and set up (a million robots: tens of seconds in a loaded dev build).
         connect_timeout_ms: (30_000 + 20 * layout.groups.len() as u64 + spec.robots() as u64 / 10)
             .max(popts.live.external_timeout().as_millis() as u64 + 10_000),
-        spin_us: popts.spin_us,
+        spin_us: popts.spin(),
         hot: hot(cpus, layout),
         doorbell_fd,
         timing_path: popts
@@ -333,7 +333,7 @@ pub(super) fn start_bridges(
             prefix,
             &r.secret,
             popts.step_deadline,
-            popts.spin_us,
+            popts.spin(),
         );
         let mut stdin = p.child.stdin.take().expect("piped stdin");
         running.procs.push(p);

@@ -59,6 +59,12 @@ pub struct ProcessLayout {
     /// How that was chosen: `auto` (the default) or `fixed` (`--agents-per-process K`).
     #[serde(default)]
     pub hosting: String,
+    /// The placement the run used (`auto` decided: `spread` on idle CPUs, `os` on busy ones).
+    #[serde(default)]
+    pub placement: String,
+    /// How long processes polled before blocking [us] (`auto` decided: 300 idle, 0 busy).
+    #[serde(default)]
+    pub spin_us: Option<u64>,
     /// The CPU the plant was pinned to, if any (`--placement`).
     pub plant_cpu: Option<usize>,
     /// Threads the plant stepped its robots on: 2 from 256 robots up on two or more CPUs (the
