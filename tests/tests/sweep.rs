@@ -535,3 +535,49 @@ fn a_signalled_sweep_stops_cleanly_keeps_what_finished_and_the_same_command_resu
         "{err}"
     );
 }
+
+/// An event's fields are axes like any other (issue 29, item 4): each run's event happens at its
+/// own time and its summary measures the recovery from it.
+#[test]
+fn an_event_field_is_an_axis() {
+    let tmp = temp_dir("sweep-events");
+    let out = tmp.path().join("s");
+    let o = run(
+        &[
+            "sweep",
+            "chain-10-outage",
+            "--quiet",
+            "--in-process",
+            "--vary",
+            "events[0].t=15s,20s",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_mins(5),
+    );
+    assert_ok(&o);
+    let rows = rows_of(&std::fs::read_to_string(out.join("sweep.csv")).unwrap());
+    assert_eq!(rows.len(), 2 * 9, "2 runs x 9 followers");
+    for (t, name) in [
+        (15.0, "0000-events_0_.t=15s-seed=0"),
+        (20.0, "0001-events_0_.t=20s-seed=0"),
+    ] {
+        assert!(rows.iter().any(|r| r["run"] == name), "{name}");
+        let s = summary(&out.join("runs").join(name));
+        let e = &s["events"][0];
+        assert_eq!(e["t"].as_f64(), Some(t), "{e}");
+        assert_eq!(e["what"], "link=3 outage=true");
+        // Robot 3 lost its link for good at t: it is the one that needs longest to recover.
+        let rec = e["recovery"].as_array().unwrap();
+        let slowest = rec
+            .iter()
+            .max_by(|a, b| {
+                a["recovery_s"]
+                    .as_f64()
+                    .partial_cmp(&b["recovery_s"].as_f64())
+                    .unwrap()
+            })
+            .unwrap();
+        assert_eq!(slowest["follower"], 3, "{e}");
+    }
+}
