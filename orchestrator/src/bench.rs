@@ -276,7 +276,6 @@ fn measure(
         log_every,
         quiet: true,
         plots: false,
-        figure_size: crate::plot::FigureSize::default(),
         realtime: None,
         view: None,
     };

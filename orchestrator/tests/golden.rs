@@ -72,7 +72,6 @@ fn log_hash(name: &str) -> String {
         log_every: 1,
         quiet: true,
         plots: false,
-        figure_size: orchestrator::plot::FigureSize::default(),
         realtime: None,
         view: None,
     };

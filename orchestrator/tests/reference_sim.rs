@@ -591,7 +591,6 @@ fn run_project(name: &str, level: Level, dt: f64) -> ProjectRun {
             log_every: log_every(dt),
             quiet: true,
             plots: false,
-            figure_size: orchestrator::plot::FigureSize::default(),
             realtime: None,
             view: None,
         },

@@ -71,6 +71,16 @@ pub fn run(py: Python<'_>, e: &RunError, folder: Option<&Path>) -> PyErr {
     raise(py, "RunError", (e.to_string(), folder))
 }
 
+/// `formation.errors.RunError` for figures that could not be drawn (the run itself finished:
+/// its log and summary.json are in `folder`).
+pub fn plots(py: Python<'_>, what: &str, folder: &Path) -> PyErr {
+    raise(
+        py,
+        "RunError",
+        (format!("plots: {what}"), Some(folder.display().to_string())),
+    )
+}
+
 /// `formation.errors.Diverged(message, robot, step, quantity, folder)`.
 pub fn diverged(py: Python<'_>, d: &Divergence, folder: &Path) -> PyErr {
     let message = format!(

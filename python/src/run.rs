@@ -2,7 +2,7 @@
 
 use crate::errors;
 use clap::Parser;
-use orchestrator::cli::run::{Failure, execute, prepare};
+use orchestrator::cli::run::{Failure, draw, execute, prepare};
 use orchestrator::cli::{Cli, Cmd, RunArgs};
 use pyo3::prelude::*;
 use std::process::ExitCode;
@@ -44,9 +44,16 @@ pub fn run(py: Python<'_>, args: Vec<String>, scenario_text: Option<String>) -> 
     let a = parse_run(py, &args)?;
     let p = prepare(&a, scenario_text.as_deref()).map_err(|f| errors::failure(py, &f, None))?;
     let out = p.opts.out.clone();
-    let result = py.detach(|| execute(&a, p, &python_interrupted));
+    let spec = p.loaded.spec.clone();
+    let result = py.detach(|| {
+        execute(&a, p, &python_interrupted).map(|mut r| {
+            let drawn = draw(&mut r, &spec, a.figure_size);
+            (r, drawn)
+        })
+    });
     match result {
-        Ok(r) => match &r.diverged {
+        Ok((_, Err(e))) => Err(errors::plots(py, &e.to_string(), &out)),
+        Ok((r, Ok(()))) => match &r.diverged {
             Some(d) => Err(errors::diverged(py, d, &r.out)),
             None => Ok(r.out.display().to_string()),
         },

@@ -6,7 +6,8 @@ use crate::run::parse_run;
 use ipc_types::agents_to_plant::Command;
 use ipc_types::plant_to_agents::RobotState;
 use ipc_types::{Level, LogEntry};
-use orchestrator::cli::run::prepare;
+use orchestrator::cli::run::{draw, prepare};
+use orchestrator::plot::FigureSize;
 use orchestrator::record::log::{LogWriter, StepRecord};
 use orchestrator::run::{RunOptions, Stepper, close_run, log_header};
 use orchestrator::scenario::Loaded;
@@ -383,7 +384,7 @@ impl Sim {
             let done = s
                 .finish()
                 .map_err(|e| errors::run(py, &e, Some(&self.opts.out)))?;
-            close_run(
+            let mut report = close_run(
                 &self.loaded,
                 &self.opts,
                 done.summary,
@@ -392,6 +393,8 @@ impl Sim {
                 self.wall,
             )
             .map_err(|e| errors::run(py, &e, Some(&self.opts.out)))?;
+            draw(&mut report, &self.loaded.spec, FigureSize::default())
+                .map_err(|e| errors::plots(py, &e.to_string(), &self.opts.out))?;
         }
         Ok(self.folder())
     }

@@ -138,7 +138,6 @@ pub fn prepare(a: &RunArgs, text: Option<&str>) -> Result<Prepared, Failure> {
         log_every: a.log_every,
         quiet: a.quiet,
         plots: !a.no_plots,
-        figure_size: a.figure_size,
         realtime: a.realtime,
         view: None,
     };
@@ -204,8 +203,33 @@ pub(super) fn run(a: &RunArgs) -> ExitCode {
     };
     announce(a, &p);
     let out = p.opts.out.clone();
-    let steps = p.loaded.spec.steps;
-    report(a, steps, &out, execute(a, p, &stop))
+    let spec = p.loaded.spec.clone();
+    let mut result = execute(a, p, &stop);
+    if let Ok(r) = &mut result
+        && let Err(e) = draw(r, &spec, a.figure_size)
+    {
+        eprintln!("error: plots: {e}");
+        return ExitCode::FAILURE;
+    }
+    report(a, spec.steps, &out, result)
+}
+
+/// Draws a finished run's figures into its folder from the traces it handed back (none when
+/// the run was asked for no plots), adding them to its files and their time to `figures`. A
+/// diverged run's figures show it up to the step it diverged.
+pub fn draw(
+    r: &mut crate::run::RunReport,
+    spec: &crate::spec::RunSpec,
+    size: crate::plot::FigureSize,
+) -> Result<(), crate::plot::run::PlotError> {
+    let Some(tap) = r.traces.take() else {
+        return Ok(());
+    };
+    let drawing = std::time::Instant::now();
+    let files = crate::plot::run::draw_plots(&r.out, spec, tap, Some(&r.summary), size)?;
+    r.files.extend(files);
+    r.figures = Some(drawing.elapsed());
+    Ok(())
 }
 
 /// The lines a run prints before it starts: what runs where.

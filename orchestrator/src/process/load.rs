@@ -157,7 +157,7 @@ mod tests {
         ];
         let alive = |p: u32| p != 300;
         assert_eq!(other_runs(names, 7, alive), 2, "100 and 200; 300 is dead");
-        assert_eq!(other_runs(names, 100, alive), 1);
+        assert_eq!(other_runs(names, 100, alive), 2, "200 and 7");
     }
 
     #[test]

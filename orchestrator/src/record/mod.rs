@@ -17,3 +17,4 @@ pub mod summarize;
 pub mod summary;
 pub mod sweep_point;
 pub mod table;
+pub mod traces;

@@ -1,14 +1,15 @@
 //! The run folder: created with the resolved scenario and the log sink before the first step,
-//! closed with `summary.json`, the plots and the summary table after the last.
+//! closed with `summary.json` and the summary table after the last (its figures are drawn by
+//! the caller, from the traces it hands back).
 
 use super::{RunError, RunOptions, RunReport, io_err};
-use crate::plot::run::TraceTap;
 use crate::record::diverge::Divergence;
 use crate::record::log::LogHeader;
 use crate::record::metrics::{Metrics, Summary};
 use crate::record::sink::{Finished, LogSink};
 use crate::record::summary::{Provenance, SCHEMA_VERSION, SummaryFile, write_summary};
 use crate::record::table::summary_table;
+use crate::record::traces::TraceTap;
 use crate::scenario::Loaded;
 use crate::spec::RunSpec;
 use ipc_types::Level;
@@ -120,9 +121,9 @@ pub fn open_run(loaded: &Loaded, opts: &RunOptions) -> Result<RunSink, RunError>
     )?)
 }
 
-/// Writes `summary.json` (with provenance and divergence) and the plots (from the traces the
-/// sink's `tap` gathered), prints the table unless quiet. A diverged run's plots show it up to
-/// the step it diverged.
+/// Writes `summary.json` (with provenance and divergence), prints the table unless quiet, and
+/// hands back the traces the sink's `tap` gathered for the figures, which the caller draws
+/// (`crate::cli::run::draw`): a run does not draw.
 pub fn close_run(
     loaded: &Loaded,
     opts: &RunOptions,
@@ -145,20 +146,6 @@ pub fn close_run(
     };
     write_summary(&opts.out, &file)?;
     files.push(path);
-    let mut figures = None;
-    if let Some(tap) = tap {
-        let drawing = std::time::Instant::now();
-        let plots = crate::plot::run::draw_plots(
-            &opts.out,
-            spec,
-            tap,
-            Some(&file.summary),
-            opts.figure_size,
-        )
-        .map_err(|e| RunError::Plot(e.to_string()))?;
-        files.extend(plots);
-        figures = Some(drawing.elapsed());
-    }
     if !opts.quiet {
         eprintln!("{}", summary_table(&file.summary));
     }
@@ -167,7 +154,8 @@ pub fn close_run(
         diverged: file.diverged,
         out: opts.out.clone(),
         wall,
-        figures,
+        figures: None,
         files,
+        traces: tap,
     })
 }

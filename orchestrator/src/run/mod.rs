@@ -6,7 +6,7 @@
 //!
 //! `folder` makes and closes the run folder, `in_process` is the reference loop, `progress` the
 //! bar; `limits` checks a run against the machine before it starts, `signals` turns signals into
-//! stop requests. May import `record`, `plot`, `scenario` and `spec`; never `process` or `cli`.
+//! stop requests. May import `record`, `scenario` and `spec`; never `plot`, `process` or `cli`.
 
 mod folder;
 mod in_process;
@@ -40,10 +40,8 @@ pub struct RunOptions {
     pub log_every: u64,
     /// No progress bar and no summary table.
     pub quiet: bool,
-    /// Draw the plots.
+    /// Gather the traces of the figures (the caller draws them from [`RunReport::traces`]).
     pub plots: bool,
-    /// The printed size of the figures.
-    pub figure_size: crate::plot::FigureSize,
     /// Pace the steps to the wall clock at this real-time factor ([`plant::pacing::Pacer`]);
     /// `None` runs as fast as it can.
     pub realtime: Option<f64>,
@@ -52,7 +50,7 @@ pub struct RunOptions {
 }
 
 /// What a finished run reports.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct RunReport {
     /// The metrics of the run.
     pub summary: Summary,
@@ -66,6 +64,8 @@ pub struct RunReport {
     pub figures: Option<Duration>,
     /// Files written into the run folder.
     pub files: Vec<PathBuf>,
+    /// The thinned series of the figures, when they were asked for ([`RunOptions::plots`]).
+    pub traces: Option<crate::record::traces::TraceTap>,
 }
 
 /// Errors of a run.
@@ -88,9 +88,6 @@ pub enum RunError {
     /// A controller rejected its configuration.
     #[error("agent: {0}")]
     Agent(#[from] AgentError),
-    /// The plots failed.
-    #[error("plots: {0}")]
-    Plot(String),
     /// The run was stopped before its end (Ctrl-C, SIGTERM, SIGHUP); the log holds every
     /// finished step.
     #[error("interrupted by {} at step {step}; the log holds steps 0 to {}", signal.map_or("a stop request", crate::run::signals::name), step.saturating_sub(1))]

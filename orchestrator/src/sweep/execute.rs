@@ -27,7 +27,6 @@ fn run_job(a: &Settings, job: &Job, bar: &ProgressBar) -> Option<Point> {
         log_every: a.log_every,
         quiet: true,
         plots: false,
-        figure_size: crate::plot::FigureSize::default(),
         realtime: None,
         view: None,
     };

@@ -26,7 +26,6 @@
 //! legend sits above the axes. Sizes follow a [`FigureSize`] (default [`FigureSize::Screen`]).
 
 mod errors;
-mod traces;
 mod trajectories;
 
 #[cfg(test)]
@@ -38,14 +37,14 @@ use super::render::{Picture, render_png_svg};
 use super::style::{FigureSize, PALETTE, Pen, Stroke, Style, colour_map, register_bundled_font};
 use crate::record::log::{LogError, LogHeader, LogReader};
 use crate::record::metrics::Summary;
+use crate::record::traces::Traces;
+pub use crate::record::traces::{ERROR_LINES, MAX_POINTS, TraceTap};
 use crate::spec::RunSpec;
 use agents::Role;
 use ipc_types::Level;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
-use traces::Traces;
-pub use traces::{ERROR_LINES, MAX_POINTS, TraceTap};
 
 /// Robots named in a legend; beyond, a colour map by index replaces the names.
 pub const LEGEND_ROBOTS: usize = 12;

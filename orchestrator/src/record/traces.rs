@@ -52,6 +52,7 @@ pub(crate) struct Follower {
 }
 
 /// The thinned series of a run, sample-major (`sample * robots + robot`).
+#[derive(Debug)]
 pub(crate) struct Traces {
     pub(crate) robots: usize,
     pub(crate) followers: Vec<Follower>,
@@ -83,6 +84,7 @@ pub(crate) struct Traces {
 /// The traces of a run gathered record by record as its log streams past: on the log sink's
 /// writer thread during the run (a [`Tap`]), or from the log read back (`formation plot`). Both
 /// see the same records, so both give the same figures.
+#[derive(Debug)]
 pub struct TraceTap {
     header: LogHeader,
     traces: Traces,
