@@ -137,7 +137,11 @@ fn a_thousand_robots_with_the_plant_on_two_threads_give_the_in_process_log_bit_f
     ];
     let limit = Duration::from_mins(10);
     let (out_a, out_b) = (a.to_str().unwrap(), b.to_str().unwrap());
-    assert_ok(&run(&[&common[..], &["--out", out_a]].concat(), limit));
+    // Pinned as on idle CPUs (the other test of this file may run beside it).
+    assert_ok(&run(
+        &[&common[..], &["--placement", "spread", "--out", out_a]].concat(),
+        limit,
+    ));
     assert_ok(&run(
         &[&common[..], &["--in-process", "--out", out_b]].concat(),
         limit,
