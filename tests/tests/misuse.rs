@@ -73,9 +73,13 @@ fn an_outside_controller_that_commands_a_robot_it_was_not_given_stops_the_run_na
         );
         let err = stderr(&out);
         assert_eq!(out.status.code(), Some(1), "stderr:\n{err}");
+        // Refused at step 0, or at step 1 when the plant had every command of step 0 (the
+        // agent's and the controller's own) before it read the stray one: it is never applied
+        // either way, and the plant names the step it was collecting.
         assert!(
             err.contains("the outside controller of robot(s) 1 (pid ")
-                && err.contains(&format!(") sent a command for robot {other} at step 0;"))
+                && (err.contains(&format!(") sent a command for robot {other} at step 0;"))
+                    || err.contains(&format!(") sent a command for robot {other} at step 1;")))
                 && err.contains("outside controllers may command only robot(s) 1 (--external)"),
             "stderr:\n{err}"
         );
