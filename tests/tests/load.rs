@@ -71,7 +71,8 @@ fn on_busy_cpus_the_default_run_neither_pins_nor_polls_and_says_why() {
         "{p}"
     );
     assert!(
-        err.contains("% busy: placement os, --spin-us 0") || err.contains("live: placement os"),
+        err.contains("of the CPUs busy: placement os, --spin-us 0")
+            || err.contains("live: placement os"),
         "{err}"
     );
 }

@@ -73,8 +73,8 @@ impl std::str::FromStr for Hosting {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Placement {
     /// The default: `spread` when the allowed CPUs are otherwise idle, `os` when they are busy
-    /// (another formation run is live, or they spent more than a quarter of 100 ms on other
-    /// work: [`super::load`]). Decided once when the run starts; printed, and reported in
+    /// (another formation run is live, or other tasks stay runnable on more than a quarter of
+    /// them over 8 ms: [`super::load`]). Decided once when the run starts; printed, and reported in
     /// summary.json `processes.placement`.
     #[default]
     Auto,

@@ -6,23 +6,29 @@
 //! pinned and polling, 0.19 s unpinned and blocking at once; seven runs started together all
 //! pinned their plants to CPU 0. So a run pins and polls only on CPUs that are otherwise idle.
 //! Busy means: another formation run is live (its shared-memory files, named after a living
-//! orchestrator, are in /dev/shm), or the allowed CPUs spent more than [`BUSY_SHARE`] of a short
-//! window on other work. The choice changes timing only, never the log.
+//! orchestrator, are in /dev/shm), or other tasks were runnable on more than [`BUSY_SHARE`] of
+//! the allowed CPUs at each of a few readings of /proc/stat's `procs_running` over
+//! [`WINDOW`] (a build, a busy loop, another program's computation). The choice changes timing
+//! only, never the log; it costs the run [`WINDOW`] at start-up.
 
 use std::time::Duration;
 
-/// Above this share of the allowed CPUs' time spent on other work, the machine counts as busy.
+/// Above this many other runnable tasks per allowed CPU, the machine counts as busy.
 pub const BUSY_SHARE: f64 = 0.25;
 
-/// How long the CPUs are watched.
-pub const WINDOW: Duration = Duration::from_millis(100);
+/// How long the CPUs are watched: [`READINGS`] readings this far apart in all.
+pub const WINDOW: Duration = Duration::from_millis(8);
+
+/// Readings of `procs_running`; the fewest runnable tasks seen counts, so a task that ran for a
+/// moment does not make the machine busy.
+pub const READINGS: u32 = 5;
 
 /// What was found.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Load {
     /// Other formation runs live on this machine.
     pub other_runs: usize,
-    /// Share of the allowed CPUs' time spent busy during the window, in [0, 1].
+    /// Other tasks runnable at every reading, per allowed CPU.
     pub cpu_share: f64,
 }
 
@@ -32,49 +38,33 @@ impl Load {
         self.other_runs > 0 || self.cpu_share > BUSY_SHARE
     }
 
-    /// Why, in words: "2 other formation runs are live" or "the CPUs were 97 % busy".
+    /// Why, in words: "2 other formation runs are live" or "other work keeps 100 % of the CPUs
+    /// busy".
     pub fn why(&self) -> String {
         if self.other_runs > 0 {
             let s = if self.other_runs == 1 { " is" } else { "s are" };
             format!("{} other formation run{s} live", self.other_runs)
         } else {
-            format!("the CPUs were {:.0} % busy", self.cpu_share * 100.0)
+            format!(
+                "other work keeps {:.0} % of the CPUs busy",
+                (self.cpu_share * 100.0).min(100.0)
+            )
         }
     }
 }
 
-/// (busy, total) jiffies of `cpus` in the text of /proc/stat (`cpuN user nice system idle
-/// iowait irq softirq steal ...`; idle and iowait are not busy).
-pub fn cpu_jiffies(stat: &str, cpus: &[usize]) -> (u64, u64) {
-    let (mut busy, mut total) = (0, 0);
-    for line in stat.lines() {
-        let mut f = line.split_whitespace();
-        let Some(cpu) = f
-            .next()
-            .and_then(|n| n.strip_prefix("cpu"))
-            .and_then(|n| n.parse::<usize>().ok())
-        else {
-            continue;
-        };
-        if !cpus.contains(&cpu) {
-            continue;
-        }
-        let v: Vec<u64> = f.take(8).filter_map(|x| x.parse().ok()).collect();
-        let idle = v.get(3).copied().unwrap_or(0) + v.get(4).copied().unwrap_or(0);
-        let sum: u64 = v.iter().sum();
-        busy += sum - idle;
-        total += sum;
-    }
-    (busy, total)
+/// The number of runnable tasks in the text of /proc/stat (its `procs_running` line), this
+/// process included.
+pub fn procs_running(stat: &str) -> Option<u64> {
+    stat.lines()
+        .find_map(|l| l.strip_prefix("procs_running "))
+        .and_then(|n| n.trim().parse().ok())
 }
 
-/// The share busy between two readings of [`cpu_jiffies`].
-pub fn share(before: (u64, u64), after: (u64, u64)) -> f64 {
-    let total = after.1.saturating_sub(before.1);
-    if total == 0 {
-        return 0.0;
-    }
-    after.0.saturating_sub(before.0) as f64 / total as f64
+/// Other runnable tasks per CPU, from the fewest runnable seen over the readings (this
+/// process is one of them).
+pub fn share(fewest_running: u64, cpus: usize) -> f64 {
+    fewest_running.saturating_sub(1) as f64 / cpus.max(1) as f64
 }
 
 /// The orchestrators other than `me` named by `fm_<pid>_<seq>_...` files among `names` that
@@ -104,13 +94,20 @@ pub fn other_runs<'a>(
     pids.into_iter().filter(|&p| alive(p)).count()
 }
 
-/// Watches the allowed `cpus` for [`WINDOW`] and looks for other live runs (this machine's
-/// /proc/stat and /dev/shm).
+/// Reads how many tasks are runnable [`READINGS`] times over [`WINDOW`] and looks for other
+/// live runs (this machine's /proc/stat and /dev/shm).
 pub fn sample(cpus: &[usize]) -> Load {
-    let read = || std::fs::read_to_string("/proc/stat").map_or((0, 0), |s| cpu_jiffies(&s, cpus));
-    let before = read();
-    std::thread::sleep(WINDOW);
-    let after = read();
+    let mut fewest = u64::MAX;
+    for i in 0..READINGS {
+        if i > 0 {
+            std::thread::sleep(WINDOW / (READINGS - 1));
+        }
+        let running = std::fs::read_to_string("/proc/stat")
+            .ok()
+            .and_then(|s| procs_running(&s))
+            .unwrap_or(1);
+        fewest = fewest.min(running);
+    }
     let names: Vec<String> = std::fs::read_dir("/dev/shm")
         .map(|rd| {
             rd.flatten()
@@ -122,7 +119,7 @@ pub fn sample(cpus: &[usize]) -> Load {
         other_runs: other_runs(names.iter().map(String::as_str), std::process::id(), |p| {
             std::path::Path::new(&format!("/proc/{p}")).exists()
         }),
-        cpu_share: share(before, after),
+        cpu_share: share(fewest, cpus.len()),
     }
 }
 
@@ -132,15 +129,17 @@ mod tests {
 
     const STAT: &str = "cpu  10 0 10 80 0 0 0 0 0 0\n\
                         cpu0 5 0 5 40 0 0 0 0 0 0\n\
-                        cpu1 5 0 5 30 10 0 0 0 0 0\n\
-                        intr 1 2 3\n";
+                        intr 1 2 3\n\
+                        procs_running 3\n\
+                        procs_blocked 0\n";
 
     #[test]
-    fn busy_jiffies_leave_out_idle_and_iowait_and_other_cpus() {
-        assert_eq!(cpu_jiffies(STAT, &[0, 1]), (20, 100));
-        assert_eq!(cpu_jiffies(STAT, &[1]), (10, 50));
-        assert_eq!(share((20, 100), (70, 200)), 0.5);
-        assert_eq!(share((5, 5), (5, 5)), 0.0);
+    fn the_runnable_tasks_but_this_one_count_per_cpu() {
+        assert_eq!(procs_running(STAT), Some(3));
+        assert_eq!(procs_running("cpu 1 2 3\n"), None);
+        assert_eq!(share(3, 2), 1.0, "two busy loops on two CPUs");
+        assert_eq!(share(1, 2), 0.0, "only this process");
+        assert_eq!(share(2, 8), 0.125);
     }
 
     #[test]
@@ -176,6 +175,10 @@ mod tests {
             cpu_share: 0.97,
             ..idle
         };
-        assert!(cpu.busy() && cpu.why() == "the CPUs were 97 % busy");
+        assert!(
+            cpu.busy() && cpu.why() == "other work keeps 97 % of the CPUs busy",
+            "{}",
+            cpu.why()
+        );
     }
 }
