@@ -292,11 +292,6 @@ impl Agent {
         }
     }
 
-    /// The robot this controller drives.
-    pub fn robot(&self) -> u32 {
-        self.robot
-    }
-
     /// The command of step `k` from the robot's own state at step `k` and, for a follower, the
     /// parent state it holds (with its age in steps, 0 when fresh).
     ///

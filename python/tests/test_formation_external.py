@@ -42,11 +42,10 @@ def law(own, par, l_d: float, phi_d: float, dynamic: bool, mass: float, inertia:
 def through_sim(level: str, out: Path) -> bytes:
     """The run with robot 1 driven from Python through Sim; its log.bin."""
     sim = formation.Sim("paper-line", out=out, duration=DURATION, level=level)
-    core = sim._core if hasattr(sim, "_core") else sim
-    l_d, phi_d = core.slots[ROBOT]
-    m, i = core.masses[ROBOT], core.inertias[ROBOT]
-    par_id = core.parents[ROBOT]
-    while not core.done:
+    l_d, phi_d = sim.slots[ROBOT]
+    m, i = sim.masses[ROBOT], sim.inertias[ROBOT]
+    par_id = sim.parents[ROBOT]
+    while not sim.done:
         st = sim.states
         own = [float(st[ROBOT][f]) for f in ("x", "y", "theta", "v", "w")]
         par = [float(st[par_id][f]) for f in ("x", "y", "theta", "v", "w")]

@@ -33,6 +33,20 @@ pub fn bin_dir() -> &'static PathBuf {
     })
 }
 
+/// Kills a child still held when a test fails, and the processes it started.
+pub struct KillOnDrop(pub Option<Child>);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let pid = c.id();
+            let _ = c.kill();
+            let _ = c.wait();
+            kill_descendants_of(pid);
+        }
+    }
+}
+
 /// A `formation` command run from the `tests/` folder.
 pub fn formation() -> Command {
     let mut c = Command::new(bin_dir().join("formation"));

@@ -131,20 +131,6 @@ fn spawn_run(args: &[&str], out: &Path) -> Child {
         .unwrap()
 }
 
-/// Kills a child still held when a test fails, and the processes it started.
-struct KillOnDrop(Option<Child>);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.0.take() {
-            let pid = c.id();
-            let _ = c.kill();
-            let _ = c.wait();
-            kill_descendants_of(pid);
-        }
-    }
-}
-
 fn agent_pid_of_robot(orch: u32, robot: usize) -> u32 {
     // Agents are started in robot order after the plant, so pids grow with the robot id.
     processes_of(orch, Role::Agent)[robot]

@@ -94,19 +94,6 @@ fn an_explicit_placement_and_spin_are_kept_on_busy_cpus() {
     assert!(!err.contains("placement os"), "{err}");
 }
 
-/// Kills a run still held when a test fails, and the processes it started.
-struct Guard(Option<Child>);
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.0.take() {
-            let id = c.id();
-            let _ = c.kill();
-            let _ = c.wait();
-            kill_descendants_of(id);
-        }
-    }
-}
-
 #[test]
 fn a_run_beside_another_live_run_is_not_pinned() {
     let tmp = temp_dir("beside");
@@ -129,7 +116,7 @@ fn a_run_beside_another_live_run_is_not_pinned() {
         .spawn()
         .unwrap();
     let pid = first.id();
-    let mut guard = Guard(Some(first));
+    let mut guard = KillOnDrop(Some(first));
     wait_until("the first run's start", Duration::from_mins(1), || {
         first_out
             .join("log.bin")

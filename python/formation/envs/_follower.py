@@ -110,6 +110,14 @@ class Follower:
                  + self.w_u0 * a0 * a0 + self.w_u1 * a1 * a1)
 
 
+def check_options(render_mode: str | None, frame_skip: int) -> None:
+    """ValueError for a render mode other than None or "rgb_array", or a frame_skip below 1."""
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(f"render_mode {render_mode!r}: only 'rgb_array' or None")
+    if frame_skip < 1:
+        raise ValueError(f"frame_skip {frame_skip}: at least 1")
+
+
 def check_follower(sim: Any, robot: int) -> int:
     """`robot` (negative counts from the end) if it is a follower of `sim`; ValueError if not."""
     if robot < 0:

@@ -36,10 +36,7 @@ class FormationParallelEnv(ParallelEnv):
                  reward_weights: tuple[float, float, float] = (1.0, 10.0, 0.01),
                  render_mode: str | None = None, max_steps: int | None = None,
                  frame_skip: int = 1, **overrides: Any) -> None:
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode {render_mode!r}: only 'rgb_array' or None")
-        if frame_skip < 1:
-            raise ValueError(f"frame_skip {frame_skip}: at least 1")
+        f.check_options(render_mode, frame_skip)
         self.scenario, self.overrides = scenario, dict(overrides)
         self.render_mode, self.max_steps, self.frame_skip = render_mode, max_steps, frame_skip
         self._root = Path(tempfile.mkdtemp(prefix="formation-penv-"))
