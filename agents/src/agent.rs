@@ -2,7 +2,7 @@
 //! saturation of section 11, and the inner loop for the level (a rate filter at the kinematic
 //! level, the adaptive torque law at the dynamic level).
 
-use crate::follower::{Follower, FollowerGains, Scheme, Slot};
+use crate::follower::{Follower, FollowerGains, Scheme, Slot, separation_bearing};
 use crate::leader::KanayamaGains;
 use crate::link::{BufferError, LinkModel, LinkReceiver, Stale, predict};
 use crate::reference::{Path, PathError, Sampler};
@@ -146,6 +146,8 @@ pub struct Agent {
     schedule: Cursor,
     /// The parent state this controller used at its last step, and its age [steps].
     seen: Option<(RobotState, u64)>,
+    /// A planned failure has stopped the controller ([`Change::Fail`]).
+    stopped: bool,
 }
 
 impl Agent {
@@ -203,20 +205,29 @@ impl Agent {
             tau_f: cfg.mrac.tau_f,
             schedule: Cursor::new(&cfg.events),
             seen: None,
+            stopped: false,
         })
     }
 
-    /// Applies the planned changes due at step `k`.
+    /// Applies the planned changes due at step `k`; `states` are the states of step `k` (a
+    /// re-parenting without a slot takes the follower's place among them).
     #[cold]
-    fn apply_events(&mut self, k: Step) {
-        let Outer::Follower {
-            law, link, stale, ..
-        } = &mut self.outer
-        else {
-            self.schedule.take(k);
-            return;
-        };
+    fn apply_events(&mut self, k: Step, states: &[RobotState]) {
+        let robot = self.robot as usize;
         for e in self.schedule.take(k) {
+            if e.change == Change::Fail {
+                self.stopped = true;
+                continue;
+            }
+            let Outer::Follower {
+                parent,
+                law,
+                link,
+                stale,
+            } = &mut self.outer
+            else {
+                continue;
+            };
             match e.change {
                 Change::Link(m) => {
                     if let Some(l) = link {
@@ -230,8 +241,24 @@ impl Agent {
                 }
                 Change::Stale(s) => *stale = s,
                 Change::Slot { l_d, phi_d } => law.set_slot(Slot { l_d, phi_d }),
+                Change::Parent { parent: p, slot } => {
+                    *parent = p;
+                    if let Some(l) = link {
+                        l.restart(k);
+                    }
+                    let (l_d, phi_d) = slot.unwrap_or_else(|| {
+                        separation_bearing(&states[robot], &states[p as usize])
+                    });
+                    law.set_slot(Slot { l_d, phi_d });
+                }
+                Change::Fail => unreachable!("taken above"),
             }
         }
+    }
+
+    /// True once a planned failure has stopped this controller.
+    pub fn stopped(&self) -> bool {
+        self.stopped
     }
 
     /// The command of step `k` from the states of step `k` as the plant published them.
@@ -241,7 +268,10 @@ impl Agent {
     #[inline]
     pub fn step(&mut self, k: Step, states: &[RobotState]) -> Command {
         if k >= self.schedule.next_step {
-            self.apply_events(k);
+            self.apply_events(k, states);
+        }
+        if self.stopped {
+            return Command::stopped(k, self.robot);
         }
         let own = states[self.robot as usize];
         match &mut self.outer {
@@ -347,7 +377,7 @@ impl Agent {
 mod tests {
     use super::*;
     use crate::follower::separation_bearing;
-    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, SQRT_2};
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI, SQRT_2};
 
     fn config(robot: u32, role: Role, level: Level) -> AgentConfig {
         AgentConfig {
@@ -511,6 +541,66 @@ mod tests {
         near.v = 5.0;
         let at = a.step(6, &[parent, near]);
         assert!((at.v_d - 5.0).abs() < 1e-9 && at.w_d.abs() < 1e-9, "{at:?}");
+    }
+
+    #[test]
+    fn a_new_parent_without_a_slot_keeps_the_follower_where_it_is_and_drops_what_was_in_flight() {
+        use crate::schedule::{AgentEvent, Change};
+        let mut cfg = config(2, a_role(), Level::Kinematic);
+        cfg.link = LinkModel {
+            delay: 3,
+            max_delay: 3,
+            ..LinkModel::default()
+        };
+        cfg.events = vec![AgentEvent {
+            step: 10,
+            change: Change::Parent {
+                parent: 1,
+                slot: None,
+            },
+        }];
+        let mut a = Agent::new(&cfg).unwrap();
+        let mut moving = state(0.0, 0.0, 0.0);
+        moving.v = 5.0;
+        let new_parent = state(0.0, 40.0, 0.0);
+        let own = state(-30.0, 40.0, 0.0);
+        for k in 0..10 {
+            a.step(k, &[moving, new_parent, own]);
+            assert_eq!(a.slot(), Some((100.0, FRAC_PI_2)), "step {k}");
+        }
+        let c = a.step(10, &[moving, new_parent, own]);
+        let (l, phi) = a.slot().unwrap();
+        assert!((l - 30.0).abs() < 1e-12 && (phi.abs() - PI).abs() < 1e-12, "{l} {phi}");
+        // The new parent's state of step 10 is what it holds (age 0): nothing of robot 0's.
+        assert_eq!(a.seen(), Some((new_parent, 0)));
+        assert_eq!(c.parent_age, 0);
+        // In its slot, behind a parent at rest: it stays at rest.
+        assert!(c.v_d.abs() < 1e-9 && c.w_d.abs() < 1e-9, "{c:?}");
+        let later = a.step(11, &[moving, new_parent, own]);
+        assert_eq!(later.parent_age, 1, "the link's delay holds for the new parent too");
+    }
+
+    #[test]
+    fn a_failed_controller_sends_the_stopped_command_from_its_step_on() {
+        use crate::schedule::{AgentEvent, Change};
+        let mut cfg = config(1, a_role(), Level::Dynamic);
+        cfg.events = vec![AgentEvent {
+            step: 3,
+            change: Change::Fail,
+        }];
+        let mut a = Agent::new(&cfg).unwrap();
+        let mut parent = state(0.0, 0.0, 0.0);
+        parent.v = 5.0;
+        let own = state(-20.0, 80.0, 0.0);
+        for k in 0..3 {
+            assert_ne!(a.step(k, &[parent, own]).tau_l, 0.0, "step {k}");
+            assert!(!a.stopped());
+        }
+        for k in 3..6 {
+            assert_eq!(a.step(k, &[parent, own]), Command::stopped(k, 1), "step {k}");
+        }
+        assert!(a.stopped());
+        assert_eq!(Mode::from_code(Command::stopped(3, 1).mode), Some(Mode::Stopped));
     }
 
     /// A unified-law follower of robot 0 holding a slot 100 px to its left.

@@ -241,6 +241,17 @@ impl LinkReceiver {
         self.model = model;
     }
 
+    /// The link starts again at step `k` (its sender changed: a re-parenting): every message
+    /// still in flight is dropped and, as at the start of a run, the follower holds the first
+    /// state it is given until a newer one arrives. The loss model's channel state is kept.
+    pub fn restart(&mut self, k: u64) {
+        for slot in &mut self.ring {
+            slot.0 = DROPPED;
+        }
+        self.held = None;
+        self.last_deliver = k;
+    }
+
     /// `true`: every message sent from now on is dropped (no draw is taken); `false`: the model
     /// decides again.
     pub fn set_outage(&mut self, outage: bool) {

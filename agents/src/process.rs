@@ -43,6 +43,50 @@ pub struct AgentJob {
     pub beside_plant: bool,
 }
 
+/// The hosted controllers still running: a planned failure ([`crate::schedule::Change::Fail`])
+/// takes its robot out from its step on, so the process sends no command for it.
+struct Live {
+    /// Indices into the job's robots of the controllers still running.
+    robots: Vec<usize>,
+    /// Each hosted robot's failure step (`u64::MAX`: none).
+    fails: Vec<u64>,
+    /// The earliest failure still to come.
+    next_fail: u64,
+}
+
+impl Live {
+    fn new(job: &AgentJob) -> Self {
+        let fails: Vec<u64> = job
+            .robots
+            .iter()
+            .map(|a| crate::schedule::fail_step(&a.events).unwrap_or(u64::MAX))
+            .collect();
+        let mut live = Self {
+            robots: (0..fails.len()).collect(),
+            next_fail: 0,
+            fails,
+        };
+        live.at(0);
+        live
+    }
+
+    /// Takes out the robots failed at or before step `k`.
+    #[inline]
+    fn at(&mut self, k: u64) {
+        if k < self.next_fail {
+            return;
+        }
+        let fails = &self.fails;
+        self.robots.retain(|&i| fails[i] > k);
+        self.next_fail = self
+            .robots
+            .iter()
+            .map(|&i| fails[i])
+            .min()
+            .unwrap_or(u64::MAX);
+    }
+}
+
 /// Upper bound on one wait: a lost notification (seen rarely in the WaitSet path) is recovered
 /// after this long.
 const WAIT: Duration = Duration::from_millis(10);
@@ -90,6 +134,7 @@ pub fn run(job: &AgentJob) -> Result<()> {
         .map(|fd| Doorbell::inherit(fd, &job.prefix))
         .transpose()?;
     let processes = job.agent_processes.max(1) as u32;
+    let mut live = Live::new(job);
     let mut next = 0u64;
     loop {
         // Read before the drain, so a ring between the drain and the wait is not slept through.
@@ -113,10 +158,17 @@ pub fn run(job: &AgentJob) -> Result<()> {
                     job.n_robots
                 );
             }
+            live.at(h.step);
+            if live.robots.is_empty() {
+                // Every robot of this process has failed (planned): it sends nothing more and
+                // waits for the orchestrator's SIGKILL (or, failing that, the last step).
+                next = h.step + 1;
+                continue;
+            }
             let out = publ
-                .loan_slice_uninit(agents.len())
+                .loan_slice_uninit(live.robots.len())
                 .map_err(iox::err("loan commands"))?;
-            let out = out.write_from_fn(|i| agents[i].step(h.step, states));
+            let out = out.write_from_fn(|i| agents[live.robots[i]].step(h.step, states));
             out.send().map_err(iox::err("send commands"))?;
             match &bell {
                 Some(b) if job.beside_plant => b.commands_done_beside(processes),

@@ -28,6 +28,21 @@ pub enum Change {
         /// Desired bearing [rad].
         phi_d: f64,
     },
+    /// A new parent (re-parenting): the follower reads robot `parent`'s state from this step
+    /// on, over the same link, whose messages still in flight from the old parent are dropped.
+    /// With `slot = None` the new slot is where the follower is at this step:
+    /// `(l_d, phi_d) = `[`separation_bearing`](crate::follower::separation_bearing)`(own,
+    /// parent)` from the states of this step.
+    Parent {
+        /// The new parent's robot index.
+        parent: u32,
+        /// The new slot `(l_d [px], phi_d [rad])`, or `None` for the current one.
+        slot: Option<(f64, f64)>,
+    },
+    /// The controller stops for good (a planned failure): from this step on the robot's command
+    /// is [`Command::stopped`](ipc_types::agents_to_plant::Command::stopped), zero velocities
+    /// and torques, and a multi-process run sends nothing for it.
+    Fail,
 }
 
 /// One change of one robot's controller at step `step`.
@@ -57,6 +72,15 @@ pub fn ring_slots(initial: &LinkModel, events: &[AgentEvent]) -> u64 {
             _ => None,
         })
         .fold(LinkReceiver::ring_slots(initial), u64::max)
+}
+
+/// The step at which `events` stop the controller (a [`Change::Fail`]), if any.
+pub fn fail_step(events: &[AgentEvent]) -> Option<u64> {
+    events
+        .iter()
+        .filter(|e| matches!(e.change, Change::Fail))
+        .map(|e| e.step)
+        .min()
 }
 
 /// A schedule being played: the events of one robot in step order and the next one's step.

@@ -122,7 +122,7 @@ pub mod agents_to_plant {
         /// Robot index (0 is the leader).
         pub robot: u32,
         /// The controller's [`Mode`] as its code: 0 leader, 1 turning case (eq 12), 2 straight
-        /// case (eq 14 / C2), 3 law U. A plain `u32` on the wire, since outside programs write
+        /// case (eq 14 / C2), 3 law U, 4 stopped (a planned failure). A plain `u32` on the wire, since outside programs write
         /// commands too; [`Mode::from_code`] reads it.
         pub mode: u32,
         /// Commanded linear velocity v_d [px/s], after saturation.
@@ -161,11 +161,19 @@ pub mod agents_to_plant {
         Straight = 2,
         /// Follower, law U (unified scheme, no switching).
         Unified = 3,
+        /// The controller has stopped (a planned failure, `fail` event): zero command.
+        Stopped = 4,
     }
 
     impl Mode {
         /// Every mode, in code order.
-        pub const ALL: [Self; 4] = [Self::Leader, Self::Turning, Self::Straight, Self::Unified];
+        pub const ALL: [Self; 5] = [
+            Self::Leader,
+            Self::Turning,
+            Self::Straight,
+            Self::Unified,
+            Self::Stopped,
+        ];
 
         /// The code [`Command::mode`] carries.
         pub const fn code(self) -> u32 {
@@ -179,6 +187,7 @@ pub mod agents_to_plant {
                 1 => Some(Self::Turning),
                 2 => Some(Self::Straight),
                 3 => Some(Self::Unified),
+                4 => Some(Self::Stopped),
                 _ => None,
             }
         }
@@ -191,6 +200,16 @@ pub mod agents_to_plant {
                 step,
                 robot,
                 ..Self::default()
+            }
+        }
+
+        /// The command of a robot whose controller has stopped (a planned failure): zero
+        /// velocities, rates and torques, mode [`Mode::Stopped`]. The plant applies it itself in
+        /// a multi-process run, so it is the same in every mode of running.
+        pub fn stopped(step: Step, robot: u32) -> Self {
+            Self {
+                mode: Mode::Stopped.code(),
+                ..Self::idle(step, robot)
             }
         }
     }
@@ -306,11 +325,11 @@ mod mode_tests {
     #[test]
     fn mode_codes_round_trip_and_match_the_documented_numbers() {
         let codes: Vec<u32> = Mode::ALL.iter().map(|m| m.code()).collect();
-        assert_eq!(codes, [0, 1, 2, 3]);
+        assert_eq!(codes, [0, 1, 2, 3, 4]);
         for m in Mode::ALL {
             assert_eq!(Mode::from_code(m.code()), Some(m));
         }
-        assert_eq!(Mode::from_code(4), None);
+        assert_eq!(Mode::from_code(5), None);
         assert_eq!(Mode::from_code(u32::MAX), None);
     }
 }

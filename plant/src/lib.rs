@@ -12,6 +12,7 @@
 //! Nothing here reads a clock, a file or a random number generator.
 
 pub mod dynamics;
+pub mod failures;
 pub mod pacing;
 #[cfg(feature = "process")]
 pub mod process;

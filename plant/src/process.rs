@@ -83,6 +83,10 @@ pub struct PlantJob {
     /// each robot one publisher for the whole run ([`crate::senders`]).
     #[serde(default)]
     pub external: Vec<u32>,
+    /// Planned failures `(robot, step)`: from its step the robot's command is
+    /// [`Command::stopped`], applied here, and no process sends one ([`crate::failures`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub failures: Vec<(u32, u64)>,
 }
 
 fn one() -> usize {
@@ -265,6 +269,7 @@ pub fn run(job: &PlantJob) -> Result<()> {
     )?;
     let mut cmds = vec![Command::default(); n];
     let mut got = vec![u64::MAX; n];
+    let mut failures = crate::failures::Failures::new(&job.failures);
     let stall = Duration::from_millis(job.stall_ms.max(1));
     let mut times = step_times(job);
     let loop_start = Instant::now();
@@ -307,8 +312,10 @@ pub fn run(job: &PlantJob) -> Result<()> {
                     ws: &ws,
                 },
             };
+            let stopped = failures.fill(k, &mut cmds, &mut got);
             collect(
                 k,
+                stopped,
                 &cmd_sub,
                 &mut auth,
                 &wake,
@@ -488,9 +495,11 @@ fn fence(
     Ok(())
 }
 
-/// Collects one command of step `k` per robot into `cmds`.
+/// Collects one command of step `k` per robot into `cmds`, of which `stopped` (planned
+/// failures) are there already.
 fn collect(
     k: u64,
+    stopped: usize,
     sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, [Command], ()>,
     auth: &mut Authority,
     wake: &Wake<'_>,
@@ -501,7 +510,7 @@ fn collect(
     got: &mut [u64],
 ) -> Result<()> {
     let n = cmds.len();
-    let mut count = 0;
+    let mut count = stopped;
     let mut since = Instant::now();
     loop {
         // Read before the drain: every process increments the word after it published, so once

@@ -196,7 +196,16 @@ impl Running {
         self.procs.clear();
     }
 
-    /// The first child that has exited, without waiting.
+    /// Kills child `i` as planned (a `fail` event ended every robot it hosts) and reaps it; it is
+    /// done, and its end is no failure of the run.
+    pub(super) fn kill_planned(&mut self, i: usize) -> String {
+        let p = &mut self.procs[i];
+        let _ = p.child.kill();
+        let how = p.child.wait().map_or_else(|e| e.to_string(), describe_exit);
+        p.done = true;
+        how
+    }
+
     /// The first child that has failed (exited without success), without waiting. A child that
     /// exited with success is marked done and not reported.
     pub(super) fn failed(&mut self) -> Option<(usize, std::process::ExitStatus)> {

@@ -177,6 +177,13 @@ pub fn internal_agents(spec: &RunSpec, live: &LiveArgs) -> Result<Vec<AgentConfi
         if live.external[..i].contains(r) {
             return Err(ProcessError::Live(format!("--external names robot {r} twice")).into());
         }
+        if let Some(k) = agents::schedule::fail_step(&spec.agents[*r as usize].events) {
+            return Err(ProcessError::Live(format!(
+                "--external {r}: robot {r} fails at step {k} (a `fail` event), and an outside \
+                 controller cannot be stopped by the run; drive another robot from outside"
+            ))
+            .into());
+        }
     }
     Ok(spec
         .agents

@@ -199,7 +199,7 @@ pub fn run_multi_process(
     crate::run::signals::set_children(running.procs.iter().map(|p| p.child.id() as i32).collect());
     let mut progress = Progress::new(spec.steps, spec.dt, opts.quiet);
     let start = Instant::now();
-    let outcome = Watch {
+    let mut watch = Watch {
         ipc: &ipc,
         sink: &mut sink,
         running: &mut running,
@@ -208,8 +208,10 @@ pub fn run_multi_process(
         deadlines: Deadlines::of(&layout, popts, opts.realtime, spec.dt),
         steps: spec.steps,
         all_connected: false,
-    }
-    .run(&mut progress, stop);
+        killed: Vec::new(),
+    };
+    let outcome = watch.run(&mut progress, stop);
+    let killed = std::mem::take(&mut watch.killed);
     progress.finish();
     crate::run::signals::set_children(Vec::new());
     let wall = start.elapsed();
@@ -228,7 +230,21 @@ pub fn run_multi_process(
     if let Some(f) = failure {
         return Err(f);
     }
-    finish(loaded, opts, popts, &layout, &cpus, threads, done, wall)
+    let ran = Ran {
+        layout: &layout,
+        cpus: &cpus,
+        threads,
+        killed,
+    };
+    finish(loaded, opts, popts, ran, done, wall)
+}
+
+/// How the processes of a finished run were laid out, and which were killed as planned.
+struct Ran<'a> {
+    layout: &'a Layout,
+    cpus: &'a CpuPlan,
+    threads: PlantThreads,
+    killed: Vec<crate::record::metrics::KilledProcess>,
 }
 
 /// Completes the summary of a finished run (pacing, process layout) and closes the run folder.
@@ -236,12 +252,16 @@ fn finish(
     loaded: &Loaded,
     opts: &RunOptions,
     popts: &ProcessOptions,
-    layout: &Layout,
-    cpus: &CpuPlan,
-    threads: PlantThreads,
+    ran: Ran<'_>,
     done: RunFinished,
     wall: Duration,
 ) -> Result<RunReport, RunError> {
+    let Ran {
+        layout,
+        cpus,
+        threads,
+        killed,
+    } = ran;
     let mut summary = done.summary;
     if opts.realtime.is_some() {
         summary.realtime = Some(read_pacing(&opts.out)?);
@@ -260,6 +280,7 @@ fn finish(
         plant_worker_cpu: threads.worker_cpu,
         agent_cpus: cpus.agents.clone(),
         hosts: popts.remote.as_ref().map_or_else(Vec::new, remote::layout),
+        killed,
     });
     close_run(loaded, opts, summary, done.diverged, done.tap, wall)
 }

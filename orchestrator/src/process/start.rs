@@ -29,6 +29,10 @@ pub(super) struct Layout {
     pub publishers: usize,
     /// How the processes wake each other.
     pub wake: Wake,
+    /// The agent processes a planned failure ends, `(step, group)` in step order: every robot
+    /// of group `group` has failed by `step`, and the orchestrator kills the process (SIGKILL)
+    /// once step `step - 1` is complete.
+    pub departures: Vec<(u64, usize)>,
 }
 
 impl Layout {
@@ -41,19 +45,64 @@ impl Layout {
         let groups: Vec<Vec<AgentConfig>> =
             internal.chunks(per_process).map(<[_]>::to_vec).collect();
         let bridges = remote.map_or(0, |r| r.hosts.len());
+        if bridges > 0 && let Some(a) = spec.agents.iter().find(|a| changes_tree(&a.events)) {
+            return Err(ProcessError::Live(format!(
+                "robot {}'s events change the formation's tree (a `fail` or a new `parent`), \
+                 which a run with --hosts does not do yet: the hosts are sent the states of \
+                 the parents known at the start; run it on this machine",
+                a.robot
+            ))
+            .into());
+        }
+        let departures = departures(&groups);
         Ok(Self {
             // One per agent process, one per external robot and one per bridge to a host.
             publishers: groups.len() + popts.live.external.len() + bridges,
             groups,
             per_process,
-            // A bridge, like an outside controller, wakes with iceoryx2 events.
-            wake: if bridges > 0 {
+            // A bridge, like an outside controller, wakes with iceoryx2 events; so does a run
+            // whose processes do not all stay to the end (the doorbell counts processes).
+            wake: if bridges > 0 || !departures.is_empty() {
                 Wake::Events
             } else {
                 popts.live.wake(popts.wake)
             },
+            departures,
         })
     }
+}
+
+/// True when `events` re-parent the robot or stop it.
+fn changes_tree(events: &[agents::schedule::AgentEvent]) -> bool {
+    use agents::schedule::Change;
+    events
+        .iter()
+        .any(|e| matches!(e.change, Change::Fail | Change::Parent { .. }))
+}
+
+/// The agent processes whose robots all fail during the run: `(step of the last failure,
+/// group)`, in step order.
+fn departures(groups: &[Vec<AgentConfig>]) -> Vec<(u64, usize)> {
+    let mut out: Vec<(u64, usize)> = groups
+        .iter()
+        .enumerate()
+        .filter_map(|(i, g)| {
+            g.iter()
+                .map(|a| agents::schedule::fail_step(&a.events))
+                .try_fold(0, |last, f| f.map(|s| s.max(last)))
+                .map(|s| (s, i))
+        })
+        .collect();
+    out.sort_unstable();
+    out
+}
+
+/// The run's planned failures `(robot, step)`, for the plant.
+fn failures(spec: &RunSpec) -> Vec<(u32, u64)> {
+    spec.agents
+        .iter()
+        .filter_map(|a| agents::schedule::fail_step(&a.events).map(|s| (a.robot, s)))
+        .collect()
 }
 
 /// Refuses a layout whose agent processes need more open files than the limit allows (about 7
@@ -178,6 +227,7 @@ pub(super) fn plant_job(
         pacing_path: opts
             .realtime
             .map(|_| pacing_path(&opts.out).to_string_lossy().into_owned()),
+        failures: failures(spec),
     }
 }
 
@@ -357,6 +407,7 @@ mod tests {
             per_process: 1,
             publishers,
             wake: Wake::Futex,
+            departures: Vec::new(),
         }
     }
 

@@ -5,6 +5,7 @@
 use super::launch::{Running, describe_exit};
 use super::start::{Ipc, Layout};
 use super::{ProcessOptions, live};
+use crate::record::metrics::KilledProcess;
 use crate::record::sink::Recorded;
 use crate::run::RunSink;
 use crate::run::{ProcessError, Progress, RunError, signals};
@@ -59,6 +60,8 @@ pub(super) struct Watch<'a> {
     /// Every commands publisher of a run with outside controllers has connected (once seen,
     /// it stays set).
     pub all_connected: bool,
+    /// The agent processes of `layout.departures` killed so far.
+    pub killed: Vec<KilledProcess>,
 }
 
 /// What the records said: go on, the run is over (cleanly or stopped by the sink), or failed.
@@ -101,10 +104,27 @@ impl Watch<'_> {
                 Recorded::WriterStopped | Recorded::Diverged => return Taken::StopNow,
             }
             *next += 1;
+            self.kill_departed(*next);
             if step == self.steps {
                 return Taken::Done;
             }
             got = Taken::Some;
+        }
+    }
+
+    /// Kills the agent processes whose robots have all failed by step `next`, now that every
+    /// command of step `next - 1` is in (their last).
+    fn kill_departed(&mut self, next: u64) {
+        while let Some(&(step, group)) = self.layout.departures.get(self.killed.len())
+            && step <= next
+        {
+            // procs[0] is the plant, then one process per group.
+            let exit = self.running.kill_planned(1 + group);
+            self.killed.push(KilledProcess {
+                process: self.running.procs[1 + group].what.clone(),
+                step,
+                exit,
+            });
         }
     }
 
@@ -214,7 +234,7 @@ pub(super) fn let_go(running: &mut Running) -> Option<RunError> {
     running.plant_stdin = None;
     let deadline = Instant::now() + Duration::from_secs(5);
     let mut failure = None;
-    for p in &mut running.procs {
+    for p in running.procs.iter_mut().filter(|p| !p.done) {
         loop {
             match p.child.try_wait() {
                 Ok(Some(s)) if !s.success() => {

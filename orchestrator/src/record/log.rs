@@ -109,6 +109,9 @@ pub struct LogHeader {
     pub level: String,
     /// The run's planned events in step order (`[[events]]`, `--event`).
     pub events: Vec<crate::spec::EventInfo>,
+    /// The changes of the tree those events make (slots, parents, failures), per robot, in step
+    /// order ([`crate::record::tree`]); every step with one is recorded.
+    pub changes: Vec<crate::record::tree::TreeChange>,
 }
 
 impl LogHeader {
@@ -147,6 +150,9 @@ struct HeaderJson {
     /// Absent for a run without events.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     events: Vec<crate::spec::EventInfo>,
+    /// Absent for a run whose tree never changes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    tree_changes: Vec<crate::record::tree::TreeChange>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -194,6 +200,7 @@ impl From<&LogHeader> for HeaderJson {
             record: vec![FieldJson::from(&f("step", "<u8", 0))],
             entry: ENTRY_FIELDS.iter().map(FieldJson::from).collect(),
             events: h.events.clone(),
+            tree_changes: h.changes.clone(),
         }
     }
 }
@@ -339,6 +346,7 @@ impl HeaderJson {
             slots: self.robots.iter().map(|r| r.l_d.zip(r.phi_d)).collect(),
             level: self.level,
             events: self.events,
+            changes: self.tree_changes,
         };
         Ok(h)
     }

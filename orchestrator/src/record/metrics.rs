@@ -79,6 +79,21 @@ pub struct ProcessLayout {
     /// Robots whose controllers ran on other machines (`--hosts`); absent when none did.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub hosts: Vec<HostLayout>,
+    /// Agent processes killed as planned, when a `fail` event stopped every robot they hosted;
+    /// absent when none was.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub killed: Vec<KilledProcess>,
+}
+
+/// An agent process the orchestrator killed (SIGKILL) because every robot it hosted failed.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct KilledProcess {
+    /// The process, as errors name it: `agent of robot 5`.
+    pub process: String,
+    /// The first step it had no command for (the last failure of its robots).
+    pub step: u64,
+    /// How it ended, as observed: `killed by signal 9 (SIGKILL)`.
+    pub exit: String,
 }
 
 fn one() -> usize {
@@ -133,8 +148,12 @@ pub struct RobotSummary {
 pub struct FollowerSummary {
     /// Robot id.
     pub id: u32,
-    /// Parent robot id.
+    /// Parent robot id (at the end of the run: a re-parenting changes it).
     pub parent: u32,
+    /// When its controller stopped (a `fail` event) [s]; the errors below are those until then.
+    /// Absent for a follower that ran to the end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failed_s: Option<f64>,
     /// Separation error l - l_d at the last step [px].
     pub final_err_l: f64,
     /// Bearing error wrap(phi - phi_d) at the last step [rad].
@@ -262,16 +281,15 @@ struct FollowerAcc {
     fband_left: bool,
     fband_steps: u64,
     link: LinkAcc,
-    /// Slot changes `(step, l_d, phi_d)` still to come, in step order, and the next one's step
-    /// (`u64::MAX` when none is left).
-    slot_changes: Vec<(u64, f64, f64)>,
-    next_slot: usize,
-    next_slot_step: u64,
+    /// The step of the next event's recovery to start (`u64::MAX` when none is left).
+    next_event_step: u64,
     /// `(settle_l_frac, band_l_frac)`: the bands as fractions of l_d, for a new slot.
     fracs: (f64, f64),
     /// One per event of the run, in step order; the first `started` have begun.
     recoveries: Vec<RecoveryAcc>,
     started: usize,
+    /// The step its controller stopped at (a planned failure): nothing is counted from then.
+    stopped: Option<u64>,
 }
 
 /// Link statistics from the commands' `link_fate` and `parent_age`.
@@ -330,19 +348,6 @@ impl LinkAcc {
     }
 }
 
-/// The slot changes `(step, l_d, phi_d)` of a robot's schedule, in step order.
-fn slot_changes(events: &[agents::schedule::AgentEvent]) -> Vec<(u64, f64, f64)> {
-    let mut v: Vec<_> = events
-        .iter()
-        .filter_map(|e| match e.change {
-            agents::schedule::Change::Slot { l_d, phi_d } => Some((e.step, l_d, phi_d)),
-            _ => None,
-        })
-        .collect();
-    v.sort_by_key(|c| c.0);
-    v
-}
-
 /// The largest of `m` and `x`, where a NaN `x` sticks: a run that blew up must not report a
 /// finite peak.
 #[inline]
@@ -351,18 +356,19 @@ fn max_nan(m: f64, x: f64) -> f64 {
 }
 
 impl FollowerAcc {
-    /// Takes the slot changes due at `step` and starts the recoveries of the events due then.
+    /// Measures against a new parent and slot from now on (a slot or re-parenting event).
+    #[cold]
+    fn retarget(&mut self, parent: usize, (l_d, phi_d): (f64, f64)) {
+        self.parent = parent;
+        self.l_d = l_d;
+        self.phi_d = phi_d;
+        self.band_l = self.fracs.0 * l_d;
+        self.fband.0 = self.fracs.1 * l_d;
+    }
+
+    /// Starts the recoveries of the events due at `step`.
     #[cold]
     fn events_at(&mut self, step: u64) {
-        while let Some(&(k, l_d, phi_d)) = self.slot_changes.get(self.next_slot)
-            && k <= step
-        {
-            self.l_d = l_d;
-            self.phi_d = phi_d;
-            self.band_l = self.fracs.0 * l_d;
-            self.fband.0 = self.fracs.1 * l_d;
-            self.next_slot += 1;
-        }
         while self
             .recoveries
             .get(self.started)
@@ -370,22 +376,14 @@ impl FollowerAcc {
         {
             self.started += 1;
         }
-        let next_event = self
+        self.next_event_step = self
             .recoveries
             .get(self.started)
             .map_or(u64::MAX, |r| r.start);
-        let next_slot = self
-            .slot_changes
-            .get(self.next_slot)
-            .map_or(u64::MAX, |c| c.0);
-        self.next_slot_step = next_event.min(next_slot);
     }
 
     #[inline]
     fn push(&mut self, step: u64, own: &LogEntry, parent: &LogEntry) {
-        if step >= self.next_slot_step {
-            self.events_at(step);
-        }
         // (l, phi) of eq 1 without rotating into the parent's frame: the rotation keeps the
         // length, and the bearing is the world bearing less the parent's heading (one atan2 and
         // one sqrt per follower and step, no sin_cos; equal to `separation_bearing` to rounding).
@@ -419,10 +417,13 @@ impl FollowerAcc {
     }
 
     fn finish(&self, n: u64, dt: f64) -> FollowerSummary {
+        // A follower that failed at step k was counted on steps 0 .. k.
+        let n = self.stopped.map_or(n, |k| n.min(k));
         let rms = |s: f64| if n == 0 { 0.0 } else { (s / n as f64).sqrt() };
         FollowerSummary {
             id: self.id,
             parent: self.parent as u32,
+            failed_s: self.stopped.map(|k| k as f64 * dt),
             final_err_l: self.final_err_l,
             final_err_phi: self.final_err_phi,
             peak_err_l: self.peak_err_l,
@@ -453,6 +454,8 @@ pub struct Metrics {
     dt: f64,
     events: Vec<crate::spec::EventInfo>,
     parents: Vec<Option<u32>>,
+    /// The tree as the run's slot, re-parenting and failure events change it.
+    tree: crate::record::tree::Tree,
     followers: Vec<FollowerAcc>,
     /// The leader's robot index and its reference path.
     leader: Option<(usize, Sampler)>,
@@ -506,9 +509,7 @@ impl Metrics {
                     fband_left: false,
                     fband_steps: 0,
                     link: LinkAcc::default(),
-                    slot_changes: slot_changes(&a.events),
-                    next_slot: 0,
-                    next_slot_step: 0,
+                    next_event_step: 0,
                     fracs: (spec.settle_l_frac, spec.band_l_frac),
                     recoveries: spec
                         .events
@@ -520,17 +521,16 @@ impl Metrics {
                         })
                         .collect(),
                     started: 0,
+                    stopped: None,
                 }),
             }
-        }
-        for f in &mut followers {
-            f.events_at(0);
         }
         Self {
             scenario: spec.name.clone(),
             dt: spec.dt,
             events: spec.events.clone(),
             parents: spec.parents(),
+            tree: crate::record::tree::Tree::of_spec(spec),
             followers,
             leader,
             final_track: 0.0,
@@ -549,7 +549,16 @@ impl Metrics {
     #[inline]
     pub fn push(&mut self, step: u64, entries: &[LogEntry]) {
         assert_eq!(entries.len(), self.parents.len(), "one log entry per robot");
+        if step >= self.tree.next_step {
+            self.tree_changes(step, entries);
+        }
         for f in &mut self.followers {
+            if step >= f.next_event_step {
+                f.events_at(step);
+            }
+            if f.stopped.is_some() {
+                continue;
+            }
             f.push(step, &entries[f.id as usize], &entries[f.parent]);
             if step < self.steps {
                 f.link.push(step, &entries[f.id as usize].cmd);
@@ -574,19 +583,45 @@ impl Metrics {
         self.pushed += 1;
     }
 
+    /// Takes the tree changes due at `step` into the followers' accumulators.
+    #[cold]
+    fn tree_changes(&mut self, step: u64, entries: &[LogEntry]) {
+        for r in self.tree.advance(step, |i| entries[i].state) {
+            let Some(f) = self.followers.iter_mut().find(|f| f.id == r) else {
+                continue;
+            };
+            let r = r as usize;
+            if let Some(k) = self.tree.stopped[r] {
+                f.stopped.get_or_insert(k);
+            }
+            if let (Some(p), Some(slot)) = (self.tree.parent[r], self.tree.slot[r]) {
+                f.retarget(p as usize, slot);
+            }
+        }
+    }
+
+    /// Each robot's parent at the last step pushed (a re-parenting changes it).
+    fn final_parents(&self) -> Vec<Option<u32>> {
+        let mut parents = self.parents.clone();
+        for f in &self.followers {
+            parents[f.id as usize] = Some(f.parent as u32);
+        }
+        parents
+    }
+
     /// The summary of everything pushed so far.
     pub fn finish(self) -> Summary {
         let n = self.pushed;
+        let parents = self.final_parents();
         Summary {
             scenario: self.scenario,
             dt: self.dt,
             steps: self.last_step,
-            robots: self
-                .parents
-                .iter()
+            robots: parents
+                .into_iter()
                 .zip(&self.final_poses)
                 .enumerate()
-                .map(|(i, (&parent, &final_pose))| RobotSummary {
+                .map(|(i, (parent, &final_pose))| RobotSummary {
                     id: i as u32,
                     parent,
                     final_pose,
@@ -615,9 +650,11 @@ impl Metrics {
                     t: e.t,
                     robot: e.robot,
                     what: e.what.clone(),
+                    // A follower whose controller has stopped by the event has no recovery.
                     recovery: self
                         .followers
                         .iter()
+                        .filter(|f| f.stopped.is_none_or(|k| k > e.step))
                         .map(|f| f.recoveries[i].finish(f.id, self.dt))
                         .collect(),
                 })

@@ -18,3 +18,4 @@ pub mod summary;
 pub mod sweep_point;
 pub mod table;
 pub mod traces;
+pub mod tree;

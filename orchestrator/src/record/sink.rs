@@ -3,9 +3,9 @@
 //!
 //! [`LogSink::record`] takes a step's entries by reference (in the multi-process run straight
 //! from the shared-memory sample): it feeds them to [`Metrics`], so the summary always comes from
-//! every step, and copies only the steps that are logged (every `log_every`-th, and the last) into
-//! a recycled buffer for the writer thread, over a bounded crossbeam channel. After warm-up no step
-//! allocates, and the stepping side never waits on the disk unless the writer falls a whole queue
+//! every step, and copies only the steps that are logged (every `log_every`-th, the last, and
+//! every step where the tree changes) into a recycled buffer for the writer thread, over a
+//! bounded crossbeam channel. After warm-up no step allocates, and the stepping side never waits on the disk unless the writer falls a whole queue
 //! behind. A [`Tap`] sees every logged record on the writer thread once it is written (the
 //! figures' traces), so that nothing has to read the log back when the run is over.
 
@@ -78,6 +78,9 @@ pub struct LogSink<T: Tap> {
     dt: f64,
     diverged: Option<Divergence>,
     path: std::path::PathBuf,
+    /// Steps where the tree changes, logged whatever `log_every` says (a new parent's slot may
+    /// be taken from that step's states), last first.
+    forced: Vec<u64>,
 }
 
 impl<T: Tap> LogSink<T> {
@@ -137,6 +140,12 @@ impl<T: Tap> LogSink<T> {
             dt: header.dt,
             diverged: None,
             path: path.to_path_buf(),
+            forced: {
+                let mut v: Vec<u64> = header.changes.iter().map(|c| c.step).collect();
+                v.sort_unstable_by(|a, b| b.cmp(a));
+                v.dedup();
+                v
+            },
         })
     }
 
@@ -148,7 +157,7 @@ impl<T: Tap> LogSink<T> {
         let diverged = crate::record::diverge::check(step, self.dt, entries);
         if diverged.is_none() {
             self.metrics.push(step, entries);
-            if !(step.is_multiple_of(self.every) || step == self.last) {
+            if !(step.is_multiple_of(self.every) || step == self.last || self.forced(step)) {
                 return Recorded::Kept;
             }
         }
@@ -162,6 +171,19 @@ impl<T: Tap> LogSink<T> {
                 Recorded::Diverged
             }
         }
+    }
+
+    /// True when `step` is a step where the tree changes (taking it off the list).
+    #[inline]
+    fn forced(&mut self, step: u64) -> bool {
+        while self.forced.last().is_some_and(|&k| k < step) {
+            self.forced.pop();
+        }
+        if self.forced.last() == Some(&step) {
+            self.forced.pop();
+            return true;
+        }
+        false
     }
 
     fn send(&mut self, step: u64, entries: &[LogEntry]) -> bool {

@@ -38,7 +38,7 @@ pub fn summary_table(s: &Summary) -> String {
     let events = !s.events.is_empty();
     heading(&mut out, events);
     let row =
-        |out: &mut String, f: &FollowerSummary| row(out, f, events.then(|| recovery(s, f.id)));
+        |out: &mut String, f: &FollowerSummary| row(out, f, events.then(|| recovery(s, f)));
     let n = s.followers.len();
     if n <= FULL_TABLE_MAX {
         s.followers.iter().for_each(|f| row(&mut out, f));
@@ -63,7 +63,11 @@ pub fn summary_table(s: &Summary) -> String {
 
 /// Follower `id`'s slowest recovery over the run's events [s], `never` if it did not recover
 /// from one of them.
-fn recovery(s: &Summary, id: u32) -> String {
+fn recovery(s: &Summary, f: &FollowerSummary) -> String {
+    if f.failed_s.is_some() {
+        return "failed".to_owned();
+    }
+    let id = f.id;
     let mut worst = Some(0.0f64);
     for e in &s.events {
         let r = e.recovery.iter().find(|r| r.follower == id);
@@ -212,6 +216,7 @@ mod tests {
         FollowerSummary {
             id,
             parent: id - 1,
+            failed_s: None,
             final_err_l: 0.5,
             final_err_phi: 0.01,
             peak_err_l: 2.0 * rms_err_l,

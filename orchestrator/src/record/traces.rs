@@ -49,6 +49,8 @@ pub(crate) struct Follower {
     in_band_since: Option<u64>,
     /// Whether it was ever outside the band.
     violated: bool,
+    /// The step its controller stopped at (a `fail` event): no error from then on.
+    pub(crate) stopped: Option<u64>,
 }
 
 /// The thinned series of a run, sample-major (`sample * robots + robot`).
@@ -56,8 +58,8 @@ pub(crate) struct Follower {
 pub(crate) struct Traces {
     pub(crate) robots: usize,
     pub(crate) followers: Vec<Follower>,
-    /// Planned slot changes `(step, follower index, l_d, phi_d)` not yet reached, last first.
-    slot_changes: Vec<(u64, usize, f64, f64)>,
+    /// The tree as the run's events change it (slots, parents, failures).
+    tree: crate::record::tree::Tree,
     /// How many of the followers' errors are kept as lines.
     pub(crate) err_lines: usize,
     dynamic: bool,
@@ -79,6 +81,12 @@ pub(crate) struct Traces {
     pub(crate) env: Vec<[f64; 2]>,
     /// `(m_hat [kg], I_hat [kg px^2])` per sample and robot (NaN where a record has no command).
     pub(crate) est: Vec<[f64; 2]>,
+    /// Each follower's parent at the start, by follower index.
+    first_parent: Vec<usize>,
+    /// Re-parentings `(t [s], follower index, new parent)`, in time order.
+    reparented: Vec<(f64, usize, usize)>,
+    /// Planned failures `(robot, t [s], pose (x, y, theta) at that step)`, in time order.
+    pub(crate) failures: Vec<(usize, f64, [f64; 3])>,
 }
 
 /// The traces of a run gathered record by record as its log streams past: on the log sink's
@@ -95,12 +103,11 @@ pub struct TraceTap {
 impl TraceTap {
     /// An empty tap for the log `header` of a run of `spec`.
     pub fn new(header: LogHeader, spec: &RunSpec) -> Self {
-        let mut traces = Traces::new(
+        let traces = Traces::new(
             &header,
             spec.plant.level == Level::Dynamic,
             (spec.settle_l_frac, spec.settle_phi),
         );
-        traces.plan_slot_changes(spec);
         Self {
             header,
             traces,
@@ -153,6 +160,7 @@ impl Traces {
                     phi_d: *phi_d,
                     in_band_since: None,
                     violated: false,
+                    stopped: None,
                 }),
                 _ => None,
             })
@@ -164,7 +172,7 @@ impl Traces {
         let max_points = (POINT_BUDGET / robots.max(1)).clamp(MIN_POINTS, MAX_POINTS) & !1;
         Self {
             robots,
-            slot_changes: Vec::new(),
+            tree: crate::record::tree::Tree::new(h.parents.clone(), h.slots.clone(), h.changes.clone()),
             err_lines: followers.len().min(ERROR_LINES),
             followers,
             dynamic,
@@ -177,22 +185,31 @@ impl Traces {
             err: Vec::new(),
             env: Vec::new(),
             est: Vec::new(),
+            first_parent: Vec::new(),
+            reparented: Vec::new(),
+            failures: Vec::new(),
         }
+        .with_first_parents()
     }
 
-    /// The slot changes of `spec`'s events (`robot=K l_d=...`): the errors follow each from the
-    /// first record at or after its step.
-    pub(crate) fn plan_slot_changes(&mut self, spec: &RunSpec) {
-        let mut changes = Vec::new();
-        for (j, f) in self.followers.iter().enumerate() {
-            for e in spec.agents.get(f.id).map_or(&[][..], |a| &a.events[..]) {
-                if let agents::schedule::Change::Slot { l_d, phi_d } = e.change {
-                    changes.push((e.step, j, l_d, phi_d));
-                }
-            }
-        }
-        changes.sort_by_key(|c| std::cmp::Reverse(c.0));
-        self.slot_changes = changes;
+    fn with_first_parents(mut self) -> Self {
+        self.first_parent = self.followers.iter().map(|f| f.parent).collect();
+        self
+    }
+
+    /// Follower `j`'s parent at time `t` [s].
+    pub(crate) fn parent_at(&self, j: usize, t: f64) -> usize {
+        self.reparented
+            .iter()
+            .rev()
+            .find(|&&(tc, jc, _)| jc == j && tc <= t)
+            .map_or(self.first_parent[j], |c| c.2)
+    }
+
+    /// True when follower `j`'s controller has stopped by time `t` [s].
+    pub(crate) fn stopped_at(&self, j: usize, t: f64) -> bool {
+        let id = self.followers[j].id;
+        self.failures.iter().any(|&(r, tf, _)| r == id && tf <= t)
     }
 
     pub(crate) fn samples(&self) -> usize {
@@ -212,7 +229,7 @@ impl Traces {
             self.skip = self.stride - 1;
         } else {
             self.skip -= 1;
-            let env = self.errors(rec, false);
+            let env = self.errors(rec, false, dt);
             if let Some(last) = self.env.last_mut() {
                 *last = [max_nan(last[0], env[0]), max_nan(last[1], env[1])];
             }
@@ -234,22 +251,25 @@ impl Traces {
                 });
             }
         }
-        let env = self.errors(rec, true);
+        let env = self.errors(rec, true, dt);
         self.env.push(env);
     }
 
     /// The envelope of the followers' errors at `rec`, pushing the drawn lines' errors if `keep`;
     /// follows each follower in and out of its settling band.
-    fn errors(&mut self, rec: &StepRecord, keep: bool) -> [f64; 2] {
-        while let Some(&(k, j, l_d, phi_d)) = self.slot_changes.last()
-            && k <= rec.step
-        {
-            (self.followers[j].l_d, self.followers[j].phi_d) = (l_d, phi_d);
-            self.slot_changes.pop();
+    fn errors(&mut self, rec: &StepRecord, keep: bool, dt: f64) -> [f64; 2] {
+        if rec.step >= self.tree.next_step {
+            self.tree_changes(rec, dt);
         }
         let mut env = [0.0_f64; 2];
         let (frac, band_phi) = self.settle;
         for (j, f) in self.followers.iter_mut().enumerate() {
+            if f.stopped.is_some() {
+                if keep && j < self.err_lines {
+                    self.err.push([f64::NAN; 2]);
+                }
+                continue;
+            }
             let (l, phi) =
                 separation_bearing(&rec.entries[f.id].state, &rec.entries[f.parent].state);
             let e = [l - f.l_d, wrap(phi - f.phi_d)];
@@ -266,6 +286,30 @@ impl Traces {
             }
         }
         env
+    }
+
+    /// Takes the tree changes due at `rec`'s step into the followers.
+    #[cold]
+    fn tree_changes(&mut self, rec: &StepRecord, dt: f64) {
+        let t = rec.step as f64 * dt;
+        for r in self.tree.advance(rec.step, |i| rec.entries[i].state) {
+            let r = r as usize;
+            let Some(j) = self.followers.iter().position(|f| f.id == r) else {
+                continue;
+            };
+            let f = &mut self.followers[j];
+            if f.stopped.is_none() && self.tree.stopped[r].is_some() {
+                f.stopped = self.tree.stopped[r];
+                let s = rec.entries[r].state;
+                self.failures.push((r, t, [s.x, s.y, s.theta]));
+            }
+            if let (Some(p), Some((l_d, phi_d))) = (self.tree.parent[r], self.tree.slot[r]) {
+                if p as usize != f.parent {
+                    self.reparented.push((t, j, p as usize));
+                }
+                (f.parent, f.l_d, f.phi_d) = (p as usize, l_d, phi_d);
+            }
+        }
     }
 
     /// Time from which follower `j` stays in its settling band to the end [s] (0 if it never

@@ -94,6 +94,7 @@ pub fn log_header(spec: &RunSpec, log_every: u64) -> LogHeader {
             Level::Dynamic => "dynamic".into(),
         },
         events: spec.events.clone(),
+        changes: crate::record::tree::changes_of(spec),
     }
 }
 

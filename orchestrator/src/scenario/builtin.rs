@@ -47,6 +47,11 @@ pub(super) const BUILTIN: &[(&str, &str, &str)] = &[
         include_str!("../../../scenarios/chain-10-outage.toml"),
     ),
     (
+        "chain-10-failure",
+        "chain-10 in formation; robot 5 fails at 30 s and stops, robots 6-9 re-form behind robot 4.",
+        include_str!("../../../scenarios/chain-10-failure.toml"),
+    ),
+    (
         "chain-100",
         "The chain-10 start pattern for 100 robots, written with the [formation] shorthand.",
         include_str!("../../../scenarios/chain-100.toml"),
@@ -96,7 +101,14 @@ mod tests {
                 Agent::new(a).unwrap();
             }
             assert_eq!(spec.dt, 0.0005);
-            assert_eq!(spec.plant.level, Level::Dynamic);
+            // The paper's level, but for the failure: a robot with no torque and no friction
+            // would roll on in its slot, so that one stops at the kinematic level.
+            let level = if *name == "chain-10-failure" {
+                Level::Kinematic
+            } else {
+                Level::Dynamic
+            };
+            assert_eq!(spec.plant.level, level, "{name}");
         }
     }
 

@@ -10,8 +10,14 @@
 //!
 //! [[events]]
 //! t = "30s"
-//! robot = 4           # robot 4's slot: l_d, phi_d
-//! l_d = 80
+//! robot = 4           # robot 4's slot: l_d, phi_d; and its parent (re-parenting: with no
+//! l_d = 80            #   l_d and phi_d, the slot is where robot 4 is at t)
+//!
+//! [[events]]
+//! t = "40s"
+//! fail = 5            # robot 5's controller stops for good (its process is killed)
+//! orphans = "grandparent"   # its followers follow its parent from where they are ("stay":
+//!                           #   they keep following the stopped robot)
 //! ```
 //! `--event "t=20s link=3 outage=true"` takes the same fields as `key=value` words. Events of one
 //! step and target are merged (setting one field twice at a step is an error), and the resolved
@@ -34,6 +40,7 @@ use super::net::default_max_delay;
 use super::output::ResolvedJitter;
 use super::raw::{RawJitter, RawLoss};
 use super::resolve::Robot;
+use super::tree::{Orphans, Tree};
 use crate::spec::EventInfo;
 
 /// `[[events]]`: one change of a run at time `t`. Exactly one target: `link` or `robot`.
@@ -45,8 +52,15 @@ pub(super) struct RawEvent {
     pub(super) t: Option<Spanned<RawTime>>,
     /// Target: the follower whose link from its parent changes (the link fields below).
     pub(super) link: Option<Spanned<i64>>,
-    /// Target: the follower whose slot changes (`l_d`, `phi_d`).
+    /// Target: the follower whose slot changes (`l_d`, `phi_d`) or that takes a new `parent`.
     pub(super) robot: Option<Spanned<i64>>,
+    /// Target: the follower whose controller stops for good at `t` (a failure).
+    pub(super) fail: Option<Spanned<i64>>,
+    /// With `fail`: `"grandparent"` (default) or `"stay"`, what its followers do.
+    pub(super) orphans: Option<Spanned<String>>,
+    /// With `robot`: its new parent. With neither `l_d` nor `phi_d`, the new slot is the
+    /// robot's separation and bearing to it at `t`; else both are given.
+    pub(super) parent: Option<Spanned<i64>>,
     /// New fixed delay, as `[network] latency`.
     pub(super) latency: Option<Spanned<Dur>>,
     /// New jitter, as `[network] jitter`.
@@ -105,6 +119,12 @@ pub(super) struct ResolvedEvent {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub(super) robot: Option<u32>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) fail: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) orphans: Option<Orphans>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) parent: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub(super) latency: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub(super) reorder: Option<bool>,
@@ -129,12 +149,13 @@ pub(super) struct ResolvedEvent {
 enum Target {
     Link(usize),
     Slot(usize),
+    Fail(usize),
 }
 
 impl Target {
     fn robot(self) -> usize {
         match self {
-            Target::Link(r) | Target::Slot(r) => r,
+            Target::Link(r) | Target::Slot(r) | Target::Fail(r) => r,
         }
     }
 }
@@ -151,6 +172,8 @@ struct Fields {
     outage: Option<bool>,
     l_d: Option<f64>,
     phi_d: Option<f64>,
+    parent: Option<i64>,
+    orphans: Option<Orphans>,
 }
 
 /// Where an event was written, for its errors.
@@ -165,6 +188,8 @@ enum Origin<'a> {
 /// One event, checked on its own.
 struct Parsed<'a> {
     step: u64,
+    /// The event's whole table.
+    span: Range<usize>,
     target: Target,
     fields: Fields,
     /// Every field given, with its span.
@@ -330,37 +355,55 @@ fn parse_one<'a>(
     let slot_spans = [
         ("l_d", sp(raw.l_d.as_ref().map(Spanned::span))),
         ("phi_d", sp(raw.phi_d.as_ref().map(Spanned::span))),
+        ("parent", sp(raw.parent.as_ref().map(Spanned::span))),
     ];
+    let fail_spans = [("orphans", sp(raw.orphans.as_ref().map(Spanned::span)))];
     let present =
         |list: &[(&'static str, Option<Range<usize>>)]| -> Vec<(&'static str, Range<usize>)> {
             list.iter()
                 .filter_map(|(n, s)| s.clone().map(|s| (*n, s)))
                 .collect()
         };
-    let mut given = present(&link_spans);
-    let link_fields = given.len();
-    given.extend(present(&slot_spans));
+    let (link, slot, fail) = (
+        present(&link_spans),
+        present(&slot_spans),
+        present(&fail_spans),
+    );
     let wrong = match target {
-        Target::Link(_) => given[link_fields..]
-            .first()
-            .map(|g| (g, "a slot field: give `robot = ID`")),
-        Target::Slot(_) => given[..link_fields]
-            .first()
-            .map(|g| (g, "a link field: give `link = ID`")),
+        Target::Link(_) => slot.first().or(fail.first()),
+        Target::Slot(_) => link.first().or(fail.first()),
+        Target::Fail(_) => link.first().or(slot.first()),
     };
-    if let Some(((name, s), what)) = wrong {
+    if let Some((name, s)) = wrong {
+        let what = match *name {
+            "orphans" => "a failure's field: give `fail = ID`",
+            "l_d" | "phi_d" | "parent" => "a slot field: give `robot = ID`",
+            _ => "a link field: give `link = ID`",
+        };
         return Err(cx.at(s.clone(), join(at, name), format!("is {what} for it")));
     }
-    if given.is_empty() {
+    let given: Vec<_> = [link, slot, fail].concat();
+    if given.is_empty() && !matches!(target, Target::Fail(_)) {
         return Err(cx.at(
             span,
             at.to_owned(),
             "sets nothing; an event needs a field to set",
         ));
     }
+    if let Some(p) = &raw.parent
+        && raw.l_d.is_some() != raw.phi_d.is_some()
+    {
+        return Err(cx.at(
+            p.span(),
+            join(at, "parent"),
+            "with a new parent, give both l_d and phi_d (the new slot) or neither (the slot is \
+             where the robot is at t)",
+        ));
+    }
     let fields = fields(cx, raw, at, clock)?;
     Ok(Parsed {
         step,
+        span,
         target,
         fields,
         given,
@@ -409,25 +452,30 @@ fn target(
     at: &str,
     robots: &[Robot],
 ) -> Result<Target, ScenarioError> {
-    let (id, name, make): (&Spanned<i64>, &str, fn(usize) -> Target) = match (&raw.link, &raw.robot)
-    {
-        (Some(l), None) => (l, "link", Target::Link),
-        (None, Some(r)) => (r, "robot", Target::Slot),
-        (Some(_), Some(r)) => {
-            return Err(cx.at(
-                r.span(),
-                join(at, "robot"),
-                "an event has one target: `link = ID` or `robot = ID`, not both",
-            ));
-        }
-        (None, None) => {
-            return Err(cx.at(
-                span.clone(),
-                at.to_owned(),
-                "names no target; give `link = ID` (its link fields) or `robot = ID` (its slot)",
-            ));
-        }
+    let named = [
+        raw.link.as_ref().map(|v| (v, "link", Target::Link as fn(usize) -> Target)),
+        raw.robot.as_ref().map(|v| (v, "robot", Target::Slot as fn(usize) -> Target)),
+        raw.fail.as_ref().map(|v| (v, "fail", Target::Fail as fn(usize) -> Target)),
+    ];
+    let mut named = named.into_iter().flatten();
+    let Some((id, name, make)) = named.next() else {
+        return Err(cx.at(
+            span.clone(),
+            at.to_owned(),
+            "names no target; give `link = ID` (its link fields), `robot = ID` (its slot or \
+             parent) or `fail = ID` (a failure)",
+        ));
     };
+    if let Some((second, other, _)) = named.next() {
+        return Err(cx.at(
+            second.span(),
+            join(at, other),
+            format!(
+                "an event has one target: `link = ID`, `robot = ID` or `fail = ID`; this one \
+                 names `{name}` already"
+            ),
+        ));
+    }
     let n = robots.len();
     let v = *id.get_ref();
     let field = join(at, name);
@@ -436,10 +484,17 @@ fn target(
         Ok(r) if r < n => Err(cx.at(
             id.span(),
             field,
-            format!(
-                "robot {r} is the leader, which has no {name}; a follower is 1 ..= {}",
-                n - 1
-            ),
+            match name {
+                "fail" => format!(
+                    "robot {r} is the leader, and a run has no rule for who would lead after it; \
+                     a follower may fail (1 ..= {})",
+                    n - 1
+                ),
+                _ => format!(
+                    "robot {r} is the leader, which has no {name}; a follower is 1 ..= {}",
+                    n - 1
+                ),
+            },
         )),
         _ => Err(cx.at(
             id.span(),
@@ -494,22 +549,42 @@ fn fields(cx: &Cx, raw: &RawEvent, at: &str, clock: Clock) -> Result<Fields, Sce
         outage: raw.outage.as_ref().map(|v| *v.get_ref()),
         l_d,
         phi_d: raw.phi_d.as_ref().map(|v| v.get_ref().0),
+        parent: raw.parent.as_ref().map(|v| *v.get_ref()),
+        orphans: raw
+            .orphans
+            .as_ref()
+            .map(|o| {
+                Orphans::parse(o.get_ref()).map_err(|what| cx.at(o.span(), join(at, "orphans"), what))
+            })
+            .transpose()?,
     })
 }
 
-/// The fields an event group sets, and where each was given.
-type Group<'a> = (Fields, Vec<(&'static str, Origin<'a>)>);
+/// The fields an event group sets, where each was given, and its first event (origin, span).
+type Group<'a> = (
+    Fields,
+    Vec<(&'static str, Origin<'a>)>,
+    Option<(Origin<'a>, Range<usize>)>,
+);
+
+/// The events of one step and target, merged.
+struct Merged<'a> {
+    step: u64,
+    target: Target,
+    fields: Fields,
+    /// Where its first event was written, for the errors found in step order.
+    origin: Origin<'a>,
+    span: Range<usize>,
+}
 
 /// Events merged per step and target, in `(step, target)` order; a field set twice at one step
 /// is an error at the second.
-fn merge<'a>(
-    cx: &Cx,
-    mut parsed: Vec<Parsed<'a>>,
-) -> Result<Vec<(u64, Target, Fields)>, ScenarioError> {
+fn merge<'a>(cx: &Cx, mut parsed: Vec<Parsed<'a>>) -> Result<Vec<Merged<'a>>, ScenarioError> {
     parsed.sort_by_key(|p| p.step);
     let mut groups: BTreeMap<(u64, Target), Group<'a>> = BTreeMap::new();
     for p in parsed {
-        let (into, seen) = groups.entry((p.step, p.target)).or_default();
+        let (into, seen, first) = groups.entry((p.step, p.target)).or_default();
+        first.get_or_insert_with(|| (p.origin, p.span.clone()));
         for (name, span) in &p.given {
             if let Some((_, first)) = seen.iter().find(|(n, _)| n == name) {
                 let first = match first {
@@ -533,7 +608,16 @@ fn merge<'a>(
     }
     Ok(groups
         .into_iter()
-        .map(|((s, t), (f, _))| (s, t, f))
+        .map(|((step, target), (fields, _, first))| {
+            let (origin, span) = first.expect("a group has an event");
+            Merged {
+                step,
+                target,
+                fields,
+                origin,
+                span,
+            }
+        })
         .collect())
 }
 
@@ -543,69 +627,52 @@ fn lay_over(a: &mut Fields, b: &Fields) {
         ($($f:ident),*) => { $( a.$f = b.$f.or(a.$f); )* };
     }
     or!(
-        latency, jitter, loss, reorder, stale, max_delay, outage, l_d, phi_d
+        latency, jitter, loss, reorder, stale, max_delay, outage, l_d, phi_d, parent, orphans
     );
 }
 
-/// Every robot's current link, stale policy and slot, advanced event by event.
+/// Every robot's link, stale policy, slot and parent as the events so far have left them.
+struct Now {
+    follow: Vec<Option<super::resolve::Follow>>,
+    /// The slot was taken at run time (a re-parenting without l_d and phi_d): at that step.
+    slot_at_run_time: Vec<Option<u64>>,
+    tree: Tree,
+}
+
+/// Every robot's current link, stale policy, slot and parent, advanced event by event.
 fn build(
     cx: &Cx,
-    groups: &[(u64, Target, Fields)],
+    groups: &[Merged],
     robots: &[Robot],
     clock: Clock,
 ) -> Result<Events, ScenarioError> {
-    let mut now: Vec<_> = robots.iter().map(|r| r.follow).collect();
+    let follow: Vec<_> = robots.iter().map(|r| r.follow).collect();
+    let mut now = Now {
+        tree: Tree::new(follow.iter().map(|f| f.map(|f| f.parent)).collect()),
+        slot_at_run_time: vec![None; robots.len()],
+        follow,
+    };
     let mut out = Events {
         schedules: vec![Vec::new(); robots.len()],
         ..Events::default()
     };
-    for &(step, target, ref f) in groups {
-        let r = target.robot();
-        let cur = now[r].as_mut().expect("targets are followers");
+    for g in groups {
+        let (step, r) = (g.step, g.target.robot());
+        let at = |field: &str, what: String| error_at(cx, g.origin, g.span.clone(), field, what);
+        let name = match g.target {
+            Target::Link(_) => "link",
+            Target::Slot(_) => "robot",
+            Target::Fail(_) => "fail",
+        };
+        now.tree.alive(r, step).map_err(|e| at(name, e))?;
         let mut res = ResolvedEvent {
             t: format!("{step} steps"),
             ..ResolvedEvent::default()
         };
-        let mut push = |change| out.schedules[r].push(AgentEvent { step, change });
-        match target {
-            Target::Link(_) => {
-                res.link = Some(r as u32);
-                let sets_model = f.latency.is_some()
-                    || f.jitter.is_some()
-                    || f.loss.is_some()
-                    || f.reorder.is_some()
-                    || f.max_delay.is_some();
-                if sets_model {
-                    let link = new_link(cx, &cur.link, f, r, step, clock)?;
-                    cur.link = link;
-                    push(Change::Link(link));
-                    res.latency = f.latency.map(|d| format!("{d} steps"));
-                    res.jitter = f.jitter.map(ResolvedJitter::new);
-                    res.loss = f.loss;
-                    res.reorder = f.reorder;
-                    res.max_delay = Some(format!("{} steps", link.max_delay));
-                }
-                if let Some(s) = f.stale {
-                    cur.stale = s;
-                    push(Change::Stale(s));
-                    res.stale = Some(s);
-                }
-                if let Some(o) = f.outage {
-                    push(Change::Outage(o));
-                    res.outage = Some(o);
-                }
-            }
-            Target::Slot(_) => {
-                res.robot = Some(r as u32);
-                cur.l_d = f.l_d.unwrap_or(cur.l_d);
-                cur.phi_d = f.phi_d.unwrap_or(cur.phi_d);
-                push(Change::Slot {
-                    l_d: cur.l_d,
-                    phi_d: cur.phi_d,
-                });
-                res.l_d = f.l_d;
-                res.phi_d = f.phi_d;
-            }
+        match g.target {
+            Target::Link(_) => link_event(cx, g, &mut now, &mut out, &mut res, clock)?,
+            Target::Slot(_) => slot_event(g, &mut now, &mut out, &mut res).map_err(|(f, e)| at(f, e))?,
+            Target::Fail(_) => fail_event(g, &mut now, &mut out, &mut res).map_err(|e| at(name, e))?,
         }
         out.infos.push(EventInfo {
             step,
@@ -616,6 +683,121 @@ fn build(
         out.resolved.push(res);
     }
     Ok(out)
+}
+
+/// A link event: the follower's link model, stale policy and outage.
+fn link_event(
+    cx: &Cx,
+    g: &Merged,
+    now: &mut Now,
+    out: &mut Events,
+    res: &mut ResolvedEvent,
+    clock: Clock,
+) -> Result<(), ScenarioError> {
+    let (step, r, f) = (g.step, g.target.robot(), &g.fields);
+    let cur = now.follow[r].as_mut().expect("targets are followers");
+    let mut push = |change| out.schedules[r].push(AgentEvent { step, change });
+    res.link = Some(r as u32);
+    let sets_model = f.latency.is_some()
+        || f.jitter.is_some()
+        || f.loss.is_some()
+        || f.reorder.is_some()
+        || f.max_delay.is_some();
+    if sets_model {
+        let link = new_link(cx, &cur.link, f, r, step, clock)?;
+        cur.link = link;
+        push(Change::Link(link));
+        res.latency = f.latency.map(|d| format!("{d} steps"));
+        res.jitter = f.jitter.map(ResolvedJitter::new);
+        res.loss = f.loss;
+        res.reorder = f.reorder;
+        res.max_delay = Some(format!("{} steps", link.max_delay));
+    }
+    if let Some(s) = f.stale {
+        cur.stale = s;
+        push(Change::Stale(s));
+        res.stale = Some(s);
+    }
+    if let Some(o) = f.outage {
+        push(Change::Outage(o));
+        res.outage = Some(o);
+    }
+    Ok(())
+}
+
+/// A slot event: the follower's slot, and its parent (re-parenting). The error names its field.
+fn slot_event(
+    g: &Merged,
+    now: &mut Now,
+    out: &mut Events,
+    res: &mut ResolvedEvent,
+) -> Result<(), (&'static str, String)> {
+    let (step, r, f) = (g.step, g.target.robot(), &g.fields);
+    res.robot = Some(r as u32);
+    res.l_d = f.l_d;
+    res.phi_d = f.phi_d;
+    let both = f.l_d.zip(f.phi_d);
+    if let Some(p) = f.parent {
+        let p = now.tree.reparent(r, p, step).map_err(|e| ("parent", e))?;
+        res.parent = Some(p as u32);
+        if let (Some(cur), Some((l_d, phi_d))) = (now.follow[r].as_mut(), both) {
+            (cur.l_d, cur.phi_d) = (l_d, phi_d);
+        }
+        now.slot_at_run_time[r] = both.is_none().then_some(step);
+        let change = Change::Parent {
+            parent: p as u32,
+            slot: both,
+        };
+        out.schedules[r].push(AgentEvent { step, change });
+        return Ok(());
+    }
+    if let (Some(k), None) = (now.slot_at_run_time[r], both) {
+        let field = if f.l_d.is_some() { "l_d" } else { "phi_d" };
+        return Err((
+            field,
+            format!(
+                "robot {r}'s slot is where it was at step {k} (a new parent without l_d and \
+                 phi_d), known only when the run is there; give both l_d and phi_d"
+            ),
+        ));
+    }
+    let cur = now.follow[r].as_mut().expect("targets are followers");
+    cur.l_d = f.l_d.unwrap_or(cur.l_d);
+    cur.phi_d = f.phi_d.unwrap_or(cur.phi_d);
+    now.slot_at_run_time[r] = None;
+    let change = Change::Slot {
+        l_d: cur.l_d,
+        phi_d: cur.phi_d,
+    };
+    out.schedules[r].push(AgentEvent { step, change });
+    Ok(())
+}
+
+/// A failure: the robot's controller stops, and its followers follow `orphans`.
+fn fail_event(
+    g: &Merged,
+    now: &mut Now,
+    out: &mut Events,
+    res: &mut ResolvedEvent,
+) -> Result<(), String> {
+    let (step, r) = (g.step, g.target.robot());
+    let orphans = g.fields.orphans.unwrap_or_default();
+    let (children, gp) = now.tree.fail(r, step, orphans)?;
+    res.fail = Some(r as u32);
+    res.orphans = Some(orphans);
+    out.schedules[r].push(AgentEvent {
+        step,
+        change: Change::Fail,
+    });
+    for c in children {
+        now.slot_at_run_time[c] = Some(step);
+        let change = Change::Parent {
+            parent: gp as u32,
+            slot: None,
+        };
+        out.schedules[c].push(AgentEvent { step, change });
+    }
+    Ok(())
 }
 
 /// The link after an event that sets some of its model's fields: `max_delay` as given (at least
@@ -657,9 +839,12 @@ fn new_link(
 
 /// An event in the command line's syntax, target first: `link=3 outage=true`.
 fn what(res: &ResolvedEvent) -> String {
-    const ORDER: [&str; 11] = [
+    const ORDER: [&str; 14] = [
         "link",
         "robot",
+        "fail",
+        "orphans",
+        "parent",
         "latency",
         "jitter",
         "loss",

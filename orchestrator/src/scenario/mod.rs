@@ -89,6 +89,9 @@ mod reference;
 mod resolve;
 #[cfg(test)]
 mod test_util;
+mod tree;
+#[cfg(test)]
+mod tree_events_tests;
 mod validate;
 
 use std::path::Path as FsPath;

@@ -267,7 +267,8 @@ impl Figure {
         for j in 0..tr.err_lines {
             let points = tr
                 .error_series(j, c)
-                .map(|(t, e)| (t, e.abs().min(scale.hi)));
+                // A NaN (a follower that has failed) stays a gap, not the top of the panel.
+                .map(|(t, e)| (t, if e.is_nan() { e } else { e.abs().min(scale.hi) }));
             let runs = if scale.log {
                 split_below(points, scale.lo)
             } else {
@@ -293,6 +294,9 @@ impl Figure {
         let st = &self.st;
         for j in 0..self.traces.err_lines {
             let Some(ts) = self.settling[j] else { continue };
+            if self.traces.followers[j].stopped.is_some() {
+                continue; // a follower that failed settles nowhere
+            }
             let pen = self.error_pen(j);
             let b = scale.clamp(self.band(c, j));
             let drop = Pen::new(pen.colour, st.ipx(0.6), Stroke::Dotted);

@@ -222,6 +222,20 @@ fn read_traces(log: &Path, spec: &RunSpec) -> Result<TraceTap, PlotError> {
     Ok(tap)
 }
 
+/// `what` with every number of more than four decimals rounded to four: `phi_d=2.6180`.
+fn short_numbers(what: &str) -> String {
+    what.split(' ')
+        .map(|word| match word.split_once('=') {
+            Some((k, v)) if v.split_once('.').is_some_and(|(_, d)| d.len() > 4) => {
+                v.parse::<f64>()
+                    .map_or_else(|_| word.to_owned(), |x| format!("{k}={x:.4}"))
+            }
+            _ => word.to_owned(),
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// Which figure to draw.
 #[derive(Debug, Clone, Copy)]
 enum Kind {
@@ -330,7 +344,7 @@ impl Figure {
             events: header
                 .events
                 .iter()
-                .map(|e| (e.t, e.what.clone()))
+                .map(|e| (e.t, short_numbers(&e.what)))
                 .collect(),
         }
     }

@@ -26,6 +26,7 @@ fn header(spec: &RunSpec, log_every: u64) -> LogHeader {
         }
         .into(),
         events: spec.events.clone(),
+        changes: crate::record::tree::changes_of(&spec),
     }
 }
 
@@ -125,6 +126,7 @@ fn long_logs_are_thinned_to_at_most_max_points_and_keep_the_last_step() {
         slots: spec.slots(),
         level: "dynamic".into(),
         events: Vec::new(),
+        changes: Vec::new(),
     };
     let mut tr = Traces::new(&header, true, (0.05, 0.05));
     let mut pending = None;
@@ -181,6 +183,7 @@ fn many_followers_get_lines_for_the_first_ten_and_an_envelope() {
         slots: spec.slots(),
         level: "kinematic".into(),
         events: Vec::new(),
+        changes: Vec::new(),
     };
     let mut w = LogWriter::create(&dir.join("log.bin"), &header).unwrap();
     for k in 0..=spec.steps {
@@ -247,6 +250,7 @@ fn write_errors_log(
         }
         .into(),
         events: spec.events.clone(),
+        changes: crate::record::tree::changes_of(&spec),
     };
     let slots = spec.slots();
     let mut w = LogWriter::create(path, &header).unwrap();

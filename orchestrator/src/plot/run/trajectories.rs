@@ -146,10 +146,12 @@ impl Figure {
                 joined,
             )?;
         }
-        // Formation links at the pose instants.
+        // Formation links at the pose instants, as the tree was then (a failed robot has none).
         for &k in &instants {
-            chart.draw_series(tr.followers.iter().map(|f| {
-                let (a, b) = (tr.pose(k, f.id), tr.pose(k, f.parent));
+            let t = tr.t[k];
+            let linked = (0..tr.followers.len()).filter(|&j| !tr.stopped_at(j, t));
+            chart.draw_series(linked.map(|j| {
+                let (a, b) = (tr.pose(k, tr.followers[j].id), tr.pose(k, tr.parent_at(j, t)));
                 PathElement::new(vec![(a[0], a[1]), (b[0], b[1])], MID.stroke_width(1))
             }))?;
         }
@@ -174,7 +176,27 @@ impl Figure {
                 self.colours[i].stroke_width(st.line()),
             )
         }))?;
-        self.poses(&chart, &instants, size)
+        self.poses(&chart, &instants, size)?;
+        self.failure_marks(&chart, size)
+    }
+
+    /// A cross in the robot's colour, edged in black, where each planned failure happened.
+    fn failure_marks<DB: DrawingBackend>(&self, chart: &Chart<'_, DB>, size: f64) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        for &(r, _, p) in &self.traces.failures {
+            let outline: Vec<(f64, f64)> = cross(1.0)
+                .iter()
+                .map(|&(x, y)| (p[0] + 1.3 * size * x, p[1] + 1.3 * size * y))
+                .collect();
+            let area = chart.plotting_area();
+            area.draw(&Polygon::new(outline.clone(), self.colours[r].filled()))?;
+            let mut closed = outline;
+            closed.push(closed[0]);
+            area.draw(&PathElement::new(closed, DARK.stroke_width(1)))?;
+        }
+        Ok(())
     }
 
     /// Triangles pointing along the heading at the pose `instants`, `size` long in data units so
@@ -233,6 +255,44 @@ impl Figure {
             .collect();
         let poses = format!("pose at t = {} s", times.join(", "));
         entries.push((poses, Swatch::Triangle(DARK)));
+        if !tr.failures.is_empty() {
+            let px = self.st.px(4.5);
+            let mark: Vec<(i32, i32)> = cross(px)
+                .iter()
+                .map(|&(x, y)| (x.round() as i32, -y.round() as i32))
+                .collect();
+            let text = tr
+                .failures
+                .iter()
+                .map(|&(r, t, _)| format!("{} at {t:.1} s", Self::label(r)))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let pen = Pen::new(DARK, 0, Stroke::Solid);
+            entries.push((format!("failure: {text}"), Swatch::Marker(pen, mark, true)));
+        }
         Legend { entries }
     }
+}
+
+/// The outline of a cross (an x) of half-size `r`: two bars of a third of its size, at 45 deg.
+fn cross(r: f64) -> Vec<(f64, f64)> {
+    let w = r / 3.0;
+    let plus = [
+        (w, r),
+        (w, w),
+        (r, w),
+        (r, -w),
+        (w, -w),
+        (w, -r),
+        (-w, -r),
+        (-w, -w),
+        (-r, -w),
+        (-r, w),
+        (-w, w),
+        (-w, r),
+    ];
+    let (s, c) = std::f64::consts::FRAC_PI_4.sin_cos();
+    plus.iter()
+        .map(|&(x, y)| ((x * c - y * s) / 1.2, (x * s + y * c) / 1.2))
+        .collect()
 }

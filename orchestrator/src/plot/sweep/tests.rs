@@ -20,6 +20,7 @@ fn summary(lat: f64, loss: f64, seed: u64, n: u32) -> Summary {
             FollowerSummary {
                 id,
                 parent: id - 1,
+                failed_s: None,
                 final_err_l: 0.1 * e,
                 final_err_phi: 0.01 * e,
                 peak_err_l: 4.0 * e,

@@ -107,6 +107,8 @@ impl LocalRun {
             per_process,
             publishers: m,
             wake: Wake::Futex,
+            // The orchestrator refuses events that stop a robot in a run with hosts.
+            departures: Vec::new(),
         };
         let common = AgentCommon {
             prefix: &prefix,

@@ -18,7 +18,7 @@ pub fn csv_header() -> String {
 /// Writes the CSV table.
 pub struct CsvSink<W: Write> {
     out: W,
-    header: LogHeader,
+    tree: crate::record::tree::Tree,
     clock: Clock,
     rows: u64,
 }
@@ -29,7 +29,7 @@ impl<W: Write> CsvSink<W> {
         writeln!(out, "{}", csv_header())?;
         Ok(Self {
             out,
-            header: header.clone(),
+            tree: crate::record::tree::Tree::of_header(header),
             clock: Clock::new(header.dt),
             rows: 0,
         })
@@ -37,8 +37,9 @@ impl<W: Write> CsvSink<W> {
 
     fn write_step(&mut self, rec: &StepRecord) -> io::Result<()> {
         let t = self.clock.text(rec.step);
+        self.tree.at_record(rec);
         for (robot, e) in rec.entries.iter().enumerate() {
-            let d = derived(&self.header, rec.step, robot, &rec.entries);
+            let d = derived(&self.tree, rec.step, robot, &rec.entries);
             let parent = d.map_or(String::new(), |d| d.parent.to_string());
             write!(self.out, "{},{t},{robot},{parent},", rec.step)?;
             write_logged(&mut self.out, e)?;

@@ -15,6 +15,7 @@ pub fn header(steps: u64) -> LogHeader {
         slots: vec![None, Some((100.0, std::f64::consts::FRAC_PI_2))],
         level: "dynamic".into(),
         events: Vec::new(),
+        changes: Vec::new(),
     }
 }
 

@@ -95,7 +95,7 @@ fn schema() -> String {
 /// Writes the Parquet table.
 pub struct ParquetSink<W: Write + Send> {
     writer: SerializedFileWriter<W>,
-    header: LogHeader,
+    tree: crate::record::tree::Tree,
     clock: Clock,
     cols: Vec<Column>,
     buffered: usize,
@@ -113,7 +113,7 @@ impl<W: Write + Send> ParquetSink<W> {
             .map_err(|e| e.to_string())?;
         Ok(Self {
             writer,
-            header: header.clone(),
+            tree: crate::record::tree::Tree::of_header(header),
             clock: Clock::new(header.dt),
             cols: (0..COLUMNS.len()).map(|_| Column::default()).collect(),
             buffered: 0,
@@ -123,7 +123,7 @@ impl<W: Write + Send> ParquetSink<W> {
 
     fn row(&self, rec: &StepRecord, robot: usize) -> [Cell; 27] {
         let (s, c) = (&rec.entries[robot].state, &rec.entries[robot].cmd);
-        let d = derived(&self.header, rec.step, robot, &rec.entries);
+        let d = derived(&self.tree, rec.step, robot, &rec.entries);
         let opt_f = |v: Option<f64>| v.map_or(Cell::Null, Cell::F);
         let opt_i = |v: Option<i64>| v.map_or(Cell::Null, Cell::I);
         let (f, i) = (Cell::F, Cell::I);
@@ -199,6 +199,7 @@ impl<W: Write + Send> ParquetSink<W> {
 
 impl<W: Write + Send> Sink for ParquetSink<W> {
     fn record(&mut self, rec: &StepRecord) -> Result<(), String> {
+        self.tree.at_record(rec);
         for robot in 0..rec.entries.len() {
             let row = self.row(rec, robot);
             self.push(&row);

@@ -1,8 +1,9 @@
 //! The table every export writes: one row per (logged step, robot), the logged fields plus the
 //! columns an analysis plots first.
 //!
-//! Derived columns, for a follower with parent P and slot `(l_d, phi_d)` (control-laws.md eq 1;
-//! empty for the leader):
+//! Derived columns, for a follower with parent P and slot `(l_d, phi_d)` at the step (control-laws.md
+//! eq 1; events may change both, `crate::record::tree`; empty for the leader and for a robot whose
+//! controller has stopped):
 //! ```text
 //! (l, phi)      = separation_bearing(follower, P)      [px], [rad]
 //! err_l         = l - l_d                              [px]
@@ -13,7 +14,7 @@
 //! `t` is `step * dt` computed in decimal, so it prints without float noise (`0.0045`, not
 //! `0.0045000000000000005`) and parses to the double nearest that decimal.
 
-use crate::record::log::LogHeader;
+use crate::record::tree::Tree;
 use agents::{separation_bearing, wrap};
 use ipc_types::LogEntry;
 
@@ -67,10 +68,15 @@ pub struct Derived {
     pub err_phi: f64,
 }
 
-/// Derived columns of robot `robot` in the entries of step `step`.
-pub fn derived(h: &LogHeader, step: u64, robot: usize, entries: &[LogEntry]) -> Option<Derived> {
-    let parent = h.parents[robot]?;
-    let (l_d, phi_d) = h.slots[robot]?;
+/// Derived columns of robot `robot` in the entries of step `step`, against its parent and slot
+/// in `tree` (advanced to `step`); `None` for the leader and for a robot whose controller has
+/// stopped (a `fail` event).
+pub fn derived(tree: &Tree, step: u64, robot: usize, entries: &[LogEntry]) -> Option<Derived> {
+    if tree.stopped[robot].is_some() {
+        return None;
+    }
+    let parent = tree.parent[robot]?;
+    let (l_d, phi_d) = tree.slot[robot]?;
     let own = &entries[robot];
     let (l, phi) = separation_bearing(&own.state, &entries[parent as usize].state);
     let fate = own.cmd.link_fate;
@@ -90,6 +96,7 @@ pub use crate::record::clock::Clock;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::record::log::LogHeader;
 
     #[test]
     fn time_is_printed_as_the_exact_decimal() {
@@ -116,20 +123,21 @@ mod tests {
             slots: vec![None, Some((100.0, std::f64::consts::FRAC_PI_2))],
             level: "dynamic".into(),
             events: Vec::new(),
+            changes: Vec::new(),
         };
         let mut e = vec![LogEntry::default(); 2];
         e[0].state.theta = std::f64::consts::FRAC_PI_2; // leader faces +y
         e[1].state.x = -90.0; // 90 px to the leader's left
         e[1].cmd.link_fate = 7;
-        assert_eq!(derived(&h, 5, 0, &e), None);
-        let d = derived(&h, 5, 1, &e).unwrap();
+        assert_eq!(derived(&crate::record::tree::Tree::of_header(&h), 5, 0, &e), None);
+        let d = derived(&crate::record::tree::Tree::of_header(&h), 5, 1, &e).unwrap();
         assert_eq!(d.parent, 0);
         assert!((d.l - 90.0).abs() < 1e-12);
         assert!((d.err_l + 10.0).abs() < 1e-12);
         assert!(d.err_phi.abs() < 1e-12);
         assert_eq!((d.link_dropped, d.link_delay), (0, Some(2)));
         e[1].cmd.link_fate = u64::MAX;
-        let d = derived(&h, 5, 1, &e).unwrap();
+        let d = derived(&crate::record::tree::Tree::of_header(&h), 5, 1, &e).unwrap();
         assert_eq!((d.link_dropped, d.link_delay), (1, None));
     }
 }

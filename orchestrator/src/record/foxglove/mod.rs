@@ -26,7 +26,8 @@ use crate::record::log::{LogHeader, StepRecord};
 use foxglove::messages::{FrameTransforms, PoseInFrame, SceneUpdate};
 use foxglove::{Channel, Context, PartialMetadata};
 use messages::{CommandMsg, FormationError, Links};
-use std::sync::Arc;
+use crate::record::tree::Tree;
+use std::sync::{Arc, Mutex, PoisonError};
 
 /// The channels of one robot.
 struct RobotChannels {
@@ -41,9 +42,10 @@ pub struct Channels {
     scene: Channel<SceneUpdate>,
     links: Channel<Links>,
     robots: Vec<RobotChannels>,
-    header: LogHeader,
     clock: Clock,
-    info: SceneInfo,
+    /// The tree at the step last logged, and the scene drawn with it (the events change both);
+    /// locked only by the one thread that logs.
+    scene_state: Mutex<(Tree, SceneInfo)>,
 }
 
 impl Channels {
@@ -64,9 +66,8 @@ impl Channels {
             scene: ctx.channel_builder("/scene").build(),
             links: ctx.channel_builder("/links").build(),
             robots,
-            header: header.clone(),
             clock: Clock::new(header.dt),
-            info,
+            scene_state: Mutex::new((Tree::of_header(header), info)),
         }
     }
 
@@ -83,12 +84,18 @@ impl Channels {
         let at = || PartialMetadata::with_log_time(ns);
         let e = &rec.entries;
         let mut count = 0;
+        let mut state = self.scene_state.lock().unwrap_or_else(PoisonError::into_inner);
+        let (tree, info) = &mut *state;
+        if rec.step >= tree.next_step {
+            tree.at_record(rec);
+            info.follow(tree);
+        }
         if self.tf.has_sinks() {
             self.tf.log_with_meta(&messages::transforms(e, ns), at());
             count += 1;
         }
         if self.scene.has_sinks() {
-            let scene = scene::scene_update(&self.info, e, ns, with_reference);
+            let scene = scene::scene_update(info, e, ns, with_reference);
             self.scene.log_with_meta(&scene, at());
             count += 1;
         }
@@ -103,7 +110,7 @@ impl Channels {
                 r.command.log_with_meta(&messages::command(&e[i].cmd), at());
                 count += 1;
             }
-            let Some(d) = derived(&self.header, rec.step, i, e) else {
+            let Some(d) = derived(tree, rec.step, i, e) else {
                 continue;
             };
             if let Some(ch) = r.error.as_ref().filter(|c| c.has_sinks()) {

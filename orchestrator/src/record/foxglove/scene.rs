@@ -29,6 +29,8 @@ pub struct SceneInfo {
     pub half_track: Vec<f64>,
     /// The leader's reference path over the run, `(x, y)` [px]; empty when unknown.
     pub reference: Vec<(f64, f64)>,
+    /// Robots whose controller has stopped (a `fail` event): grey, with no parent line or slot.
+    pub stopped: Vec<bool>,
 }
 
 impl SceneInfo {
@@ -56,6 +58,16 @@ impl SceneInfo {
             slots: spec.slots(),
             half_track: spec.plant.bodies.iter().map(|b| b.half_track).collect(),
             reference,
+            stopped: vec![false; spec.robots()],
+        }
+    }
+
+    /// Takes each robot's parent, slot and stop from `tree` (at the step being drawn).
+    pub fn follow(&mut self, tree: &crate::record::tree::Tree) {
+        self.parents.clone_from(&tree.parent);
+        self.slots.clone_from(&tree.slot);
+        for (s, t) in self.stopped.iter_mut().zip(&tree.stopped) {
+            *s = t.is_some();
         }
     }
 
@@ -66,6 +78,7 @@ impl SceneInfo {
             slots: h.slots.clone(),
             half_track: vec![DEFAULT_HALF_TRACK; h.parents.len()],
             reference: Vec::new(),
+            stopped: vec![false; h.parents.len()],
         }
     }
 
@@ -143,10 +156,16 @@ fn entity(id: String, ns: u64) -> SceneEntity {
 fn robot(info: &SceneInfo, entries: &[LogEntry], i: usize, ns: u64) -> SceneEntity {
     let e = &entries[i];
     let h = info.half_track(i);
+    let stopped = info.stopped.get(i).copied().unwrap_or(false);
     let parent = info.parents.get(i).copied().flatten();
+    let colour = if stopped {
+        rgba(0.5, 0.5, 0.5, 1.0)
+    } else {
+        role_colour(parent.is_none(), 1.0)
+    };
+    let parent = parent.filter(|_| !stopped);
     let mut ent = entity(format!("robot_{i}"), ns);
-    ent.cubes
-        .push(body(pose(e), h, role_colour(parent.is_none(), 1.0)));
+    ent.cubes.push(body(pose(e), h, colour));
     ent.arrows.push(ArrowPrimitive {
         pose: Some(pose(e)),
         shaft_length: 2.5 * h,
@@ -167,6 +186,9 @@ fn robot(info: &SceneInfo, entries: &[LogEntry], i: usize, ns: u64) -> SceneEnti
 
 /// Follower `i`'s slot as a ghost: where it should be, at its parent's heading.
 fn ghost(info: &SceneInfo, entries: &[LogEntry], i: usize, ns: u64) -> Option<SceneEntity> {
+    if info.stopped.get(i).copied().unwrap_or(false) {
+        return None;
+    }
     let p = &entries[info.parents.get(i).copied().flatten()? as usize].state;
     let (l_d, phi_d) = info.slots.get(i).copied().flatten()?;
     let (s, c) = p.theta.sin_cos();

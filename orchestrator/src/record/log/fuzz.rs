@@ -60,6 +60,7 @@ fn valid_log() -> Vec<u8> {
         slots: vec![None, Some((100.0, 1.5)), Some((80.0, -1.0))],
         level: "dynamic".into(),
         events: Vec::new(),
+        changes: Vec::new(),
     };
     let mut bytes = Vec::new();
     let mut w = LogWriter::new(&mut bytes, &h).unwrap();

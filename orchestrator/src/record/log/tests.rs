@@ -11,6 +11,7 @@ fn header(steps: u64) -> LogHeader {
         slots: vec![None, Some((100.0, 1.5))],
         level: "dynamic".into(),
         events: Vec::new(),
+        changes: Vec::new(),
     }
 }
 
