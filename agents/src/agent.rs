@@ -246,9 +246,8 @@ impl Agent {
                     if let Some(l) = link {
                         l.restart(k);
                     }
-                    let (l_d, phi_d) = slot.unwrap_or_else(|| {
-                        separation_bearing(&states[robot], &states[p as usize])
-                    });
+                    let (l_d, phi_d) = slot
+                        .unwrap_or_else(|| separation_bearing(&states[robot], &states[p as usize]));
                     law.set_slot(Slot { l_d, phi_d });
                 }
                 Change::Fail => unreachable!("taken above"),
@@ -570,14 +569,20 @@ mod tests {
         }
         let c = a.step(10, &[moving, new_parent, own]);
         let (l, phi) = a.slot().unwrap();
-        assert!((l - 30.0).abs() < 1e-12 && (phi.abs() - PI).abs() < 1e-12, "{l} {phi}");
+        assert!(
+            (l - 30.0).abs() < 1e-12 && (phi.abs() - PI).abs() < 1e-12,
+            "{l} {phi}"
+        );
         // The new parent's state of step 10 is what it holds (age 0): nothing of robot 0's.
         assert_eq!(a.seen(), Some((new_parent, 0)));
         assert_eq!(c.parent_age, 0);
         // In its slot, behind a parent at rest: it stays at rest.
         assert!(c.v_d.abs() < 1e-9 && c.w_d.abs() < 1e-9, "{c:?}");
         let later = a.step(11, &[moving, new_parent, own]);
-        assert_eq!(later.parent_age, 1, "the link's delay holds for the new parent too");
+        assert_eq!(
+            later.parent_age, 1,
+            "the link's delay holds for the new parent too"
+        );
     }
 
     #[test]
@@ -597,10 +602,17 @@ mod tests {
             assert!(!a.stopped());
         }
         for k in 3..6 {
-            assert_eq!(a.step(k, &[parent, own]), Command::stopped(k, 1), "step {k}");
+            assert_eq!(
+                a.step(k, &[parent, own]),
+                Command::stopped(k, 1),
+                "step {k}"
+            );
         }
         assert!(a.stopped());
-        assert_eq!(Mode::from_code(Command::stopped(3, 1).mode), Some(Mode::Stopped));
+        assert_eq!(
+            Mode::from_code(Command::stopped(3, 1).mode),
+            Some(Mode::Stopped)
+        );
     }
 
     /// A unified-law follower of robot 0 holding a slot 100 px to its left.

@@ -10,6 +10,8 @@
 //! After the last step's states it waits for its standard input to close: the orchestrator closes
 //! it once it has read the whole log, so no sample is lost with the publisher.
 
+use crate::failures::Failures;
+use crate::pacing::Pacer;
 use crate::senders::{Authority, Origin, Senders};
 use crate::split::SplitPlant;
 use crate::{Plant, PlantConfig};
@@ -269,14 +271,12 @@ pub fn run(job: &PlantJob) -> Result<()> {
     )?;
     let mut cmds = vec![Command::default(); n];
     let mut got = vec![u64::MAX; n];
-    let mut failures = crate::failures::Failures::new(&job.failures);
+    let mut failures = Failures::new(&job.failures);
     let stall = Duration::from_millis(job.stall_ms.max(1));
     let mut times = step_times(job);
     let loop_start = Instant::now();
     let mut t_prev = loop_start;
-    let mut pacer = job
-        .realtime
-        .map(|f| crate::pacing::Pacer::new(job.plant.dt, f, job.steps));
+    let mut pacer = job.realtime.map(|f| Pacer::new(job.plant.dt, f, job.steps));
     for k in 0..=job.steps {
         let last = k == job.steps;
         if let Some(p) = &mut pacer {
@@ -333,9 +333,7 @@ pub fn run(job: &PlantJob) -> Result<()> {
             logged?;
         }
         if job.timing_path.is_some() {
-            let now = Instant::now();
-            times.push((now - t_prev).as_nanos().min(u128::from(u32::MAX)) as u32);
-            t_prev = now;
+            time_step(&mut times, &mut t_prev);
         }
     }
     write_reports(job, &mut times, pacer.as_ref(), loop_start)?;
@@ -463,6 +461,13 @@ fn origin(s: &iceoryx2::sample::Sample<ipc::Service, [Command], ()>) -> Origin {
             .map_or(0, |p| p.value() as u32),
         publisher: h.publisher_id().value(),
     }
+}
+
+/// Pushes the wall time since `t_prev` [ns, at most u32::MAX] and moves `t_prev` to now.
+fn time_step(times: &mut Vec<u32>, t_prev: &mut Instant) {
+    let now = Instant::now();
+    times.push((now - *t_prev).as_nanos().min(u128::from(u32::MAX)) as u32);
+    *t_prev = now;
 }
 
 /// Room for every step's wall time when the job asks for them (`timing_path`), none otherwise.

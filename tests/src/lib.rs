@@ -1,6 +1,8 @@
 //! Helpers of the end-to-end tests in `tests/`: build and start the real binaries, wait with a
 //! watchdog, find a run's processes and shared-memory files.
 
+pub mod log;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::OnceLock;

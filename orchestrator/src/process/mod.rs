@@ -156,19 +156,7 @@ pub fn run_multi_process(
     let bell = start::doorbell(layout.wake, &prefix)?;
     let doorbell_fd = bell.as_ref().map(ipc_types::doorbell::Doorbell::fd);
     let mut sink = open_run(loaded, opts)?;
-    let info = live::IpcInfo {
-        prefix: &prefix,
-        wake: layout.wake,
-        step_deadline: popts.step_deadline,
-        agent_processes: layout.groups.len(),
-        live: &popts.live,
-        realtime: opts.realtime,
-        foxglove: opts
-            .view
-            .as_deref()
-            .map(crate::record::snapshot::Snapshot::url),
-    };
-    live::write_ipc_json(&opts.out, spec, &info)?;
+    ipc_json(spec, opts, popts, &layout, &prefix)?;
     let cpus = popts.placement.plan(&allowed_cpus(), layout.groups.len());
     let threads = popts
         .placement
@@ -199,7 +187,7 @@ pub fn run_multi_process(
     crate::run::signals::set_children(running.procs.iter().map(|p| p.child.id() as i32).collect());
     let mut progress = Progress::new(spec.steps, spec.dt, opts.quiet);
     let start = Instant::now();
-    let mut watch = Watch {
+    let outcome = Watch {
         ipc: &ipc,
         sink: &mut sink,
         running: &mut running,
@@ -209,18 +197,19 @@ pub fn run_multi_process(
         steps: spec.steps,
         all_connected: false,
         killed: Vec::new(),
-    };
-    let outcome = watch.run(&mut progress, stop);
-    let killed = std::mem::take(&mut watch.killed);
+    }
+    .run(&mut progress, stop);
     progress.finish();
     crate::run::signals::set_children(Vec::new());
     let wall = start.elapsed();
-    let failure = match outcome {
-        Outcome {
-            failure: None,
-            stop_now: false,
-        } => supervise::let_go(&mut running),
-        Outcome { failure, .. } => failure,
+    let Outcome {
+        failure,
+        stop_now,
+        killed,
+    } = outcome;
+    let failure = match failure {
+        None if !stop_now => supervise::let_go(&mut running),
+        f => f,
     };
     // The ports and services go first, then the processes, then the doorbell.
     drop(ipc);
@@ -237,6 +226,29 @@ pub fn run_multi_process(
         killed,
     };
     finish(loaded, opts, popts, ran, done, wall)
+}
+
+/// Writes the run folder's `ipc.json`: what an outside program needs to join the run.
+fn ipc_json(
+    spec: &crate::spec::RunSpec,
+    opts: &RunOptions,
+    popts: &ProcessOptions,
+    layout: &Layout,
+    prefix: &str,
+) -> Result<(), RunError> {
+    let info = live::IpcInfo {
+        prefix,
+        wake: layout.wake,
+        step_deadline: popts.step_deadline,
+        agent_processes: layout.groups.len(),
+        live: &popts.live,
+        realtime: opts.realtime,
+        foxglove: opts
+            .view
+            .as_deref()
+            .map(crate::record::snapshot::Snapshot::url),
+    };
+    live::write_ipc_json(&opts.out, spec, &info)
 }
 
 /// How the processes of a finished run were laid out, and which were killed as planned.

@@ -45,7 +45,9 @@ impl Layout {
         let groups: Vec<Vec<AgentConfig>> =
             internal.chunks(per_process).map(<[_]>::to_vec).collect();
         let bridges = remote.map_or(0, |r| r.hosts.len());
-        if bridges > 0 && let Some(a) = spec.agents.iter().find(|a| changes_tree(&a.events)) {
+        if bridges > 0
+            && let Some(a) = spec.agents.iter().find(|a| changes_tree(&a.events))
+        {
             return Err(ProcessError::Live(format!(
                 "robot {}'s events change the formation's tree (a `fail` or a new `parent`), \
                  which a run with --hosts does not do yet: the hosts are sent the states of \

@@ -45,6 +45,8 @@ pub(super) struct Outcome {
     /// The sink stopped the run (divergence, or the log writer failed): the processes are
     /// stopped without waiting for them to end by themselves.
     pub stop_now: bool,
+    /// The agent processes killed as planned (every robot they hosted failed).
+    pub killed: Vec<KilledProcess>,
 }
 
 /// The run as the watch sees it.
@@ -169,12 +171,25 @@ impl Watch<'_> {
     }
 
     /// Watches the run until its last record, a failure, or `stop`.
-    pub fn run(&mut self, progress: &mut Progress, stop: &dyn Fn() -> bool) -> Outcome {
+    pub fn run(mut self, progress: &mut Progress, stop: &dyn Fn() -> bool) -> Outcome {
+        let (failure, stop_now) = self.watch(progress, stop);
+        Outcome {
+            failure,
+            stop_now,
+            killed: self.killed,
+        }
+    }
+
+    fn watch(
+        &mut self,
+        progress: &mut Progress,
+        stop: &dyn Fn() -> bool,
+    ) -> (Option<RunError>, bool) {
         let mut next = 0u64; // the next step whose record we expect
         let mut last_progress = Instant::now();
         let mut last_stall: Option<Stall> = None;
         let mut resumed = signals::resumed_count();
-        let ended = |failure, stop_now| Outcome { failure, stop_now };
+        let ended = |failure, stop_now| (failure, stop_now);
         for polls in 1u64.. {
             match self.take_records(&mut next) {
                 Taken::Done => return ended(None, false),

@@ -37,8 +37,7 @@ pub fn summary_table(s: &Summary) -> String {
     }
     let events = !s.events.is_empty();
     heading(&mut out, events);
-    let row =
-        |out: &mut String, f: &FollowerSummary| row(out, f, events.then(|| recovery(s, f)));
+    let row = |out: &mut String, f: &FollowerSummary| row(out, f, events.then(|| recovery(s, f)));
     let n = s.followers.len();
     if n <= FULL_TABLE_MAX {
         s.followers.iter().for_each(|f| row(&mut out, f));

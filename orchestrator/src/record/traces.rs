@@ -172,7 +172,11 @@ impl Traces {
         let max_points = (POINT_BUDGET / robots.max(1)).clamp(MIN_POINTS, MAX_POINTS) & !1;
         Self {
             robots,
-            tree: crate::record::tree::Tree::new(h.parents.clone(), h.slots.clone(), h.changes.clone()),
+            tree: crate::record::tree::Tree::new(
+                h.parents.clone(),
+                h.slots.clone(),
+                h.changes.clone(),
+            ),
             err_lines: followers.len().min(ERROR_LINES),
             followers,
             dynamic,

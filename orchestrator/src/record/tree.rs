@@ -219,7 +219,12 @@ mod tests {
             vec![None, slot, slot, slot],
             changes,
         );
-        let states = [at(0.0, 0.0), at(-60.0, 0.0), at(-120.0, 0.0), at(-180.0, 0.0)];
+        let states = [
+            at(0.0, 0.0),
+            at(-60.0, 0.0),
+            at(-120.0, 0.0),
+            at(-180.0, 0.0),
+        ];
         assert!(t.advance(4, |i| states[i]).is_empty());
         assert_eq!(t.next_step, 5);
         assert_eq!(t.advance(5, |i| states[i]), [2, 3]);

@@ -453,9 +453,15 @@ fn target(
     robots: &[Robot],
 ) -> Result<Target, ScenarioError> {
     let named = [
-        raw.link.as_ref().map(|v| (v, "link", Target::Link as fn(usize) -> Target)),
-        raw.robot.as_ref().map(|v| (v, "robot", Target::Slot as fn(usize) -> Target)),
-        raw.fail.as_ref().map(|v| (v, "fail", Target::Fail as fn(usize) -> Target)),
+        raw.link
+            .as_ref()
+            .map(|v| (v, "link", Target::Link as fn(usize) -> Target)),
+        raw.robot
+            .as_ref()
+            .map(|v| (v, "robot", Target::Slot as fn(usize) -> Target)),
+        raw.fail
+            .as_ref()
+            .map(|v| (v, "fail", Target::Fail as fn(usize) -> Target)),
     ];
     let mut named = named.into_iter().flatten();
     let Some((id, name, make)) = named.next() else {
@@ -554,7 +560,8 @@ fn fields(cx: &Cx, raw: &RawEvent, at: &str, clock: Clock) -> Result<Fields, Sce
             .orphans
             .as_ref()
             .map(|o| {
-                Orphans::parse(o.get_ref()).map_err(|what| cx.at(o.span(), join(at, "orphans"), what))
+                Orphans::parse(o.get_ref())
+                    .map_err(|what| cx.at(o.span(), join(at, "orphans"), what))
             })
             .transpose()?,
     })
@@ -671,8 +678,12 @@ fn build(
         };
         match g.target {
             Target::Link(_) => link_event(cx, g, &mut now, &mut out, &mut res, clock)?,
-            Target::Slot(_) => slot_event(g, &mut now, &mut out, &mut res).map_err(|(f, e)| at(f, e))?,
-            Target::Fail(_) => fail_event(g, &mut now, &mut out, &mut res).map_err(|e| at(name, e))?,
+            Target::Slot(_) => {
+                slot_event(g, &mut now, &mut out, &mut res).map_err(|(f, e)| at(f, e))?;
+            }
+            Target::Fail(_) => {
+                fail_event(g, &mut now, &mut out, &mut res).map_err(|e| at(name, e))?;
+            }
         }
         out.infos.push(EventInfo {
             step,

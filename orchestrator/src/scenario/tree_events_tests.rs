@@ -63,7 +63,10 @@ fn the_resolved_file_keeps_failures_and_new_parents_and_loads_back_bit_for_bit()
     ))
     .unwrap();
     let toml = &loaded.resolved_toml;
-    assert!(toml.contains("fail = 1\norphans = \"grandparent\""), "{toml}");
+    assert!(
+        toml.contains("fail = 1\norphans = \"grandparent\""),
+        "{toml}"
+    );
     let back = load(toml).unwrap_or_else(|e| panic!("{e}\n{toml}"));
     assert_same_bits(&loaded.spec, &back.spec);
 }
@@ -71,7 +74,12 @@ fn the_resolved_file_keeps_failures_and_new_parents_and_loads_back_bit_for_bit()
 #[test]
 fn events_that_break_the_tree_are_refused_at_their_field() {
     assert_error(&chain("t = 1\nfail = 0"), 18, "events[0].fail", "leader");
-    assert_error(&chain("t = 1\nfail = 9"), 18, "events[0].fail", "does not exist");
+    assert_error(
+        &chain("t = 1\nfail = 9"),
+        18,
+        "events[0].fail",
+        "does not exist",
+    );
     assert_error(
         &chain("t = 1\nrobot = 1\nparent = 3"),
         16,

@@ -226,10 +226,9 @@ fn read_traces(log: &Path, spec: &RunSpec) -> Result<TraceTap, PlotError> {
 fn short_numbers(what: &str) -> String {
     what.split(' ')
         .map(|word| match word.split_once('=') {
-            Some((k, v)) if v.split_once('.').is_some_and(|(_, d)| d.len() > 4) => {
-                v.parse::<f64>()
-                    .map_or_else(|_| word.to_owned(), |x| format!("{k}={x:.4}"))
-            }
+            Some((k, v)) if v.split_once('.').is_some_and(|(_, d)| d.len() > 4) => v
+                .parse::<f64>()
+                .map_or_else(|_| word.to_owned(), |x| format!("{k}={x:.4}")),
             _ => word.to_owned(),
         })
         .collect::<Vec<_>>()

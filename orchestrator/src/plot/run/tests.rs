@@ -26,7 +26,7 @@ fn header(spec: &RunSpec, log_every: u64) -> LogHeader {
         }
         .into(),
         events: spec.events.clone(),
-        changes: crate::record::tree::changes_of(&spec),
+        changes: crate::record::tree::changes_of(spec),
     }
 }
 
@@ -250,7 +250,7 @@ fn write_errors_log(
         }
         .into(),
         events: spec.events.clone(),
-        changes: crate::record::tree::changes_of(&spec),
+        changes: crate::record::tree::changes_of(spec),
     };
     let slots = spec.slots();
     let mut w = LogWriter::create(path, &header).unwrap();

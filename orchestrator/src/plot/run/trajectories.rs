@@ -151,7 +151,10 @@ impl Figure {
             let t = tr.t[k];
             let linked = (0..tr.followers.len()).filter(|&j| !tr.stopped_at(j, t));
             chart.draw_series(linked.map(|j| {
-                let (a, b) = (tr.pose(k, tr.followers[j].id), tr.pose(k, tr.parent_at(j, t)));
+                let (a, b) = (
+                    tr.pose(k, tr.followers[j].id),
+                    tr.pose(k, tr.parent_at(j, t)),
+                );
                 PathElement::new(vec![(a[0], a[1]), (b[0], b[1])], MID.stroke_width(1))
             }))?;
         }

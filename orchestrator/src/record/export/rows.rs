@@ -129,7 +129,10 @@ mod tests {
         e[0].state.theta = std::f64::consts::FRAC_PI_2; // leader faces +y
         e[1].state.x = -90.0; // 90 px to the leader's left
         e[1].cmd.link_fate = 7;
-        assert_eq!(derived(&crate::record::tree::Tree::of_header(&h), 5, 0, &e), None);
+        assert_eq!(
+            derived(&crate::record::tree::Tree::of_header(&h), 5, 0, &e),
+            None
+        );
         let d = derived(&crate::record::tree::Tree::of_header(&h), 5, 1, &e).unwrap();
         assert_eq!(d.parent, 0);
         assert!((d.l - 90.0).abs() < 1e-12);

@@ -23,10 +23,10 @@ pub use scene::SceneInfo;
 use crate::record::clock::Clock;
 use crate::record::export::rows::derived;
 use crate::record::log::{LogHeader, StepRecord};
+use crate::record::tree::Tree;
 use foxglove::messages::{FrameTransforms, PoseInFrame, SceneUpdate};
 use foxglove::{Channel, Context, PartialMetadata};
 use messages::{CommandMsg, FormationError, Links};
-use crate::record::tree::Tree;
 use std::sync::{Arc, Mutex, PoisonError};
 
 /// The channels of one robot.
@@ -84,7 +84,10 @@ impl Channels {
         let at = || PartialMetadata::with_log_time(ns);
         let e = &rec.entries;
         let mut count = 0;
-        let mut state = self.scene_state.lock().unwrap_or_else(PoisonError::into_inner);
+        let mut state = self
+            .scene_state
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
         let (tree, info) = &mut *state;
         if rec.step >= tree.next_step {
             tree.at_record(rec);
