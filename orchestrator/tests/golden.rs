@@ -44,6 +44,10 @@ const GOLDEN: &[(&str, &str)] = &[
         "1db2b4b6b7fef7116348b08bf1610da25822e35854db3a2ab282b8baaee269ae",
     ),
     (
+        "chain-10-failure",
+        "6809f28aef7cde39e69c97f0eb403675ce92b17fe160e3fd163dd8475653f864",
+    ),
+    (
         "chain-100",
         "5338074c1a4680350d4f213ee1b2e2b9d2e49b0f42759cd39f09ddf030464675",
     ),
@@ -90,7 +94,7 @@ fn every_shipped_scenario_keeps_its_golden_log_bytes() {
             println!("    (\"{n}\", \"{h}\"),");
         }
     }
-    assert_eq!(got.len(), 11, "every shipped scenario");
+    assert_eq!(got.len(), 12, "every shipped scenario");
     let want: Vec<(String, String)> = GOLDEN
         .iter()
         .map(|(n, h)| ((*n).to_string(), (*h).to_string()))

@@ -233,6 +233,38 @@ fn heading(table: &str) -> String {
     }
 }
 
+/// The fields of an `[[events]]` table: `(name, unit, what is allowed, meaning)`.
+#[rustfmt::skip]
+pub(super) const EVENT_FIELDS: &[(&str, &str, &str, &str)] = &[
+    ("t", "s", "a number of seconds, or `\"20s\"`, `\"500ms\"`, `\"40000 steps\"`; `0 <= t <` the run's end", "*Required.* When: rounded to a whole step (the resolved `scenario.toml` gives the step)."),
+    ("link", "", "a follower's id", "Target: the follower whose link from its parent changes (the link fields below)."),
+    ("robot", "", "a follower's id", "Target: the follower whose slot (`l_d`, `phi_d`) or parent changes."),
+    ("fail", "", "a follower's id (not the leader)", "Target: the robot whose controller stops for good. A multi-process run kills its agent process (SIGKILL) when it hosts no other robot; the plant gives it zero commands (mode 4): it stops at the kinematic level and, with no torque and no friction, rolls on at the dynamic level."),
+    ("latency", "ms", "a duration, zero or positive", "With `link`: the new fixed delay, as `[network] latency`."),
+    ("jitter", "", "a table as `[network.jitter]`", "With `link`: the new jitter."),
+    ("loss", "", "a table as `[network.loss]`", "With `link`: the new loss model."),
+    ("reorder", "", "`true` or `false`", "With `link`: out-of-order delivery."),
+    ("stale", "", "`\"hold\"`, `\"predict\"`", "With `link`: the new stale policy."),
+    ("max_delay", "ms", "a duration, at least the latency", "With `link`: the new cap on any delay; recomputed when `latency` or `jitter` change and it is not given."),
+    ("outage", "", "`true` or `false`", "With `link`: `true` drops every message sent from `t` on, `false` lets the link model decide again."),
+    ("l_d", "px", "> 0", "With `robot`: the new desired separation."),
+    ("phi_d", "rad", "any finite number", "With `robot`: the new desired bearing."),
+    ("parent", "", "a robot's id: not the robot, not one that failed, no cycle", "With `robot`: its new parent (re-parenting). With `l_d` and `phi_d` it holds that slot; with neither, the slot is where it is at `t` (its separation and bearing then)."),
+    ("orphans", "", "`\"grandparent\"`, `\"stay\"`", "With `fail`: what the failed robot's followers do. `\"grandparent\"` (the default): they follow its parent, holding the separation and bearing they have at `t`; `\"stay\"`: they keep following the stopped robot."),
+];
+
+const EVENTS_INTRO: &str = "
+## `[[events]]` (changes at chosen times; also `--event \"t=20s link=3 outage=true\"`)
+
+Each event names one target (`link`, `robot` or `fail`) and sets fields of it that hold until a
+later event changes them. Events of one step and target are merged; setting one field twice at
+a step, naming a robot after it failed, a cycle of parents and a failure of the leader are
+refused with the event's location.
+
+| field | unit | allowed | meaning |
+|---|---|---|---|
+";
+
 /// `docs/scenario.md`.
 pub fn markdown() -> String {
     let mut out = INTRO.to_owned();
@@ -256,6 +288,10 @@ pub fn markdown() -> String {
             fd.allowed.words(),
             fd.doc
         );
+    }
+    out.push_str(EVENTS_INTRO);
+    for (name, unit, allowed, doc) in EVENT_FIELDS {
+        let _ = writeln!(out, "| `{name}` | {unit} | {allowed} | {doc} |");
     }
     out
 }

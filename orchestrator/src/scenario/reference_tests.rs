@@ -226,3 +226,29 @@ fn every_field_the_resolved_scenario_holds_has_a_row() {
         }
     }
 }
+
+#[test]
+fn every_event_field_the_page_lists_is_one_the_parser_takes_and_no_other() {
+    use super::EVENT_FIELDS;
+    let two = "duration = 10\ndt = 0.01\n[leader]\n[[followers]]\nparent = 0\nl_d = 10\n\
+               phi_d = 1\n[[followers]]\nparent = 1\nl_d = 10\nphi_d = 1\n[[events]]\nt = 1\n";
+    for (name, ..) in EVENT_FIELDS.iter().filter(|f| f.0 != "t") {
+        let text = format!("{two}{name} = 1\n");
+        let e = load_str("t.toml", &text, &Overrides::default()).err();
+        let e = e.map(|e| e.to_string()).unwrap_or_default();
+        assert!(!e.contains("unknown field"), "{name}: {e}");
+    }
+    let e = load_str("t.toml", &format!("{two}speed = 1\n"), &Overrides::default())
+        .err()
+        .unwrap()
+        .to_string();
+    // serde names every field it takes: each is on the page.
+    let taken = e.split("expected one of").nth(1).expect("serde lists the fields");
+    for word in taken.split(',') {
+        let field = word.trim().trim_matches('`');
+        assert!(
+            EVENT_FIELDS.iter().any(|f| f.0 == field),
+            "events take `{field}`, which docs/scenario.md does not list: {e}"
+        );
+    }
+}
