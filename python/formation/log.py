@@ -99,8 +99,7 @@ class Log:
             "t": np.repeat(self.t, n),
             "robot": np.tile(np.arange(n), len(rec)),
         }
-        parent = np.array([np.nan if r["parent"] is None else r["parent"] for r in hdr["robots"]])
-        cols["parent"] = np.tile(parent, len(rec))
+        cols["parent"] = np.full(len(rec) * n, np.nan)  # filled by _derived, in column order
         for name in ["x", "y", "theta", "v", "w", "a_v", "a_w", "mode", "v_d", "w_d", "r_v",
                      "r_w", "tau_l", "tau_a", "m_hat", "i_hat", "parent_age"]:
             cols[name] = ent[name].reshape(-1)
@@ -119,30 +118,76 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return out
 
 
-def _derived(hdr: dict, rec: np.ndarray) -> dict:
-    """l, phi, errors and link fate per (step, robot), NaN for the leader."""
+def _separation_bearing(own: np.ndarray, par: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(l, phi) of control-laws.md eq 1: the offset to the parent in the parent's frame."""
+    s, c = np.sin(par["theta"]), np.cos(par["theta"])
+    dx, dy = own["x"] - par["x"], own["y"] - par["y"]
+    lx, ly = dx * c + dy * s, -dx * s + dy * c
+    return np.hypot(lx, ly), np.arctan2(ly, lx)
+
+
+def tree(hdr: dict, rec: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each robot's parent, l_d [px] and phi_d [rad] at every record, shape (records, robots).
+
+    The header's robots give the tree at step 0 and its `tree_changes` (docs/log-format.md) how
+    events change it: a new slot, a new parent (its slot given, or taken where the robot is at
+    that step, from that step's record), a failure (NaN from then on, as for the leader).
+    """
     ent = rec["robots"]
     k, n = len(rec), len(hdr["robots"])
+    parent = np.full((k, n), np.nan)
+    l_d, phi_d = np.full((k, n), np.nan), np.full((k, n), np.nan)
+    for i, r in enumerate(hdr["robots"]):
+        if r["parent"] is not None:
+            parent[:, i], l_d[:, i], phi_d[:, i] = r["parent"], r["l_d"], r["phi_d"]
+    for ch in hdr.get("tree_changes", []):
+        i, j = ch["robot"], int(np.searchsorted(rec["step"], ch["step"]))
+        if ch["change"] == "fail":
+            parent[j:, i] = l_d[j:, i] = phi_d[j:, i] = np.nan
+            continue
+        if ch["change"] == "parent":
+            p = ch["parent"]
+            parent[j:, i] = p
+            if "l_d" not in ch and j < k:
+                l, phi = _separation_bearing(ent[j, i], ent[j, p])
+                ch = {**ch, "l_d": float(l), "phi_d": float(phi)}
+        if "l_d" in ch:
+            l_d[j:, i], phi_d[j:, i] = ch["l_d"], ch["phi_d"]
+    return parent, l_d, phi_d
+
+
+def _derived(hdr: dict, rec: np.ndarray) -> dict:
+    """Parent, l, phi, errors and link fate per (step, robot), NaN for the leader and for a robot
+    whose controller has stopped."""
+    ent = rec["robots"]
+    k, n = len(rec), len(hdr["robots"])
+    parent, l_d, phi_d = tree(hdr, rec)
     out = {c: np.full((k, n), np.nan) for c in
            ["link_dropped", "link_delay", "l", "phi", "err_l", "err_phi"]}
-    for i, r in enumerate(hdr["robots"]):
-        if r["parent"] is None:
+    rows = np.arange(k)
+    for i in range(n):
+        has = ~np.isnan(parent[:, i])
+        if not has.any():
             continue
-        own, par = ent[:, i], ent[:, r["parent"]]
-        s, c = np.sin(par["theta"]), np.cos(par["theta"])
-        dx, dy = own["x"] - par["x"], own["y"] - par["y"]
-        lx, ly = dx * c + dy * s, -dx * s + dy * c
-        l, phi = np.hypot(lx, ly), np.arctan2(ly, lx)
-        fate = own["link_fate"]
+        par = ent[rows, np.where(has, parent[:, i], 0).astype(np.int64)]
+        l, phi = _separation_bearing(ent[:, i], par)
+        fate = ent[:, i]["link_fate"]
         dropped = fate == np.iinfo(np.uint64).max
-        out["link_dropped"][:, i] = dropped
         # The final step carries an idle command (fate 0): its delay saturates at 0, as in Rust.
         delay = np.where(fate >= rec["step"], fate - np.minimum(fate, rec["step"]), 0)
-        out["link_delay"][:, i] = np.where(dropped, np.nan, delay.astype(float))
-        out["l"][:, i], out["phi"][:, i] = l, phi
-        out["err_l"][:, i] = l - r["l_d"]
-        out["err_phi"][:, i] = _wrap(phi - r["phi_d"])
-    return {name: v.reshape(-1) for name, v in out.items()}
+        cols = {
+            "link_dropped": dropped.astype(float),
+            "link_delay": np.where(dropped, np.nan, delay.astype(float)),
+            "l": l,
+            "phi": phi,
+            "err_l": l - l_d[:, i],
+            "err_phi": _wrap(phi - phi_d[:, i]),
+        }
+        for name, v in cols.items():
+            out[name][:, i] = np.where(has, v, np.nan)
+    out = {name: v.reshape(-1) for name, v in out.items()}
+    out["parent"] = parent.reshape(-1)
+    return out
 
 
 def open_log(path: str | os.PathLike) -> Log:

@@ -55,7 +55,7 @@ def check_mcap(run: Path, csv: pd.DataFrame) -> None:
     robots = summary["robots"]
     followers = [r["id"] for r in robots if r["parent"] is not None]
     steps = csv["step"].nunique()
-    counts, last = Counter(), {}
+    counts, last, events = Counter(), {}, []
     schemas = {"/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate"}
     with open(run / "log.mcap", "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -68,16 +68,27 @@ def check_mcap(run: Path, csv: pd.DataFrame) -> None:
             elif channel.topic in schemas:
                 assert schema.name == schemas[channel.topic], schema.name
             elif channel.topic == "/links":
-                assert sorted(link.follower for link in decoded.links) == followers
+                # A follower that failed has no link from its failure on.
+                assert set(link.follower for link in decoded.links) <= set(followers)
             elif channel.topic.endswith("/error"):
                 assert np.isfinite(decoded.err_l) and np.isfinite(decoded.err_phi)
+            elif channel.topic == "/events":
+                assert schema.name == "foxglove.Log", schema.name
+                events.append(decoded.message)
     want = Counter({"/tf": steps, "/scene": steps, "/links": steps})
     for r in robots:
         want[f"/robot_{r['id']}/pose"] = steps
         want[f"/robot_{r['id']}/command"] = steps
     for i in followers:
-        want[f"/robot_{i}/error"] = steps
+        # One per logged step with errors (the CSV's are empty once a follower has failed).
+        rows = csv[(csv["robot"] == i) & csv["err_l"].notna()]
+        want[f"/robot_{i}/error"] = rows["step"].nunique()
+    planned = summary.get("events", [])
+    if planned:
+        want["/events"] = len(planned)
     assert counts == want, (counts, want)
+    for message, e in zip(events, planned):
+        assert message.endswith(e["what"]) and f"(step {e['step']})" in message, (message, e)
     for r in robots:
         p = last[f"/robot_{r['id']}/pose"].pose
         fp = r["final_pose"]

@@ -51,6 +51,21 @@ fn numpy_pandas_and_mcap_read_the_log_and_its_exports_of_a_multi_process_run() {
 }
 
 #[test]
+fn the_exports_of_a_run_with_a_failure_follow_its_tree_and_carry_its_events() {
+    let tmp = temp_dir("open-data-fail");
+    let dir = tmp.path().join("fail");
+    let d = dir.to_str().unwrap();
+    let s = scenario("chain-10-failure");
+    let args = ["run", &s, "--duration", "36", "--log-every", "400", "--quiet"];
+    assert_ok(&run(
+        &[&args[..], &["--no-plots", "--out", d]].concat(),
+        Duration::from_mins(4),
+    ));
+    export_all(d);
+    check_with_python(d);
+}
+
+#[test]
 fn a_torn_log_is_read_up_to_its_last_complete_step_by_export_and_by_python() {
     let tmp = temp_dir("torn");
     let dir = tmp.path().join("r");

@@ -77,6 +77,26 @@ pub struct Links {
 }
 
 /// A Foxglove timestamp of `ns` nanoseconds of simulated time.
+/// A planned event as a line of Foxglove's log panel (`/events`): a warning for a failure, else
+/// information; `t` [s] and what it set.
+pub fn event_log(e: &crate::spec::EventInfo, ns: u64) -> foxglove::messages::Log {
+    use foxglove::messages::log::Level;
+    let level = if e.what.starts_with("fail=") {
+        Level::Warning
+    } else {
+        Level::Info
+    };
+    foxglove::messages::Log {
+        timestamp: Some(timestamp(ns)),
+        level: level as i32,
+        message: format!("t = {} s (step {}): {}", e.t, e.step, e.what),
+        name: "formation".into(),
+        file: String::new(),
+        line: 0,
+    }
+}
+
+/// The Foxglove timestamp of `ns` nanoseconds.
 pub fn timestamp(ns: u64) -> Timestamp {
     Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
 }

@@ -11,6 +11,10 @@
 //! | `/robot_<i>/pose` | `foxglove.PoseInFrame` in frame `world` | 1 per robot |
 //! | `/robot_<i>/command` | `formation.CommandMsg` | 1 per robot |
 //! | `/robot_<i>/error` | `formation.FormationError`: parent, l, phi, err_l, err_phi | 1 per follower |
+//! | `/events` | `foxglove.Log`: each planned event at its step (a failure as a warning) | 1 per event |
+//!
+//! A follower's parent and slot are those of the step ([`crate::record::tree`]); a robot whose
+//! controller has stopped is drawn grey, with no parent line, slot or error.
 //!
 //! Building the messages is pure; logging them hands them to whatever sinks the
 //! [`foxglove::Context`] has (a WebSocket server, an MCAP writer).
@@ -41,11 +45,14 @@ pub struct Channels {
     tf: Channel<FrameTransforms>,
     scene: Channel<SceneUpdate>,
     links: Channel<Links>,
+    events: Channel<foxglove::messages::Log>,
+    /// The run's planned events, in step order.
+    event_list: Vec<crate::spec::EventInfo>,
     robots: Vec<RobotChannels>,
     clock: Clock,
-    /// The tree at the step last logged, and the scene drawn with it (the events change both);
-    /// locked only by the one thread that logs.
-    scene_state: Mutex<(Tree, SceneInfo)>,
+    /// The tree at the step last logged, the scene drawn with it (the events change both) and
+    /// how many events were logged; locked only by the one thread that logs.
+    scene_state: Mutex<(Tree, SceneInfo, usize)>,
 }
 
 impl Channels {
@@ -65,9 +72,11 @@ impl Channels {
             tf: ctx.channel_builder("/tf").build(),
             scene: ctx.channel_builder("/scene").build(),
             links: ctx.channel_builder("/links").build(),
+            events: ctx.channel_builder("/events").build(),
+            event_list: header.events.clone(),
             robots,
             clock: Clock::new(header.dt),
-            scene_state: Mutex::new((Tree::of_header(header), info)),
+            scene_state: Mutex::new((Tree::of_header(header), info, 0)),
         }
     }
 
@@ -88,10 +97,17 @@ impl Channels {
             .scene_state
             .lock()
             .unwrap_or_else(PoisonError::into_inner);
-        let (tree, info) = &mut *state;
+        let (tree, info, events_done) = &mut *state;
         if rec.step >= tree.next_step {
             tree.at_record(rec);
             info.follow(tree);
+        }
+        while let Some(ev) = self.event_list.get(*events_done).filter(|e| e.step <= rec.step) {
+            let t = self.nanos(ev.step);
+            let meta = PartialMetadata::with_log_time(t);
+            self.events.log_with_meta(&messages::event_log(ev, t), meta);
+            *events_done += 1;
+            count += 1;
         }
         if self.tf.has_sinks() {
             self.tf.log_with_meta(&messages::transforms(e, ns), at());
