@@ -5,7 +5,8 @@
 use crate::follower::{Follower, FollowerGains, Scheme, Slot, separation_bearing};
 use crate::leader::KanayamaGains;
 use crate::link::{BufferError, LinkModel, LinkReceiver, Stale, predict};
-use crate::reference::{Path, PathError, Sampler};
+use crate::plan::Plan;
+use crate::reference::{Path, PathError};
 use crate::schedule::{self, AgentEvent, Change, Cursor};
 use crate::torque::{Mrac, MracParams, RateFilter};
 use ipc_types::agents_to_plant::{Command, Mode};
@@ -86,9 +87,30 @@ pub struct AgentConfig {
     /// Seed of the link's random draws (the run seed).
     #[serde(default)]
     pub seed: u64,
-    /// Planned changes during the run (link, slot), in any order; empty for most runs.
+    /// Planned changes during the run (link, slot, parent, failure), in any order; empty for
+    /// most runs.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub events: Vec<AgentEvent>,
+    /// The leader's new paths `(step, path)`, in step order ([`crate::plan`]); empty for most
+    /// runs and for every follower.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub paths: Vec<(u64, Path)>,
+}
+
+impl AgentConfig {
+    /// The leader's reference over the run: its path and its path events; `None` for a
+    /// follower.
+    pub fn plan(&self) -> Option<Result<Plan, PathError>> {
+        let Role::Leader { path, .. } = &self.role else {
+            return None;
+        };
+        let changes: Vec<(f64, Path)> = self
+            .paths
+            .iter()
+            .map(|(k, p)| (*k as f64 * self.dt, p.clone()))
+            .collect();
+        Some(Plan::new(path, &changes))
+    }
 }
 
 /// Errors of [`Agent::new`].
@@ -115,7 +137,7 @@ pub enum AgentError {
 #[derive(Debug, Clone)]
 enum Outer {
     Leader {
-        path: Sampler,
+        path: Box<Plan>,
         gains: KanayamaGains,
     },
     Follower {
@@ -154,11 +176,13 @@ impl Agent {
     /// Builds the controller in its initial state.
     pub fn new(cfg: &AgentConfig) -> Result<Self, AgentError> {
         let outer = match &cfg.role {
-            Role::Leader { path, gains } => Outer::Leader {
-                path: path.sampler().map_err(|source| AgentError::Path {
-                    robot: cfg.robot,
-                    source,
-                })?,
+            Role::Leader { gains, .. } => Outer::Leader {
+                path: Box::new(cfg.plan().expect("a leader has a plan").map_err(|source| {
+                    AgentError::Path {
+                        robot: cfg.robot,
+                        source,
+                    }
+                })?),
                 gains: *gains,
             },
             Role::Follower {
@@ -392,6 +416,7 @@ mod tests {
             stale: Stale::Hold,
             seed: 0,
             events: Vec::new(),
+            paths: Vec::new(),
         }
     }
 

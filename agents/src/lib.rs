@@ -5,7 +5,8 @@
 //! * [`follower`]: the l-phi follower laws: `paper`, `corrected` and `unified` (sections 5-8);
 //! * [`torque`]: the adaptive velocity-tracking torque law, MRAC with projection (section 10);
 //! * [`agent`]: one robot's whole controller, [`Agent::command`] per step;
-//! * [`schedule`]: the changes planned during a run (link, slot), applied at their step.
+//! * [`schedule`]: the changes planned during a run (link, slot, parent, failure), applied at
+//!   their step; [`plan`]: the leader's reference with its path changes.
 //!
 //! Nothing here reads a clock, a file or a global random number generator; the agent process
 //! (`src/main.rs`) only moves data between iceoryx2 and [`Agent`].
@@ -14,6 +15,7 @@ pub mod agent;
 pub mod follower;
 pub mod leader;
 pub mod link;
+pub mod plan;
 #[cfg(feature = "process")]
 pub mod process;
 pub mod reference;

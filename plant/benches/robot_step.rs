@@ -64,6 +64,7 @@ fn chain_agent(robot: u32) -> AgentConfig {
         stale: Stale::default(),
         seed: 0,
         events: Vec::new(),
+        paths: Vec::new(),
     }
 }
 

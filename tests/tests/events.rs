@@ -67,6 +67,12 @@ fn command_line_events_of_every_kind_give_the_same_log_in_every_mode() {
         "t=1.7s link=5 outage=false",
         "--event",
         "t=1s robot=7 l_d=90 phi_d=3",
+        "--event",
+        "t=0.8s path={kind=\"circle\",w=0.2}",
+        "--event",
+        "t=1.1s robot=9 parent=7",
+        "--event",
+        "t=1.4s robot=8 parent=6 l_d=50 phi_d=2.5",
         "--duration",
         "2",
     ];
@@ -78,8 +84,13 @@ fn command_line_events_of_every_kind_give_the_same_log_in_every_mode() {
         .iter()
         .map(|e| e["what"].as_str().unwrap())
         .collect();
-    assert_eq!(what.len(), 5, "{what:?}");
-    assert_eq!(what[3], "link=5 stale=\"predict\" outage=true", "{what:?}");
+    assert_eq!(what.len(), 8, "{what:?}");
+    assert_eq!(what[5], "link=5 stale=\"predict\" outage=true", "{what:?}");
+    assert!(what[1].starts_with("path={ kind = \"circle\""), "{what:?}");
+    // The leader turned at 0.8 s: the path event changed the run.
+    let records = poses(&log, 10);
+    let last = &records.last().unwrap().1[0];
+    assert!(last[2] > std::f64::consts::FRAC_PI_2 + 0.1, "{last:?}");
 }
 
 #[test]

@@ -56,7 +56,15 @@ fn the_exports_of_a_run_with_a_failure_follow_its_tree_and_carry_its_events() {
     let dir = tmp.path().join("fail");
     let d = dir.to_str().unwrap();
     let s = scenario("chain-10-failure");
-    let args = ["run", &s, "--duration", "36", "--log-every", "400", "--quiet"];
+    let args = [
+        "run",
+        &s,
+        "--duration",
+        "36",
+        "--log-every",
+        "400",
+        "--quiet",
+    ];
     assert_ok(&run(
         &[&args[..], &["--no-plots", "--out", d]].concat(),
         Duration::from_mins(4),

@@ -8,12 +8,12 @@
 //! settled  <=> |err_l| < settle_l_frac l_d  and  |err_phi| < settle_phi
 //! ```
 //! The leader's tracking error is the distance from its position to the reference point
-//! `Sampler::at(step dt)` of its path [px].
+//! `Plan::at(step dt)` of its path, with its path events [px].
 //!
 //! [`Metrics::push`] allocates nothing; [`Metrics::finish`] gives the [`Summary`] that is written
 //! as `summary.json` and printed by [`crate::record::table::summary_table`].
 
-use agents::reference::Sampler;
+use agents::plan::Plan;
 use agents::{Role, wrap};
 use ipc_types::LogEntry;
 use plant::Pose;
@@ -458,7 +458,7 @@ pub struct Metrics {
     tree: crate::record::tree::Tree,
     followers: Vec<FollowerAcc>,
     /// The leader's robot index and its reference path.
-    leader: Option<(usize, Sampler)>,
+    leader: Option<(usize, Plan)>,
     final_track: f64,
     max_track: f64,
     final_poses: Vec<Pose>,
@@ -479,12 +479,13 @@ impl Metrics {
         let mut leader = None;
         for (i, a) in spec.agents.iter().enumerate() {
             match &a.role {
-                Role::Leader { path, .. } => {
+                Role::Leader { .. } => {
                     if leader.is_none() {
-                        let sampler = path
-                            .sampler()
+                        let plan = a
+                            .plan()
+                            .expect("a leader has a plan")
                             .expect("a validated RunSpec has a valid leader path");
-                        leader = Some((i, sampler));
+                        leader = Some((i, plan));
                     }
                 }
                 Role::Follower {

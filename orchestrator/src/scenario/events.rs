@@ -61,6 +61,9 @@ pub(super) struct RawEvent {
     /// With `robot`: its new parent. With neither `l_d` nor `phi_d`, the new slot is the
     /// robot's separation and bearing to it at `t`; else both are given.
     pub(super) parent: Option<Spanned<i64>>,
+    /// Target: the leader's new path from `t` on, any kind, placed where the reference is then
+    /// ([`agents::plan`]).
+    pub(super) path: Option<Spanned<super::raw::RawPath>>,
     /// New fixed delay, as `[network] latency`.
     pub(super) latency: Option<Spanned<Dur>>,
     /// New jitter, as `[network] jitter`.
@@ -108,6 +111,8 @@ pub(super) struct Events {
     pub(super) infos: Vec<EventInfo>,
     /// The same, as the resolved file writes them.
     pub(super) resolved: Vec<ResolvedEvent>,
+    /// The leader's new paths `(step, path)`, in step order.
+    pub(super) paths: Vec<(u64, agents::reference::Path)>,
 }
 
 /// One event of the resolved file: every value in steps, only the fields it sets.
@@ -142,6 +147,8 @@ pub(super) struct ResolvedEvent {
     pub(super) jitter: Option<ResolvedJitter>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub(super) loss: Option<Loss>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) path: Option<agents::reference::Path>,
 }
 
 /// What an event targets.
@@ -150,12 +157,14 @@ enum Target {
     Link(usize),
     Slot(usize),
     Fail(usize),
+    /// The leader's path (the leader's index).
+    Path(usize),
 }
 
 impl Target {
     fn robot(self) -> usize {
         match self {
-            Target::Link(r) | Target::Slot(r) | Target::Fail(r) => r,
+            Target::Link(r) | Target::Slot(r) | Target::Fail(r) | Target::Path(r) => r,
         }
     }
 }
@@ -174,6 +183,7 @@ struct Fields {
     phi_d: Option<f64>,
     parent: Option<i64>,
     orphans: Option<Orphans>,
+    path: Option<agents::reference::Path>,
 }
 
 /// Where an event was written, for its errors.
@@ -373,6 +383,7 @@ fn parse_one<'a>(
         Target::Link(_) => slot.first().or(fail.first()),
         Target::Slot(_) => link.first().or(fail.first()),
         Target::Fail(_) => link.first().or(slot.first()),
+        Target::Path(_) => link.first().or(slot.first()).or(fail.first()),
     };
     if let Some((name, s)) = wrong {
         let what = match *name {
@@ -382,8 +393,9 @@ fn parse_one<'a>(
         };
         return Err(cx.at(s.clone(), join(at, name), format!("is {what} for it")));
     }
-    let given: Vec<_> = [link, slot, fail].concat();
-    if given.is_empty() && !matches!(target, Target::Fail(_)) {
+    let path = present(&[("path", sp(raw.path.as_ref().map(Spanned::span)))]);
+    let given: Vec<_> = [link, slot, fail, path].concat();
+    if given.is_empty() && !matches!(target, Target::Fail(_) | Target::Path(_)) {
         return Err(cx.at(
             span,
             at.to_owned(),
@@ -464,12 +476,23 @@ fn target(
             .map(|v| (v, "fail", Target::Fail as fn(usize) -> Target)),
     ];
     let mut named = named.into_iter().flatten();
+    if raw.path.is_some() {
+        if let Some((other, name, _)) = named.next() {
+            return Err(cx.at(
+                other.span(),
+                join(at, name),
+                "an event has one target, and `path` (the leader's) is one already",
+            ));
+        }
+        let leader = robots.iter().position(|r| r.follow.is_none()).unwrap_or(0);
+        return Ok(Target::Path(leader));
+    }
     let Some((id, name, make)) = named.next() else {
         return Err(cx.at(
             span.clone(),
             at.to_owned(),
             "names no target; give `link = ID` (its link fields), `robot = ID` (its slot or \
-             parent) or `fail = ID` (a failure)",
+             parent), `fail = ID` (a failure) or `path = {...}` (the leader's)",
         ));
     };
     if let Some((second, other, _)) = named.next() {
@@ -556,6 +579,11 @@ fn fields(cx: &Cx, raw: &RawEvent, at: &str, clock: Clock) -> Result<Fields, Sce
         l_d,
         phi_d: raw.phi_d.as_ref().map(|v| v.get_ref().0),
         parent: raw.parent.as_ref().map(|v| *v.get_ref()),
+        path: raw
+            .path
+            .as_ref()
+            .map(|p| p.get_ref().resolve(cx, &p.span(), &join(at, "path"), None))
+            .transpose()?,
         orphans: raw
             .orphans
             .as_ref()
@@ -636,6 +664,9 @@ fn lay_over(a: &mut Fields, b: &Fields) {
     or!(
         latency, jitter, loss, reorder, stale, max_delay, outage, l_d, phi_d, parent, orphans
     );
+    if b.path.is_some() {
+        a.path.clone_from(&b.path);
+    }
 }
 
 /// Every robot's link, stale policy, slot and parent as the events so far have left them.
@@ -670,6 +701,7 @@ fn build(
             Target::Link(_) => "link",
             Target::Slot(_) => "robot",
             Target::Fail(_) => "fail",
+            Target::Path(_) => "path",
         };
         now.tree.alive(r, step).map_err(|e| at(name, e))?;
         let mut res = ResolvedEvent {
@@ -683,6 +715,11 @@ fn build(
             }
             Target::Fail(_) => {
                 fail_event(g, &mut now, &mut out, &mut res).map_err(|e| at(name, e))?;
+            }
+            Target::Path(_) => {
+                let path = g.fields.path.clone().expect("a path target has its path");
+                out.paths.push((step, path.clone()));
+                res.path = Some(path);
             }
         }
         out.infos.push(EventInfo {
@@ -850,12 +887,13 @@ fn new_link(
 
 /// An event in the command line's syntax, target first: `link=3 outage=true`.
 fn what(res: &ResolvedEvent) -> String {
-    const ORDER: [&str; 14] = [
+    const ORDER: [&str; 15] = [
         "link",
         "robot",
         "fail",
         "orphans",
         "parent",
+        "path",
         "latency",
         "jitter",
         "loss",

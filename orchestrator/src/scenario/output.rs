@@ -170,6 +170,10 @@ impl Scenario {
                 stale: r.follow.map_or_else(Stale::default, |f| f.stale),
                 seed: self.seed,
                 events: self.events.schedules[i].clone(),
+                paths: match r.follow {
+                    None => self.events.paths.clone(),
+                    Some(_) => Vec::new(),
+                },
             })
             .collect();
         RunSpec {

@@ -239,6 +239,7 @@ pub(super) const EVENT_FIELDS: &[(&str, &str, &str, &str)] = &[
     ("t", "s", "a number of seconds, or `\"20s\"`, `\"500ms\"`, `\"40000 steps\"`; `0 <= t <` the run's end", "*Required.* When: rounded to a whole step (the resolved `scenario.toml` gives the step)."),
     ("link", "", "a follower's id", "Target: the follower whose link from its parent changes (the link fields below)."),
     ("robot", "", "a follower's id", "Target: the follower whose slot (`l_d`, `phi_d`) or parent changes."),
+    ("path", "", "a table as `[leader.path]`; `x0`, `y0`, `theta0` (or `cx`, `cy`) may be left out", "Target: the leader's new path from `t` on. It is moved rigidly so that its start lands where the leader's reference is at `t`, heading included (continuous in pose), and runs from its own time 0."),
     ("fail", "", "a follower's id (not the leader)", "Target: the robot whose controller stops for good. A multi-process run kills its agent process (SIGKILL) when it hosts no other robot; the plant gives it zero commands (mode 4): it stops at the kinematic level and, with no torque and no friction, rolls on at the dynamic level."),
     ("latency", "ms", "a duration, zero or positive", "With `link`: the new fixed delay, as `[network] latency`."),
     ("jitter", "", "a table as `[network.jitter]`", "With `link`: the new jitter."),
@@ -256,7 +257,7 @@ pub(super) const EVENT_FIELDS: &[(&str, &str, &str, &str)] = &[
 const EVENTS_INTRO: &str = "
 ## `[[events]]` (changes at chosen times; also `--event \"t=20s link=3 outage=true\"`)
 
-Each event names one target (`link`, `robot` or `fail`) and sets fields of it that hold until a
+Each event names one target (`link`, `robot`, `fail` or `path`) and sets fields of it that hold until a
 later event changes them. Events of one step and target are merged; setting one field twice at
 a step, naming a robot after it failed, a cycle of parents and a failure of the leader are
 refused with the event's location.

@@ -238,12 +238,19 @@ fn every_event_field_the_page_lists_is_one_the_parser_takes_and_no_other() {
         let e = e.map(|e| e.to_string()).unwrap_or_default();
         assert!(!e.contains("unknown field"), "{name}: {e}");
     }
-    let e = load_str("t.toml", &format!("{two}speed = 1\n"), &Overrides::default())
-        .err()
-        .unwrap()
-        .to_string();
+    let e = load_str(
+        "t.toml",
+        &format!("{two}speed = 1\n"),
+        &Overrides::default(),
+    )
+    .err()
+    .unwrap()
+    .to_string();
     // serde names every field it takes: each is on the page.
-    let taken = e.split("expected one of").nth(1).expect("serde lists the fields");
+    let taken = e
+        .split("expected one of")
+        .nth(1)
+        .expect("serde lists the fields");
     for word in taken.split(',') {
         let field = word.trim().trim_matches('`');
         assert!(

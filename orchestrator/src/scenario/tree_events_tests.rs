@@ -145,3 +145,31 @@ fn nothing_may_name_a_robot_after_it_failed_or_follow_it() {
         "give both l_d and phi_d",
     );
 }
+
+#[test]
+fn a_path_event_gives_the_leader_a_new_path_and_loads_back_bit_for_bit() {
+    let loaded = load(&chain("t = 2\npath = { kind = \"circle\", w = 0.1 }")).unwrap();
+    let spec = &loaded.spec;
+    assert_eq!(spec.agents[0].paths.len(), 1);
+    assert_eq!(spec.agents[0].paths[0].0, 200);
+    assert!(spec.agents[1].paths.is_empty());
+    let plan = spec.agents[0].plan().unwrap().unwrap();
+    let (before, after) = (plan.at(1.0), plan.at(3.0));
+    assert_eq!(before.w, 0.0);
+    assert_eq!(after.w, 0.1);
+    let toml = &loaded.resolved_toml;
+    let back = load(toml).unwrap_or_else(|e| panic!("{e}\n{toml}"));
+    assert_same_bits(spec, &back.spec);
+    assert_error(
+        &chain("t = 1\npath = { kind = \"line\" }\nlink = 2"),
+        19,
+        "events[0].link",
+        "one target",
+    );
+    assert_error(
+        &chain("t = 1\npath = { kind = \"circle\", w = 0 }"),
+        18,
+        "events[0].path.w",
+        "non-zero",
+    );
+}

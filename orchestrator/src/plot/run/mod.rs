@@ -40,7 +40,6 @@ use crate::record::metrics::Summary;
 use crate::record::traces::Traces;
 pub use crate::record::traces::{ERROR_LINES, MAX_POINTS, TraceTap};
 use crate::spec::RunSpec;
-use agents::Role;
 use ipc_types::Level;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -288,10 +287,7 @@ impl Figure {
         let reference = spec
             .agents
             .iter()
-            .find_map(|a| match &a.role {
-                Role::Leader { path, .. } => path.sampler().ok(),
-                Role::Follower { .. } => None,
-            })
+            .find_map(|a| a.plan().and_then(Result::ok))
             .map(|s| {
                 (0..=REFERENCE_POINTS)
                     .map(|k| {

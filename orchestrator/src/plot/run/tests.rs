@@ -1,6 +1,7 @@
 use super::*;
 use crate::record::log::{LogWriter, StepRecord};
 use crate::record::metrics::tests::{entries, two_robot_spec};
+use agents::Role;
 use ipc_types::agents_to_plant::Command;
 
 fn temp_dir(name: &str) -> PathBuf {

@@ -102,7 +102,11 @@ impl Channels {
             tree.at_record(rec);
             info.follow(tree);
         }
-        while let Some(ev) = self.event_list.get(*events_done).filter(|e| e.step <= rec.step) {
+        while let Some(ev) = self
+            .event_list
+            .get(*events_done)
+            .filter(|e| e.step <= rec.step)
+        {
             let t = self.nanos(ev.step);
             let meta = PartialMetadata::with_log_time(t);
             self.events.log_with_meta(&messages::event_log(ev, t), meta);

@@ -6,7 +6,6 @@
 use super::messages::{WORLD, pose, timestamp, yaw};
 use crate::record::log::LogHeader;
 use crate::spec::RunSpec;
-use agents::Role;
 use foxglove::messages::{
     ArrowPrimitive, Color, CubePrimitive, LinePrimitive, Point3, Pose, SceneEntity, SceneUpdate,
     Vector3, line_primitive,
@@ -40,10 +39,7 @@ impl SceneInfo {
         let reference = spec
             .agents
             .iter()
-            .find_map(|a| match &a.role {
-                Role::Leader { path, .. } => path.sampler().ok(),
-                Role::Follower { .. } => None,
-            })
+            .find_map(|a| a.plan().and_then(Result::ok))
             .map(|s| {
                 (0..=REFERENCE_POINTS)
                     .map(|k| {
