@@ -13,6 +13,7 @@
 //! [`Metrics::push`] allocates nothing; [`Metrics::finish`] gives the [`Summary`] that is written
 //! as `summary.json` and printed by [`crate::record::table::summary_table`].
 
+use super::recovery::Recoveries;
 use agents::plan::Plan;
 use agents::{Role, wrap};
 use ipc_types::LogEntry;
@@ -205,46 +206,6 @@ pub struct Recovery {
     pub peak_err_phi: f64,
 }
 
-/// Running state of one follower's recovery from one event.
-#[derive(Debug, Clone)]
-struct RecoveryAcc {
-    /// The event's step.
-    start: u64,
-    /// Peaks since the event [px], [rad].
-    peak: (f64, f64),
-    /// First step of the current stretch inside the settling band since the event, with the
-    /// peaks up to it.
-    back: Option<(u64, (f64, f64))>,
-}
-
-impl RecoveryAcc {
-    #[inline]
-    fn push(&mut self, step: u64, e_l: f64, e_phi: f64, settled: bool) {
-        self.peak = (
-            max_nan(self.peak.0, e_l.abs()),
-            max_nan(self.peak.1, e_phi.abs()),
-        );
-        if !settled {
-            self.back = None;
-        } else if self.back.is_none() {
-            self.back = Some((step, self.peak));
-        }
-    }
-
-    fn finish(&self, id: u32, dt: f64) -> Recovery {
-        let (recovery_s, (peak_err_l, peak_err_phi)) = match self.back {
-            Some((k, peak)) => (Some((k - self.start) as f64 * dt), peak),
-            None => (None, self.peak),
-        };
-        Recovery {
-            follower: id,
-            recovery_s,
-            peak_err_l,
-            peak_err_phi,
-        }
-    }
-}
-
 /// How well the leader tracked its reference path.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct LeaderSummary {
@@ -285,9 +246,8 @@ struct FollowerAcc {
     next_event_step: u64,
     /// `(settle_l_frac, band_l_frac)`: the bands as fractions of l_d, for a new slot.
     fracs: (f64, f64),
-    /// One per event of the run, in step order; the first `started` have begun.
-    recoveries: Vec<RecoveryAcc>,
-    started: usize,
+    /// Its recovery from each event of the run.
+    rec: Recoveries,
     /// The step its controller stopped at (a planned failure): nothing is counted from then.
     stopped: Option<u64>,
 }
@@ -369,17 +329,8 @@ impl FollowerAcc {
     /// Starts the recoveries of the events due at `step`.
     #[cold]
     fn events_at(&mut self, step: u64) {
-        while self
-            .recoveries
-            .get(self.started)
-            .is_some_and(|r| r.start <= step)
-        {
-            self.started += 1;
-        }
-        self.next_event_step = self
-            .recoveries
-            .get(self.started)
-            .map_or(u64::MAX, |r| r.start);
+        self.rec.start_due(step);
+        self.next_event_step = self.rec.next_start();
     }
 
     #[inline]
@@ -399,9 +350,8 @@ impl FollowerAcc {
         self.sum_sq_phi += e_phi * e_phi;
         // Written so that a NaN error counts as outside the band.
         let settled = e_l.abs() < self.band_l && e_phi.abs() < self.band_phi;
-        for r in &mut self.recoveries[..self.started] {
-            r.push(step, e_l, e_phi, settled);
-        }
+        let entered = settled && self.in_band_since.is_none();
+        self.rec.push(step, (e_l, e_phi), entered);
         if settled {
             self.in_band_since.get_or_insert(step);
         } else {
@@ -512,16 +462,7 @@ impl Metrics {
                     link: LinkAcc::default(),
                     next_event_step: 0,
                     fracs: (spec.settle_l_frac, spec.band_l_frac),
-                    recoveries: spec
-                        .events
-                        .iter()
-                        .map(|e| RecoveryAcc {
-                            start: e.step,
-                            peak: (0.0, 0.0),
-                            back: None,
-                        })
-                        .collect(),
-                    started: 0,
+                    rec: Recoveries::new(spec.events.iter().map(|e| e.step).collect()),
                     stopped: None,
                 }),
             }
@@ -656,7 +597,8 @@ impl Metrics {
                         .followers
                         .iter()
                         .filter(|f| f.stopped.is_none_or(|k| k > e.step))
-                        .map(|f| f.recoveries[i].finish(f.id, self.dt))
+                        .filter(|f| i < f.rec.started())
+                        .map(|f| f.rec.finish(i, f.id, f.in_band_since, self.dt))
                         .collect(),
                 })
                 .collect(),

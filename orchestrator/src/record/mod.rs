@@ -11,6 +11,7 @@ pub mod export;
 pub mod foxglove;
 pub mod log;
 pub mod metrics;
+mod recovery;
 pub mod sink;
 pub mod snapshot;
 pub mod summarize;
