@@ -98,7 +98,9 @@ impl Recoveries {
     pub(crate) fn finish(&self, k: usize, id: u32, band_since: Option<u64>, dt: f64) -> Recovery {
         let s = self.starts[k];
         let tail = |from: usize, to: usize, last: (f64, f64)| {
-            self.seg[from.min(to)..to].iter().fold(last, |m, &p| max2(m, p))
+            self.seg[from.min(to)..to]
+                .iter()
+                .fold(last, |m, &p| max2(m, p))
         };
         let (back, peak) = match (band_since, self.entry) {
             (Some(b), _) if b <= s => (Some(s), self.first[k].unwrap_or((0.0, 0.0))),
@@ -139,7 +141,9 @@ mod tests {
     fn recoveries_match_the_definition_for_any_errors_and_events() {
         let mut seed = 7u64;
         let mut next = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (seed >> 33) as f64 / (1u64 << 31) as f64
         };
         for _ in 0..200 {
