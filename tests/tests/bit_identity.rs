@@ -48,7 +48,7 @@ fn metrics_of(dir: &Path) -> serde_json::Value {
 #[test]
 fn every_shipped_scenario_gives_the_in_process_log_bit_for_bit_over_its_whole_duration() {
     let names = shipped();
-    assert_eq!(names.len(), 11, "the shipped scenarios: {names:?}");
+    assert_eq!(names.len(), 12, "the shipped scenarios: {names:?}");
     let release = !cfg!(debug_assertions);
     let tmp = temp_dir("same");
     for name in &names {
