@@ -92,13 +92,19 @@ pub fn wait_with_watchdog(mut child: Child, limit: Duration) -> Output {
 
 /// Runs `formation ARGS` with a watchdog of `limit`; its output.
 pub fn run(args: &[&str], limit: Duration) -> Output {
+    run_with_pid(args, limit).0
+}
+
+/// [`run`], and the orchestrator's pid (to look for its shared-memory files afterwards).
+pub fn run_with_pid(args: &[&str], limit: Duration) -> (Output, u32) {
     let child = formation()
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("start formation");
-    wait_with_watchdog(child, limit)
+    let pid = child.id();
+    (wait_with_watchdog(child, limit), pid)
 }
 
 /// The CPUs this test may run on, ascending, read from `Cpus_allowed_list` in

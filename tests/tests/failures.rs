@@ -8,19 +8,6 @@ use std::path::Path;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-/// Runs `args` as one `formation` command and waits; returns its output and the orchestrator's
-/// pid (to look for its shared-memory files afterwards).
-fn run_with_pid(args: &[&str]) -> (std::process::Output, u32) {
-    let child = formation()
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start formation");
-    let pid = child.id();
-    (wait_with_watchdog(child, Duration::from_mins(4)), pid)
-}
-
 fn summary(d: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
 }
@@ -40,7 +27,7 @@ fn a_failure_gives_the_same_log_in_every_mode_and_kills_only_a_process_left_with
         let mut args = vec!["run", &scen, "--quiet", "--no-plots", "--duration", "36"];
         args.extend_from_slice(&["--log-every", "100", "--out", d.to_str().unwrap()]);
         args.extend_from_slice(mode);
-        let (out, pid) = run_with_pid(&args);
+        let (out, pid) = run_with_pid(&args, Duration::from_mins(4));
         assert_ok(&out);
         assert!(
             iox_files_of(pid).is_empty(),
