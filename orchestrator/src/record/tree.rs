@@ -132,11 +132,6 @@ impl Tree {
         }
     }
 
-    /// The changes still to come.
-    pub fn pending(&self) -> &[TreeChange] {
-        &self.changes[self.next..]
-    }
-
     /// Applies the changes due at or before `step`, with `state(i)` robot i's state at `step`;
     /// returns the robots that changed (empty when none did). Call it with every step that has
     /// a change, in order (a log records them all).
