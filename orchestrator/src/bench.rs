@@ -9,17 +9,21 @@ use crate::run::{RunOptions, run_in_process};
 use crate::scenario::{self, Overrides};
 use clap::Args;
 use plant::process::StepTiming;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+mod memory;
+mod scaling;
 use std::time::Duration;
 
 /// Arguments of `formation bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// Team sizes to measure (robots, leader included). The default covers every speed target
-    /// of docs/benchmarks.md: a small team and 50 robots with one process per robot (against the
-    /// baseline), 1,000 and 10,000 robots hosted (against the in-process run).
-    #[arg(long, value_delimiter = ',', default_value = "3,50,1000,10000")]
+    /// Team sizes to measure (robots, leader included) [default: 3,50,1000,10000, which covers
+    /// every speed target of docs/benchmarks.md: a small team and 50 robots with one process per
+    /// robot (against the baseline), 1,000 and 10,000 robots hosted (against the in-process run);
+    /// with --scaling, 3,10,30,100,300,1000,3000,10000,30000,100000].
+    #[arg(long, value_delimiter = ',')]
     pub robots: Vec<usize>,
     /// Simulated seconds per measurement (at dt = 0.5 ms: 2000 steps per second).
     #[arg(long, default_value_t = 5.0)]
@@ -52,6 +56,15 @@ pub struct BenchArgs {
     /// 152 kB per step, about 0.8 GB/s, to the disk].
     #[arg(long)]
     pub log_every: Option<u64>,
+    /// Measure how the cost grows with the team size instead: robot-steps/s and the memory of
+    /// every process of the run at N = 3, 10, 30, ... 100,000 (or --robots), each way of running
+    /// as its own `formation run` command; prints the table and draws `scaling.png`/`.svg` with
+    /// `scaling.csv` into --out. `--seconds` caps each measurement's simulated time.
+    #[arg(long)]
+    pub scaling: bool,
+    /// Where `--scaling` writes its figure and table.
+    #[arg(long, default_value = "runs/bench-scaling")]
+    pub out: PathBuf,
 }
 
 /// The bench's `--log-every` for `n` robots when none is given.
@@ -99,23 +112,35 @@ fn baseline_bin(a: &BenchArgs) -> Option<PathBuf> {
 }
 
 /// Steps/s of the baseline lockstep with `n` agent processes, or None when it cannot run.
-///
-/// The baseline has no timeouts, and its event lockstep can lose a wake-up and hang for ever (seen
-/// here once in a few hundred runs): after a deadline generous for its speed, its whole process
-/// group is killed and the repetition has no baseline figure.
-fn run_baseline(bin: &PathBuf, n: usize, steps: u64) -> Option<f64> {
-    let deadline = std::time::Duration::from_secs(30)
-        + std::time::Duration::from_micros(20 * steps * n as u64);
-    run_baseline_within(bin, n, steps, deadline)
+fn run_baseline(bin: &Path, n: usize, steps: u64) -> Option<f64> {
+    run_baseline_within(bin, n, steps, baseline_deadline(n, steps)).map(|b| b.steps_per_s)
 }
 
-/// [`run_baseline`] with its deadline given.
-fn run_baseline_within(
-    bin: &PathBuf,
+/// A deadline generous for the baseline's speed: it has no timeouts, and its event lockstep can
+/// lose a wake-up and hang for ever (seen here once in a few hundred runs).
+fn baseline_deadline(n: usize, steps: u64) -> Duration {
+    Duration::from_secs(30) + Duration::from_micros(20 * steps * n as u64)
+}
+
+/// What one run of the baseline measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct BaselineRun {
+    /// Its own figure [steps/s].
+    pub(crate) steps_per_s: f64,
+    /// The command from start to exit.
+    pub(crate) wall: Duration,
+    /// The largest summed `Pss` of its processes ([`memory::watch`]) [bytes].
+    pub(crate) peak_bytes: u64,
+}
+
+/// [`run_baseline`] with its deadline given, and its memory sampled: after the deadline its whole
+/// process group is killed and the repetition has no baseline figure.
+pub(crate) fn run_baseline_within(
+    bin: &Path,
     n: usize,
     steps: u64,
-    deadline: std::time::Duration,
-) -> Option<f64> {
+    deadline: Duration,
+) -> Option<BaselineRun> {
     use std::os::unix::process::CommandExt;
     let prefix = format!("fmbase_{}_", std::process::id());
     let mut child = std::process::Command::new(bin)
@@ -131,17 +156,8 @@ fn run_baseline_within(
         let _ = std::io::Read::read_to_string(&mut stdout, &mut text);
         text
     });
-    let start = std::time::Instant::now();
-    let finished = loop {
-        match child.try_wait() {
-            Ok(Some(_)) => break true,
-            Ok(None) if start.elapsed() < deadline => {
-                std::thread::sleep(std::time::Duration::from_millis(20));
-            }
-            _ => break false,
-        }
-    };
-    if !finished {
+    let watched = memory::watch(&mut child, deadline, Duration::from_millis(200));
+    if !watched.finished {
         // The group is the baseline's own (process_group(0) above), so its agents go too.
         if let Some(pid) = rustix::process::Pid::from_raw(child.id() as i32) {
             let _ = rustix::process::kill_process_group(pid, rustix::process::Signal::KILL);
@@ -155,12 +171,18 @@ fn run_baseline_within(
     let text = reader.join().unwrap_or_default();
     // The baseline leaves its global management segment behind; it is not ours to keep.
     crate::process::remove_files_with_prefix(&prefix);
-    if !finished {
+    if !watched.finished {
         return None;
     }
-    text.split_whitespace()
+    let steps_per_s = text
+        .split_whitespace()
         .find_map(|w| w.strip_prefix("steps/s="))
-        .and_then(|v| v.parse().ok())
+        .and_then(|v| v.parse().ok())?;
+    Some(BaselineRun {
+        steps_per_s,
+        wall: watched.wall,
+        peak_bytes: watched.peak_bytes,
+    })
 }
 
 /// The medians of one robot count's repetitions [steps/s, us].
@@ -227,6 +249,9 @@ fn median(v: &mut [f64]) -> f64 {
 /// Runs the benchmark and prints its table.
 pub fn main(a: &BenchArgs) -> ExitCode {
     let base = baseline_bin(a);
+    if a.scaling {
+        return scaling::main(a, base.as_deref());
+    }
     if base.is_none() {
         eprintln!(
             "note: baseline not found (give --baseline or --baseline-src); its column stays empty"
@@ -245,8 +270,13 @@ pub fn main(a: &BenchArgs) -> ExitCode {
     };
     let tmp = tmp_guard.path();
     let mut rows = Vec::new();
-    for &n in &a.robots {
-        match measure(a, n, base.as_ref(), tmp) {
+    let robots = if a.robots.is_empty() {
+        &[3, 50, 1000, 10_000][..]
+    } else {
+        &a.robots
+    };
+    for &n in robots {
+        match measure(a, n, base.as_deref(), tmp) {
             Ok(r) => rows.push(r),
             Err(code) => return code,
         }
@@ -261,7 +291,7 @@ pub fn main(a: &BenchArgs) -> ExitCode {
 fn measure(
     a: &BenchArgs,
     n: usize,
-    base: Option<&PathBuf>,
+    base: Option<&Path>,
     tmp: &std::path::Path,
 ) -> Result<Row, ExitCode> {
     let text = chain_toml(n, a.seconds);
@@ -415,7 +445,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let bin = script(dir.path(), "echo \"lockstep n=$2 steps/s=1234.5\"");
         let got = run_baseline_within(&bin, 3, 100, Duration::from_secs(20));
-        assert_eq!(got, Some(1234.5));
+        assert_eq!(got.map(|b| b.steps_per_s), Some(1234.5));
     }
 
     #[test]

@@ -462,6 +462,28 @@ where
     Ok(())
 }
 
+/// The marker of the `k`-th series, as a pixel outline of radius about `r` around 0 and whether
+/// it is filled: shapes and fills differ, so that series whose lines coincide still show each one.
+pub(crate) fn marker(k: usize, r: f64) -> (Vec<(i32, i32)>, bool) {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, TAU};
+    let polygon = |n: usize, r: f64, turn: f64| -> Vec<(i32, i32)> {
+        (0..n)
+            .map(|i| {
+                let a = turn + TAU * i as f64 / n as f64;
+                ((r * a.cos()).round() as i32, (-r * a.sin()).round() as i32)
+            })
+            .collect()
+    };
+    match k % 6 {
+        0 => (polygon(16, 0.8 * r, 0.0), true),
+        1 => (polygon(4, 1.3 * r, FRAC_PI_4), false),
+        2 => (polygon(3, 1.1 * r, FRAC_PI_2), true),
+        3 => (polygon(4, 1.3 * r, 0.0), false),
+        4 => (polygon(16, 1.1 * r, 0.0), false),
+        _ => (polygon(4, r, FRAC_PI_4), true),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

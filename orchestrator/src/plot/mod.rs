@@ -9,6 +9,7 @@ pub(crate) mod axes;
 pub(crate) mod draw;
 pub(crate) mod render;
 pub mod run;
+pub mod scaling;
 pub(crate) mod style;
 pub mod sweep;
 

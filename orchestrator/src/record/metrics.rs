@@ -412,10 +412,22 @@ pub struct Metrics {
     final_track: f64,
     max_track: f64,
     final_poses: Vec<Pose>,
+    /// The robots without a parent (their final poses are not kept by a follower's push).
+    roots: Vec<usize>,
     last_step: u64,
     pushed: u64,
     /// The run's last step, which carries no command.
     steps: u64,
+}
+
+/// The pose of a log entry's state.
+#[inline]
+fn pose_of(e: &LogEntry) -> Pose {
+    Pose {
+        x: e.state.x,
+        y: e.state.y,
+        theta: e.state.theta,
+    }
 }
 
 impl Metrics {
@@ -478,6 +490,9 @@ impl Metrics {
             final_track: 0.0,
             max_track: 0.0,
             final_poses: spec.plant.initial.clone(),
+            roots: (0..spec.agents.len())
+                .filter(|&i| matches!(spec.agents[i].role, Role::Leader { .. }))
+                .collect(),
             last_step: 0,
             pushed: 0,
             steps: spec.steps,
@@ -495,6 +510,9 @@ impl Metrics {
             self.tree_changes(step, entries);
         }
         for f in &mut self.followers {
+            // Here, where its entry is in cache anyway: a second pass over every entry costs
+            // a tenth of this loop at N = 100,000.
+            self.final_poses[f.id as usize] = pose_of(&entries[f.id as usize]);
             if step >= f.next_event_step {
                 f.events_at(step);
             }
@@ -513,13 +531,8 @@ impl Metrics {
             self.final_track = d;
             self.max_track = max_nan(self.max_track, d);
         }
-        self.final_poses.resize(entries.len(), Pose::default()); // no-op after the first step
-        for (p, e) in self.final_poses.iter_mut().zip(entries) {
-            *p = Pose {
-                x: e.state.x,
-                y: e.state.y,
-                theta: e.state.theta,
-            };
+        for &r in &self.roots {
+            self.final_poses[r] = pose_of(&entries[r]);
         }
         self.last_step = step;
         self.pushed += 1;

@@ -94,14 +94,19 @@ pub struct WriteError {
 
 /// Writes `dir/summary.json` through a temporary file, so a reader never sees half of it.
 pub fn write_summary(dir: &std::path::Path, file: &SummaryFile) -> Result<(), WriteError> {
+    use std::io::Write as _;
     let path = dir.join("summary.json");
-    let json = serde_json::to_string_pretty(file).expect("a summary always serialises");
     let tmp = dir.join(".summary.json.tmp");
     let err = |path: &std::path::Path| {
         let path = path.to_path_buf();
         move |source| WriteError { path, source }
     };
-    std::fs::write(&tmp, json + "\n").map_err(err(&tmp))?;
+    // Streamed: at N = 100,000 the text is 77 MB, which a String would hold twice over.
+    let mut out =
+        std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&tmp).map_err(err(&tmp))?);
+    serde_json::to_writer_pretty(&mut out, file).map_err(|e| err(&tmp)(std::io::Error::from(e)))?;
+    out.write_all(b"\n").map_err(err(&tmp))?;
+    out.into_inner().map_err(|e| err(&tmp)(e.into_error()))?;
     std::fs::rename(&tmp, &path).map_err(err(&path))
 }
 

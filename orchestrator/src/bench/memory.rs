@@ -1,0 +1,148 @@
+//! The memory a command takes with every process it starts, sampled from `/proc` while it runs.
+//!
+//! A sample is the sum over the command's process tree of each process's proportional set size
+//! (`Pss` of `/proc/PID/smaps_rollup`): a page shared by `k` processes counts `1/k` in each, so
+//! the run's shared memory (states, commands, the log service) counts once, not once per process
+//! as a sum of resident sets would. [`watch`] keeps the largest sample.
+
+use std::process::Child;
+use std::time::{Duration, Instant};
+
+/// The parent pid in a `/proc/PID/stat` line: the fourth field, counted after the command name,
+/// which is in parentheses and may itself hold spaces and `)`.
+fn ppid_of(stat: &str) -> Option<u32> {
+    let rest = &stat[stat.rfind(')')? + 1..];
+    rest.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// `root` and every process descended from it, from the parent pids of `/proc/*/stat`.
+pub fn tree(root: u32) -> Vec<u32> {
+    let mut links = Vec::new();
+    if let Ok(dir) = std::fs::read_dir("/proc") {
+        for e in dir.flatten() {
+            let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
+                continue;
+            };
+            let stat = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
+            if let Some(ppid) = ppid_of(&stat) {
+                links.push((ppid, pid));
+            }
+        }
+    }
+    let mut out = vec![root];
+    let mut i = 0;
+    while i < out.len() {
+        let parent = out[i];
+        out.extend(links.iter().filter(|l| l.0 == parent).map(|l| l.1));
+        i += 1;
+    }
+    out
+}
+
+/// The proportional set size of process `pid` [bytes]; `None` when it is gone.
+pub fn pss_bytes(pid: u32) -> Option<u64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    let line = text.lines().find(|l| l.starts_with("Pss:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// The summed proportional set size of `root`'s process tree [bytes].
+pub fn tree_pss(root: u32) -> u64 {
+    tree(root).into_iter().filter_map(pss_bytes).sum()
+}
+
+/// What [`watch`] saw of a command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Watched {
+    /// It exited before the deadline (otherwise it is still running; the caller kills it).
+    pub finished: bool,
+    /// From the call until its exit (or the deadline).
+    pub wall: Duration,
+    /// The largest sample of its process tree's summed `Pss` [bytes].
+    pub peak_bytes: u64,
+}
+
+/// Waits for `child` until `deadline`, sampling its process tree's memory: every 10 ms at
+/// first, so that a command of a few tens of ms is seen at work, then less often, up to every
+/// `every` (the interval is a twentieth of the time elapsed).
+///
+/// Sampling reads `/proc` (a few ms for a run of 200 processes), so `every` of 200 ms takes
+/// about 1 % of one CPU from a long command measured.
+pub fn watch(child: &mut Child, deadline: Duration, every: Duration) -> Watched {
+    let start = Instant::now();
+    let mut peak = 0;
+    let mut next = start;
+    loop {
+        match child.try_wait() {
+            Ok(Some(_)) | Err(_) => {
+                return Watched {
+                    finished: true,
+                    wall: start.elapsed(),
+                    peak_bytes: peak,
+                };
+            }
+            Ok(None) if start.elapsed() >= deadline => {
+                return Watched {
+                    finished: false,
+                    wall: start.elapsed(),
+                    peak_bytes: peak,
+                };
+            }
+            Ok(None) => {}
+        }
+        if Instant::now() >= next {
+            peak = peak.max(tree_pss(child.id()));
+            let gap = (start.elapsed() / 20).clamp(
+                Duration::from_millis(10),
+                every.max(Duration::from_millis(10)),
+            );
+            next = Instant::now() + gap;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_parent_pid_is_read_after_a_command_name_with_spaces_and_parentheses() {
+        assert_eq!(ppid_of("4242 (my (odd) name) S 17 4242 4242 0"), Some(17));
+        assert_eq!(ppid_of("1 (init) S 0 1 1"), Some(0));
+        assert_eq!(ppid_of("garbage"), None);
+    }
+
+    #[test]
+    fn a_child_is_in_the_tree_and_its_memory_is_counted_while_it_lives() {
+        let mut child = std::process::Command::new("sleep")
+            .arg("5")
+            .spawn()
+            .expect("sleep runs");
+        let me = std::process::id();
+        // The child has forked but may not have exec'd yet; it is in the tree either way.
+        assert!(tree(me).contains(&child.id()));
+        let mine = pss_bytes(me).expect("this process has a Pss");
+        assert!(mine > 0);
+        assert!(tree_pss(me) >= mine);
+        let w = watch(
+            &mut child,
+            Duration::from_millis(300),
+            Duration::from_millis(50),
+        );
+        assert!(!w.finished, "sleep 5 is still running at 300 ms");
+        assert!(w.peak_bytes > 0, "the sleeping child has a Pss");
+        child.kill().expect("kill");
+        let w = watch(
+            &mut child,
+            Duration::from_secs(5),
+            Duration::from_millis(50),
+        );
+        assert!(w.finished);
+        assert!(
+            pss_bytes(child.id()).is_none(),
+            "a reaped child has no /proc entry"
+        );
+    }
+}
