@@ -534,9 +534,10 @@ fn collect(
         let report_due = !done && since.elapsed() >= stall;
         let drain = done || report_due || matches!(wake, Wake::Events { .. });
         while drain && let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
-            let from = origin(&s);
+            let who = auth.sender(origin(&s));
             for c in s.payload() {
-                auth.check(k, from, c, got).map_err(anyhow::Error::msg)?;
+                auth.check_from(k, who, c, got)
+                    .map_err(anyhow::Error::msg)?;
                 let r = c.robot as usize;
                 got[r] = k;
                 cmds[r] = *c;

@@ -63,8 +63,12 @@ pub struct Authority {
     external: Vec<u32>,
 }
 
-/// The sender as a message names it.
-enum Who {
+/// The sender as a message names it ([`Authority::sender`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Who(WhoIs);
+
+#[derive(Debug, Clone, Copy)]
+enum WhoIs {
     Own(usize),
     Outside(Origin),
 }
@@ -99,22 +103,30 @@ impl Authority {
         }
     }
 
-    fn who(&self, from: Origin) -> Who {
-        self.by_pid
+    /// Who sent a message from `from`: looked up once per message, not per command in it.
+    pub fn sender(&self, from: Origin) -> Who {
+        Who(self
+            .by_pid
             .get(&from.pid)
-            .map_or(Who::Outside(from), |&i| Who::Own(i))
+            .map_or(WhoIs::Outside(from), |&i| WhoIs::Own(i)))
     }
 
-    /// Checks that `c`, sent by `from` while the plant collects step `k`, may be applied;
+    /// [`Authority::check_from`] with the sender looked up.
+    pub fn check(&mut self, k: u64, from: Origin, c: &Command, got: &[u64]) -> Result<(), String> {
+        let who = self.sender(from);
+        self.check_from(k, who, c, got)
+    }
+
+    /// Checks that `c`, sent by `who` ([`Authority::sender`]) while the plant collects step `k`, may be applied;
     /// `got[r] == k` marks a robot whose command of step k is already taken. On success, an
     /// outside robot is bound to `from` if it was not yet. The error is the whole message.
-    pub fn check(&mut self, k: u64, from: Origin, c: &Command, got: &[u64]) -> Result<(), String> {
+    pub fn check_from(&mut self, k: u64, who: Who, c: &Command, got: &[u64]) -> Result<(), String> {
         let r = c.robot as usize;
-        let who = self.who(from);
+        let Who(who) = who;
         let allowed = match (self.owner.get(r), &who) {
-            (Some(Owner::Own(i)), Who::Own(j)) => i == j,
-            (Some(Owner::Outside(None)), Who::Outside(_)) => true,
-            (Some(Owner::Outside(Some(b))), Who::Outside(f)) => b.publisher == f.publisher,
+            (Some(Owner::Own(i)), WhoIs::Own(j)) => i == j,
+            (Some(Owner::Outside(None)), WhoIs::Outside(_)) => true,
+            (Some(Owner::Outside(Some(b))), WhoIs::Outside(f)) => b.publisher == f.publisher,
             _ => false,
         };
         if !allowed {
@@ -139,17 +151,17 @@ impl Authority {
                 self.describe(&who)
             ));
         }
-        if let (Owner::Outside(b @ None), Who::Outside(f)) = (&mut self.owner[r], who) {
+        if let (Owner::Outside(b @ None), WhoIs::Outside(f)) = (&mut self.owner[r], who) {
             *b = Some(f);
         }
         Ok(())
     }
 
     /// `the outside controller of robot(s) 1 (pid 4711)`, `agent of robot 2 (pid 4700)`.
-    fn describe(&self, who: &Who) -> String {
+    fn describe(&self, who: &WhoIs) -> String {
         match *who {
-            Who::Own(i) => format!("{} (pid {})", self.own[i].what, self.own[i].pid),
-            Who::Outside(f) => {
+            WhoIs::Own(i) => format!("{} (pid {})", self.own[i].what, self.own[i].pid),
+            WhoIs::Outside(f) => {
                 let mine: Vec<String> = self
                     .owner
                     .iter()

@@ -85,3 +85,61 @@ fn a_hundred_thousand_robots_run_multi_process_bit_for_bit_as_in_process() {
         "the multi-process log differs from the in-process one"
     );
 }
+
+/// `formation bench --scaling` (item 4) at two small sizes: each way of running is measured as
+/// its own command, the table has a row per size and way, the CSV the same rows, and the figure
+/// is drawn; the memory of each point is that of a real process tree (more than a megabyte). The
+/// baseline is left out (it would be built from source); its column is tested in bench.rs.
+#[test]
+fn the_scaling_bench_measures_every_way_at_every_size_and_draws_the_figure() {
+    let tmp = temp_dir("scale-bench");
+    let out = tmp.path().join("bench");
+    let none = tmp.path().join("no-baseline");
+    let o = run(
+        &[
+            "bench",
+            "--scaling",
+            "--robots",
+            "3,70",
+            "--reps",
+            "1",
+            "--seconds",
+            "0.1",
+            "--baseline",
+            none.to_str().unwrap(),
+            "--baseline-src",
+            none.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_mins(5),
+    );
+    assert_ok(&o);
+    let table = String::from_utf8_lossy(&o.stdout);
+    for row in [
+        "| 3 | multi-process, auto hosting | 4 | 200 |",
+        "| 3 | one process per robot | 4 | 200 |",
+        "| 3 | in-process | 0 | 200 |",
+        "| 70 | multi-process, auto hosting |",
+        "| 70 | one process per robot | 71 | 200 |",
+        "| 70 | in-process | 0 | 200 |",
+    ] {
+        assert!(table.contains(row), "no row {row:?} in\n{table}");
+    }
+    assert!(!table.contains("iceoryx2 lockstep"), "no baseline: {table}");
+    let csv = std::fs::read_to_string(out.join("scaling.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 6, "{csv}");
+    for r in rows {
+        let f: Vec<&str> = r.split(',').collect();
+        let (rate, pss): (f64, u64) = (f[6].parse().unwrap(), f[8].parse().unwrap());
+        assert!(rate.is_finite() && rate > 0.0, "{r}");
+        assert!(pss > 1 << 20, "a run's processes take more than 1 MiB: {r}");
+    }
+    for f in ["scaling.png", "scaling.svg"] {
+        assert!(
+            std::fs::metadata(out.join(f)).unwrap().len() > 10_000,
+            "{f}"
+        );
+    }
+}

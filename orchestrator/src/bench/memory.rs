@@ -47,11 +47,6 @@ pub fn pss_bytes(pid: u32) -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// The summed proportional set size of `root`'s process tree [bytes].
-pub fn tree_pss(root: u32) -> u64 {
-    tree(root).into_iter().filter_map(pss_bytes).sum()
-}
-
 /// What [`watch`] saw of a command.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Watched {
@@ -63,43 +58,41 @@ pub struct Watched {
     pub peak_bytes: u64,
 }
 
-/// Waits for `child` until `deadline`, sampling its process tree's memory: every 10 ms at
-/// first, so that a command of a few tens of ms is seen at work, then less often, up to every
-/// `every` (the interval is a twentieth of the time elapsed).
-///
-/// Sampling reads `/proc` (a few ms for a run of 200 processes), so `every` of 200 ms takes
-/// about 1 % of one CPU from a long command measured.
+/// Waits for `child` until `deadline`, sampling its process tree's memory: every millisecond at
+/// first, so that a command of a few ms is seen at work, then less often (a twentieth of the time
+/// elapsed), up to every `every`; and never spending more than a tenth of the time sampling, so
+/// that the command measured keeps its CPUs. The tree is looked up again at most every 20 ms
+/// (reading `/proc/*/stat` takes about a millisecond here); each sample reads every known
+/// process's `smaps_rollup`.
 pub fn watch(child: &mut Child, deadline: Duration, every: Duration) -> Watched {
     let start = Instant::now();
-    let mut peak = 0;
-    let mut next = start;
+    let (mut peak, mut next) = (0, start);
+    let (mut pids, mut next_scan) = (Vec::new(), start);
     loop {
-        match child.try_wait() {
-            Ok(Some(_)) | Err(_) => {
-                return Watched {
-                    finished: true,
-                    wall: start.elapsed(),
-                    peak_bytes: peak,
-                };
-            }
-            Ok(None) if start.elapsed() >= deadline => {
-                return Watched {
-                    finished: false,
-                    wall: start.elapsed(),
-                    peak_bytes: peak,
-                };
-            }
-            Ok(None) => {}
+        let status = child.try_wait();
+        if !matches!(status, Ok(None)) || start.elapsed() >= deadline {
+            return Watched {
+                finished: !matches!(status, Ok(None)),
+                wall: start.elapsed(),
+                peak_bytes: peak,
+            };
         }
-        if Instant::now() >= next {
-            peak = peak.max(tree_pss(child.id()));
+        let now = Instant::now();
+        if now >= next {
+            if now >= next_scan {
+                pids = tree(child.id());
+                next_scan = Instant::now() + (10 * now.elapsed()).max(Duration::from_millis(20));
+            }
+            let read = Instant::now();
+            peak = peak.max(pids.iter().filter_map(|&p| pss_bytes(p)).sum());
+            let cost = read.elapsed();
             let gap = (start.elapsed() / 20).clamp(
-                Duration::from_millis(10),
-                every.max(Duration::from_millis(10)),
+                Duration::from_millis(1),
+                every.max(Duration::from_millis(1)),
             );
-            next = Instant::now() + gap;
+            next = Instant::now() + gap.max(10 * cost);
         }
-        std::thread::sleep(Duration::from_millis(2));
+        std::thread::sleep(Duration::from_micros(500));
     }
 }
 
@@ -125,7 +118,6 @@ mod tests {
         assert!(tree(me).contains(&child.id()));
         let mine = pss_bytes(me).expect("this process has a Pss");
         assert!(mine > 0);
-        assert!(tree_pss(me) >= mine);
         let w = watch(
             &mut child,
             Duration::from_millis(300),

@@ -60,6 +60,16 @@ impl Way {
         }
     }
 
+    /// Its key in `scaling.csv`.
+    pub fn key(self) -> &'static str {
+        match self {
+            Way::Hosted => "hosted",
+            Way::PerRobot => "per-robot",
+            Way::InProcess => "in-process",
+            Way::Baseline => "baseline",
+        }
+    }
+
     /// Whether it runs a team of `n`.
     pub fn runs(self, n: usize) -> bool {
         match self {
@@ -267,7 +277,7 @@ pub fn table(points: &[Point]) -> String {
     t
 }
 
-/// The points as CSV, one row per measurement.
+/// The points as CSV, one row per measurement, the way by its [`Way::key`].
 pub fn csv(points: &[Point]) -> String {
     use std::fmt::Write as _;
     let mut t = String::from(
@@ -278,7 +288,7 @@ pub fn csv(points: &[Point]) -> String {
             t,
             "{},{},{},{},{},{},{},{},{}",
             p.n,
-            p.way.label(),
+            p.way.key(),
             p.processes,
             p.steps,
             p.stepping_s,
@@ -291,7 +301,8 @@ pub fn csv(points: &[Point]) -> String {
     t
 }
 
-/// The figure of the points: one line per way, and the compute limit on one and on `cpus` CPUs.
+/// The figure of the points: one line per way, and the compute limit on one and on `cpus` CPUs
+/// (rates in millions of robot-steps/s, memory in MiB).
 pub fn figure(points: &[Point], cpus: usize) -> Figure {
     let line = |way: Way, value: fn(&Point) -> f64| Line {
         label: way.label().to_owned(),
@@ -315,17 +326,20 @@ pub fn figure(points: &[Point], cpus: usize) -> Figure {
         .fold(f64::NAN, f64::max);
     let limits = if best.is_finite() {
         vec![
-            ("compute limit, 1 CPU (best in-process)".to_owned(), best),
+            (
+                "compute limit, 1 CPU (best in-process)".to_owned(),
+                best / 1e6,
+            ),
             (
                 format!("compute limit, {cpus} CPUs"),
-                best * cpus.max(1) as f64,
+                best / 1e6 * cpus.max(1) as f64,
             ),
         ]
     } else {
         Vec::new()
     };
     Figure {
-        rate: lines(Point::rate),
+        rate: lines(|p| p.rate() / 1e6),
         memory: lines(|p| p.peak_bytes as f64 / f64::from(1 << 20)),
         limits,
     }
@@ -448,8 +462,11 @@ mod tests {
         assert_eq!(pts[0].rate(), 1e6);
         assert_eq!(pts[2].whole_rate(), 1e6);
         let f = figure(&pts, 2);
-        assert_eq!(f.limits[0].1, 2.5e6, "the best in-process rate");
-        assert_eq!(f.limits[1].1, 5e6, "times the CPUs");
+        assert_eq!(
+            f.limits[0].1, 2.5,
+            "the best in-process rate [M robot-steps/s]"
+        );
+        assert_eq!(f.limits[1].1, 5.0, "times the CPUs");
         assert_eq!(f.rate.len(), 2, "a line per way that ran");
         assert_eq!(f.rate[0].label, Way::Hosted.label());
         assert_eq!(f.memory[1].points, vec![(1000.0, 10.0), (10_000.0, 10.0)]);

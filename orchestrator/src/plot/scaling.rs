@@ -22,11 +22,11 @@ pub struct Line {
 /// What the figure shows.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Figure {
-    /// Robot-steps/s against robots, a line per way.
+    /// Millions of robot-steps/s against robots, a line per way.
     pub rate: Vec<Line>,
     /// Memory [MiB] against robots, a line per way.
     pub memory: Vec<Line>,
-    /// Horizontal lines on the rate panel: their label and robot-steps/s.
+    /// Horizontal lines on the rate panel: their label and millions of robot-steps/s.
     pub limits: Vec<(String, f64)>,
 }
 
@@ -83,7 +83,7 @@ impl Picture for Shown<'_> {
             &panels[0],
             &fig.rate,
             &limits,
-            "robot-steps/s (log)",
+            "million robot-steps/s (log)",
             st,
             joined,
         )?;

@@ -108,7 +108,7 @@ pub(super) const FIELDS: &[Field] = &[
 
     f("formation", "kind", "", "", "*required*", Allowed::Text("chain, star, tree"), "`chain`: robot i follows i - 1; `star`: every follower follows the leader; `tree`: i follows (i - 1) / branching."),
     f("formation", "branching", "tree", "", "2", Allowed::Text("an integer >= 1"), "Children per robot; child j takes `phi_d[j % len]`."),
-    f("formation", "followers", "", "", "*required* unless `--followers`", Allowed::Text("1 ..= 9999"), "Number of followers; `--followers` replaces it."),
+    f("formation", "followers", "", "", "*required* unless `--followers`", Allowed::Text("1 ..= 999999"), "Number of followers; `--followers` replaces it. What bounds a run in practice is the machine: its memory and disk are estimated before anything starts."),
     f("formation", "l_d", "", "px", "*required*", POS, "Desired separation of every follower."),
     f("formation", "phi_d", "", "rad", "*required*", Allowed::Text("a number or a list, cycled over the followers"), "Desired bearing."),
     f("formation", "offset", "", "[px, px, rad]", "[0, 0, 0]", Allowed::Text("three numbers"), "Start offset `(s dx, dy, s dtheta)` from the slot, s = +1 for odd and -1 for even robots."),
