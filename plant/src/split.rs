@@ -52,7 +52,7 @@ struct Worker {
 }
 
 /// Errors of the two-thread plant.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, thiserror::Error)]
 pub enum SplitError {
     /// A part's `Plant::step` failed.
     #[error(transparent)]
@@ -62,7 +62,7 @@ pub enum SplitError {
     WorkerGone,
     /// The second thread could not be started.
     #[error("cannot start the plant's second thread: {0}")]
-    Spawn(String),
+    Spawn(#[source] std::io::Error),
 }
 
 impl SplitPlant {
@@ -160,7 +160,7 @@ impl Worker {
                     }
                 }
             })
-            .map_err(|e| SplitError::Spawn(e.to_string()))?;
+            .map_err(SplitError::Spawn)?;
         Ok(Self {
             at,
             to: Some(to),

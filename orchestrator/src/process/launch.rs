@@ -2,7 +2,7 @@
 
 use super::ProcessOptions;
 use super::cleanup::remove_files_with_prefix;
-use crate::run::{ProcessError, RunError};
+use crate::run::{BinaryError, ProcessError, RunError};
 use ipc_types::iox;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
@@ -50,8 +50,7 @@ pub(super) fn bin_dir(opts: &ProcessOptions) -> Result<PathBuf, RunError> {
     if let Some(d) = &opts.bin_dir {
         return Ok(d.clone());
     }
-    let exe = std::env::current_exe()
-        .map_err(|e| ProcessError::Binary(format!("cannot locate the formation binary: {e}")))?;
+    let exe = std::env::current_exe().map_err(|e| ProcessError::from(BinaryError::SelfPath(e)))?;
     Ok(exe
         .parent()
         .map(std::path::Path::to_path_buf)
@@ -79,8 +78,7 @@ fn this_program() -> Result<(PathBuf, Vec<String>), RunError> {
     if let Some(py) = std::env::var_os(SELF_PYTHON) {
         return Ok((py.into(), vec!["-m".into(), "formation".into()]));
     }
-    let exe = std::env::current_exe()
-        .map_err(|e| ProcessError::Binary(format!("cannot locate the formation binary: {e}")))?;
+    let exe = std::env::current_exe().map_err(|e| ProcessError::from(BinaryError::SelfPath(e)))?;
     Ok((exe, Vec::new()))
 }
 
@@ -120,12 +118,7 @@ impl Launcher {
                     AGENT_SUBCOMMAND
                 }),
             }),
-            None => Err(ProcessError::Binary(format!(
-                "{} not found; build the workspace (`cargo build --release`) so plant and agent \
-                 sit next to formation",
-                own.display()
-            ))
-            .into()),
+            None => Err(ProcessError::from(BinaryError::Missing { path: own }).into()),
         }
     }
 }

@@ -14,7 +14,7 @@
 //!   layouts, wake mode, robots and parents, step deadline.
 
 use crate::process::Wake;
-use crate::run::{ProcessError, RunError};
+use crate::run::{LiveError, ProcessError, RunError};
 use crate::spec::RunSpec;
 use agents::AgentConfig;
 use ipc_types::agents_to_plant::Command;
@@ -137,7 +137,7 @@ pub fn parse_prefix(s: &str) -> Result<String, String> {
 pub fn claim_prefix(prefix: &str) -> Result<(), RunError> {
     use iceoryx2::node::{NodeState, NodeView};
     use iceoryx2::prelude::*;
-    let cfg = iox::config(prefix).map_err(|e| ProcessError::Live(e.to_string()))?;
+    let cfg = iox::config(prefix).map_err(|e| ProcessError::from(LiveError::Config(e)))?;
     let mut alive = Vec::new();
     Node::<ipc::Service>::list(&cfg, |state| {
         if let NodeState::Alive(v) = &state {
@@ -149,13 +149,17 @@ pub fn claim_prefix(prefix: &str) -> Result<(), RunError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| ProcessError::Live(format!("list the nodes of prefix {prefix:?}: {e:?}")))?;
+    .map_err(|e| {
+        ProcessError::from(LiveError::ListNodes {
+            prefix: prefix.to_owned(),
+            detail: format!("{e:?}"),
+        })
+    })?;
     if !alive.is_empty() {
-        return Err(ProcessError::Live(format!(
-            "a run with iceoryx2 prefix {prefix:?} is live (nodes: {}); stop it or choose \
-             another --iox-prefix",
-            alive.join(", ")
-        ))
+        return Err(ProcessError::from(LiveError::PrefixLive {
+            prefix: prefix.to_owned(),
+            nodes: alive,
+        })
         .into());
     }
     crate::process::remove_files_with_prefix(prefix);
@@ -168,21 +172,15 @@ pub fn internal_agents(spec: &RunSpec, live: &LiveArgs) -> Result<Vec<AgentConfi
     let n = spec.robots();
     for (i, r) in live.external.iter().enumerate() {
         if *r as usize >= n {
-            return Err(ProcessError::Live(format!(
-                "--external {r}: the scenario has robots 0 to {}",
-                n.saturating_sub(1)
-            ))
-            .into());
+            let last = n.saturating_sub(1);
+            return Err(ProcessError::from(LiveError::NoSuchRobot { robot: *r, last }).into());
         }
         if live.external[..i].contains(r) {
-            return Err(ProcessError::Live(format!("--external names robot {r} twice")).into());
+            return Err(ProcessError::from(LiveError::Twice { robot: *r }).into());
         }
-        if let Some(k) = agents::schedule::fail_step(&spec.agents[*r as usize].events) {
-            return Err(ProcessError::Live(format!(
-                "--external {r}: robot {r} fails at step {k} (a `fail` event), and an outside \
-                 controller cannot be stopped by the run; drive another robot from outside"
-            ))
-            .into());
+        if let Some(step) = agents::schedule::fail_step(&spec.agents[*r as usize].events) {
+            let e = LiveError::ExternalFails { robot: *r, step };
+            return Err(ProcessError::from(e).into());
         }
     }
     Ok(spec
@@ -196,21 +194,16 @@ pub fn internal_agents(spec: &RunSpec, live: &LiveArgs) -> Result<Vec<AgentConfi
 /// Why step 0 has not begun, when external controllers are missing: `publishers` commands
 /// publishers are connected out of `expected` (one per agent process and one per external
 /// robot).
-pub fn not_connected(live: &LiveArgs, publishers: usize, expected: usize) -> Option<String> {
+pub fn not_connected(live: &LiveArgs, publishers: usize, expected: usize) -> Option<ProcessError> {
     if live.external.is_empty() || publishers >= expected {
         return None;
     }
-    let ids: Vec<String> = live.external.iter().map(ToString::to_string).collect();
-    Some(format!(
-        "no outside controller took robot(s) {} within {:?} ({} of {} commands publishers \
-         connected; see ipc.json in the run folder and docs/protocol.md, e.g. \
-         `python python/external_follower.py <run folder> --robot {}`)",
-        ids.join(", "),
-        live.external_timeout(),
+    Some(ProcessError::NotConnected {
+        robots: live.external.clone(),
+        within: live.external_timeout(),
         publishers,
         expected,
-        live.external[0]
-    ))
+    })
 }
 
 /// Commands publishers connected: one per agent process and one per external controller.

@@ -36,7 +36,8 @@ use supervise::{Deadlines, Outcome, Watch};
 
 use crate::record::metrics::ProcessLayout;
 use crate::run::{
-    ProcessError, Progress, RunError, RunFinished, RunOptions, RunReport, close_run, open_run,
+    LockstepError, ProcessError, Progress, RunError, RunFinished, RunOptions, RunReport, close_run,
+    open_run,
 };
 use crate::scenario::Loaded;
 use std::path::PathBuf;
@@ -133,7 +134,7 @@ pub fn run_multi_process(
     let plant_bin = Launcher::find(&dir, "plant", fallback)?;
     let agent_bin = Launcher::find(&dir, "agent", fallback)?;
     if let Some(r) = &popts.remote {
-        remote::handshake::preflight(r).map_err(|e| ProcessError::Host(format!("{e:#}")))?;
+        remote::handshake::preflight(r).map_err(ProcessError::from)?;
     }
     remove_stale_runs();
     start::check_open_files(layout.groups.len(), raise_nofile_limit())?;
@@ -305,7 +306,6 @@ fn read_pacing(out: &std::path::Path) -> Result<plant::pacing::Pacing, RunError>
         source,
     })?;
     let _ = std::fs::remove_file(&path);
-    serde_json::from_str(&text).map_err(|e| {
-        ProcessError::Lockstep(format!("the plant's pacing report {}: {e}", path.display())).into()
-    })
+    serde_json::from_str(&text)
+        .map_err(|source| ProcessError::from(LockstepError::Pacing { path, source }).into())
 }

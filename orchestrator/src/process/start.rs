@@ -3,7 +3,7 @@
 
 use super::launch::{Launcher, Running, spawn};
 use super::{CpuPlan, ProcessOptions, Wake};
-use crate::run::{ProcessError, RunError, RunOptions};
+use crate::run::{LiveError, ProcessError, RunError, RunOptions};
 use crate::spec::RunSpec;
 use agents::AgentConfig;
 use agents::process::AgentJob;
@@ -48,13 +48,9 @@ impl Layout {
         if bridges > 0
             && let Some(a) = spec.agents.iter().find(|a| changes_tree(&a.events))
         {
-            return Err(ProcessError::Live(format!(
-                "robot {}'s events change the formation's tree (a `fail` or a new `parent`), \
-                 which a run with --hosts does not do yet: the hosts are sent the states of \
-                 the parents known at the start; run it on this machine",
-                a.robot
-            ))
-            .into());
+            return Err(
+                ProcessError::from(LiveError::TreeChangeWithHosts { robot: a.robot }).into(),
+            );
         }
         let departures = departures(&groups);
         Ok(Self {

@@ -8,7 +8,7 @@ use super::{ProcessOptions, live};
 use crate::record::metrics::KilledProcess;
 use crate::record::sink::Recorded;
 use crate::run::RunSink;
-use crate::run::{ProcessError, Progress, RunError, signals};
+use crate::run::{LockstepError, ProcessError, Progress, RunError, signals};
 use ipc_types::plant_to_orchestrator::Stall;
 use std::time::{Duration, Instant};
 
@@ -85,16 +85,17 @@ impl Watch<'_> {
                 Ok(None) => return got,
                 Err(e) => {
                     return Taken::Failed(
-                        ProcessError::Lockstep(format!("log receive: {e:?}")).into(),
+                        ProcessError::from(LockstepError::Receive(format!("{e:?}"))).into(),
                     );
                 }
             };
             let step = sample.user_header().step;
             if step != *next {
                 return Taken::Failed(
-                    ProcessError::Lockstep(format!(
-                        "log record of step {step} arrived when step {next} was due"
-                    ))
+                    ProcessError::from(LockstepError::OutOfOrder {
+                        got: step,
+                        due: *next,
+                    })
                     .into(),
                 );
             }
@@ -134,13 +135,13 @@ impl Watch<'_> {
     fn overdue(&self, next: u64, waited: Duration, stall: Option<Stall>) -> Option<RunError> {
         if next == 0
             && waited > self.popts.live.external_timeout()
-            && let Some(m) = live::not_connected(
+            && let Some(e) = live::not_connected(
                 &self.popts.live,
                 live::commands_publishers(&self.ipc.sv),
                 self.layout.publishers,
             )
         {
-            return Some(ProcessError::NotConnected(m).into());
+            return Some(e.into());
         }
         // Once every outside controller is connected, step 0 has the deadline of any step, from
         // then on (the watch restarts its clock at that moment): a connected controller whose

@@ -18,7 +18,9 @@ mod stepper;
 
 pub use folder::{RunFinished, RunSink, close_run, log_header, make_room, open_run};
 pub use in_process::{run_in_process, sleep_unless_stopped};
-pub use process_error::ProcessError;
+pub use process_error::{
+    BinaryError, HostError, HostProblem, LiveError, LockstepError, ProcessError,
+};
 pub use progress::Progress;
 pub use stepper::Stepper;
 

@@ -5,6 +5,7 @@
 
 use super::auth::Secret;
 use super::{Hello, RemotePlan, StartReply, StartRequest, keys, zenoh_config};
+use crate::run::{HostError, HostProblem};
 use anyhow::{Context, Result, anyhow, bail};
 use std::time::Duration;
 use zenoh::{Session, Wait};
@@ -92,12 +93,16 @@ pub(super) fn zenoh_reason(e: &zenoh::Error) -> String {
 
 /// Before anything of a run starts: every host of `plan` is reached, speaks this protocol,
 /// accepts the secret and is free. The error names the host.
-pub fn preflight(plan: &RemotePlan) -> Result<()> {
+pub fn preflight(plan: &RemotePlan) -> Result<(), HostError> {
     for h in &plan.hosts {
-        let who = format!("{} ({})", h.name, h.endpoint);
+        let fail = |problem| HostError {
+            host: h.name.clone(),
+            endpoint: h.endpoint.clone(),
+            problem,
+        };
         let session = zenoh::open(zenoh_config("client", None, Some(&h.endpoint)))
             .wait()
-            .map_err(|e| anyhow!("cannot reach {who}: {}", zenoh_reason(&e)))?;
+            .map_err(|e| fail(HostProblem::Unreachable(zenoh_reason(&e))))?;
         prove(
             &session,
             keys::CHECK,
@@ -105,11 +110,11 @@ pub fn preflight(plan: &RemotePlan) -> Result<()> {
             &plan.secret,
             &h.endpoint,
         )
-        .with_context(|| format!("host {who}"))?;
+        .map_err(|e| fail(HostProblem::Handshake(format!("{e:#}"))))?;
         session
             .close()
             .wait()
-            .map_err(|e| anyhow!("close the session with {who}: {e}"))?;
+            .map_err(|e| fail(HostProblem::Close(e.to_string())))?;
     }
     Ok(())
 }

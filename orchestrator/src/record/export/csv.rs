@@ -4,8 +4,8 @@
 //! value in the log. Cells that do not apply (the leader's parent, l, phi, errors and link) are
 //! empty, which pandas reads as NaN.
 
-use super::Sink;
 use super::rows::{COLUMNS, Clock, derived};
+use super::{EncodeError, Sink};
 use crate::record::log::{LogHeader, StepRecord};
 use ipc_types::LogEntry;
 use std::io::{self, Write};
@@ -87,11 +87,11 @@ fn write_logged<W: Write>(out: &mut W, e: &LogEntry) -> io::Result<()> {
 }
 
 impl<W: Write> Sink for CsvSink<W> {
-    fn record(&mut self, rec: &StepRecord) -> Result<(), String> {
-        self.write_step(rec).map_err(|e| e.to_string())
+    fn record(&mut self, rec: &StepRecord) -> Result<(), EncodeError> {
+        Ok(self.write_step(rec)?)
     }
 
-    fn finish(self: Box<Self>) -> Result<u64, String> {
+    fn finish(self: Box<Self>) -> Result<u64, EncodeError> {
         let rows = self.rows;
         super::flush(self.out)?;
         Ok(rows)

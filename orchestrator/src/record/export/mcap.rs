@@ -4,7 +4,7 @@
 //! bytes). The scene carries the reference path in its first message and then once per
 //! simulated second (an entity stays until replaced; every step would multiply the file).
 
-use super::Sink;
+use super::{EncodeError, Sink};
 use crate::record::foxglove::{Channels, SceneInfo};
 use crate::record::log::{LogHeader, StepRecord};
 use foxglove::{Context, McapWriteOptions, McapWriter, McapWriterHandle};
@@ -26,12 +26,11 @@ pub struct McapSink<W: Write + Seek + Send + 'static> {
 
 impl<W: Write + Seek + Send + 'static> McapSink<W> {
     /// Starts a recording on `out` with every channel of a run with `header`'s robots.
-    pub fn new(out: W, header: &LogHeader, info: SceneInfo) -> Result<Self, String> {
+    pub fn new(out: W, header: &LogHeader, info: SceneInfo) -> Result<Self, EncodeError> {
         let ctx = Context::new();
         let writer = McapWriter::with_options(McapWriteOptions::new().compression(None))
             .context(&ctx)
-            .create(out)
-            .map_err(|e| e.to_string())?;
+            .create(out)?;
         let channels = Channels::new(&ctx, header, info);
         Ok(Self {
             _ctx: ctx,
@@ -45,7 +44,7 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
 }
 
 impl<W: Write + Seek + Send + 'static> Sink for McapSink<W> {
-    fn record(&mut self, rec: &StepRecord) -> Result<(), String> {
+    fn record(&mut self, rec: &StepRecord) -> Result<(), EncodeError> {
         let with_reference = rec.step >= self.next_reference;
         if with_reference {
             self.next_reference = (rec.step / self.second + 1) * self.second;
@@ -54,8 +53,8 @@ impl<W: Write + Seek + Send + 'static> Sink for McapSink<W> {
         Ok(())
     }
 
-    fn finish(self: Box<Self>) -> Result<u64, String> {
-        let out = self.writer.close().map_err(|e| e.to_string())?;
+    fn finish(self: Box<Self>) -> Result<u64, EncodeError> {
+        let out = self.writer.close()?;
         super::flush(out)?;
         Ok(self.messages)
     }

@@ -62,13 +62,27 @@ pub enum ExportError {
         source: io::Error,
     },
     /// The format's encoder failed.
-    #[error("writing {path}: {what}")]
+    #[error("writing {path}: {source}")]
     Encode {
         /// The file being written.
         path: PathBuf,
         /// What went wrong.
-        what: String,
+        source: EncodeError,
     },
+}
+
+/// Why a format's writer failed.
+#[derive(Debug, thiserror::Error)]
+pub enum EncodeError {
+    /// Writing the file failed.
+    #[error(transparent)]
+    Io(#[from] io::Error),
+    /// The Parquet encoder failed.
+    #[error(transparent)]
+    Parquet(#[from] ::parquet::errors::ParquetError),
+    /// The MCAP writer failed.
+    #[error(transparent)]
+    Mcap(#[from] foxglove::FoxgloveError),
 }
 
 impl ExportError {
@@ -100,9 +114,9 @@ pub struct Exported {
 /// A writer of one format, fed the kept records in order.
 pub(crate) trait Sink {
     /// Takes one logged step.
-    fn record(&mut self, rec: &StepRecord) -> Result<(), String>;
+    fn record(&mut self, rec: &StepRecord) -> Result<(), EncodeError>;
     /// Finishes the file; returns the rows or messages written.
-    fn finish(self: Box<Self>) -> Result<u64, String>;
+    fn finish(self: Box<Self>) -> Result<u64, EncodeError>;
 }
 
 /// Writes `run_dir/<format file>` from `run_dir/log.bin`, keeping the logged steps divisible by
@@ -128,9 +142,9 @@ pub fn export(run_dir: &Path, format: Format, every: u64) -> Result<Exported, Ex
         .suffix(".tmp")
         .tempfile_in(run_dir)
         .map_err(io_err(run_dir))?;
-    let enc_err = |what| ExportError::Encode {
+    let enc_err = |source| ExportError::Encode {
         path: out_path.clone(),
-        what,
+        source,
     };
     let file = tmp.as_file().try_clone().map_err(io_err(tmp.path()))?;
     let out = BufWriter::with_capacity(1 << 20, file);
@@ -166,9 +180,9 @@ pub fn export(run_dir: &Path, format: Format, every: u64) -> Result<Exported, Ex
     })
 }
 
-/// Flushes a buffered writer, turning its error into text.
-pub(crate) fn flush<W: Write>(mut w: W) -> Result<(), String> {
-    w.flush().map_err(|e| e.to_string())
+/// Flushes a buffered writer.
+pub(crate) fn flush<W: Write>(mut w: W) -> Result<(), EncodeError> {
+    Ok(w.flush()?)
 }
 
 #[cfg(test)]

@@ -3,8 +3,8 @@
 //!
 //! `pandas.read_parquet` (pyarrow) gives the same frame as `pandas.read_csv` of the CSV export.
 
-use super::Sink;
 use super::rows::{COLUMNS, Clock, derived};
+use super::{EncodeError, Sink};
 use crate::record::log::{LogHeader, StepRecord};
 use parquet::data_type::{DoubleType, Int32Type, Int64Type};
 use parquet::file::properties::WriterProperties;
@@ -104,13 +104,12 @@ pub struct ParquetSink<W: Write + Send> {
 
 impl<W: Write + Send> ParquetSink<W> {
     /// Starts a Parquet file on `out`.
-    pub fn new(out: W, header: &LogHeader) -> Result<Self, String> {
-        let schema = parse_message_type(&schema()).map_err(|e| e.to_string())?;
+    pub fn new(out: W, header: &LogHeader) -> Result<Self, EncodeError> {
+        let schema = parse_message_type(&schema())?;
         let props = WriterProperties::builder()
             .set_created_by(format!("formation {}", env!("CARGO_PKG_VERSION")))
             .build();
-        let writer = SerializedFileWriter::new(out, Arc::new(schema), Arc::new(props))
-            .map_err(|e| e.to_string())?;
+        let writer = SerializedFileWriter::new(out, Arc::new(schema), Arc::new(props))?;
         Ok(Self {
             writer,
             tree: crate::record::tree::Tree::of_header(header),
@@ -198,22 +197,22 @@ impl<W: Write + Send> ParquetSink<W> {
 }
 
 impl<W: Write + Send> Sink for ParquetSink<W> {
-    fn record(&mut self, rec: &StepRecord) -> Result<(), String> {
+    fn record(&mut self, rec: &StepRecord) -> Result<(), EncodeError> {
         self.tree.at_record(rec);
         for robot in 0..rec.entries.len() {
             let row = self.row(rec, robot);
             self.push(&row);
         }
         if self.buffered >= ROW_GROUP {
-            self.flush_group().map_err(|e| e.to_string())?;
+            self.flush_group()?;
         }
         Ok(())
     }
 
-    fn finish(mut self: Box<Self>) -> Result<u64, String> {
-        self.flush_group().map_err(|e| e.to_string())?;
+    fn finish(mut self: Box<Self>) -> Result<u64, EncodeError> {
+        self.flush_group()?;
         let rows = self.rows;
-        let out = self.writer.into_inner().map_err(|e| e.to_string())?;
+        let out = self.writer.into_inner()?;
         super::flush(out)?;
         Ok(rows)
     }

@@ -2,7 +2,11 @@
 //! shared memory, outside controllers) and while they run (exits, hangs, a broken lockstep).
 //! Every message names the process or robot and, once the run has begun, the step.
 
+use std::path::PathBuf;
 use std::time::Duration;
+
+mod before;
+pub use before::{BinaryError, HostError, HostProblem, LiveError};
 
 /// `the log holds steps 0 to K` for a run whose step `next` did not finish.
 fn held(next: u64) -> String {
@@ -16,8 +20,8 @@ fn held(next: u64) -> String {
 #[derive(Debug, thiserror::Error)]
 pub enum ProcessError {
     /// The plant or agent binary (or `formation` itself, standing in) cannot be found.
-    #[error("{0}")]
-    Binary(String),
+    #[error(transparent)]
+    Binary(#[from] BinaryError),
     /// A process could not be started.
     #[error("cannot start {program} ({what}): {source}; build it with `cargo build --release`")]
     Spawn {
@@ -62,11 +66,11 @@ pub enum ProcessError {
     },
     /// A host of `--hosts` cannot be reached, speaks another protocol, refuses the secret or is
     /// busy: found by the pre-flight check, before anything started.
-    #[error("{0}; nothing was started")]
-    Host(String),
+    #[error(transparent)]
+    Host(#[from] HostError),
     /// Bad `--iox-prefix` or `--external` use, found before anything started.
-    #[error("{0}")]
-    Live(String),
+    #[error(transparent)]
+    Live(#[from] LiveError),
     /// A process exited or was killed while the run went on.
     #[error("{what} {how} at step {step}; {}", held(*step))]
     Exited {
@@ -109,12 +113,52 @@ pub enum ProcessError {
         /// The deadline.
         limit: Duration,
     },
-    /// Outside controllers did not connect in time (the message names them).
-    #[error("{0}")]
-    NotConnected(String),
+    /// Outside controllers did not connect in time.
+    #[error(
+        "no outside controller took robot(s) {} within {within:?} ({publishers} of {expected} \
+         commands publishers connected; see ipc.json in the run folder and docs/protocol.md, \
+         e.g. `python python/external_follower.py <run folder> --robot {}`)",
+        robots.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "),
+        robots.first().copied().unwrap_or_default()
+    )]
+    NotConnected {
+        /// The robots of `--external`.
+        robots: Vec<u32>,
+        /// How long the run waits for them (`--external-timeout`).
+        within: Duration,
+        /// Commands publishers connected: one per agent process and per outside controller.
+        publishers: usize,
+        /// Commands publishers expected.
+        expected: usize,
+    },
     /// The log records broke the lockstep (a step came out of order, or could not be read).
-    #[error("{0}")]
-    Lockstep(String),
+    #[error(transparent)]
+    Lockstep(#[from] LockstepError),
+}
+
+/// How the lockstep's records broke it.
+#[derive(Debug, thiserror::Error)]
+pub enum LockstepError {
+    /// The log subscriber failed: iceoryx2's account.
+    #[error("log receive: {0}")]
+    Receive(String),
+    /// A log record came out of order.
+    #[error("log record of step {got} arrived when step {due} was due")]
+    OutOfOrder {
+        /// The step the record is of.
+        got: u64,
+        /// The step due.
+        due: u64,
+    },
+    /// The plant's pacing report could not be read.
+    #[error("the plant's pacing report {}: {source}", path.display())]
+    Pacing {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: serde_json::Error,
+    },
 }
 
 #[cfg(test)]
