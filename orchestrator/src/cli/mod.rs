@@ -69,10 +69,11 @@ pub enum Cmd {
         /// The shell.
         shell: clap_complete::Shell,
     },
-    /// Run a grid of latency x loss x seed and plot how the formation error grows.
+    /// Run a grid over any scenario field or run option (latency, loss, seeds, gains, team
+    /// size, ...), resumably, and plot how the formation error grows.
     Sweep(crate::sweep::SweepArgs),
     /// Measure steps/s of the multi-process lockstep beside the in-process run and the plain
-    /// iceoryx2 baseline.
+    /// iceoryx2 baseline; `--scaling`: robot-steps/s and memory against team size.
     Bench(crate::bench::BenchArgs),
     /// Serve runs of orchestrators on other machines: start the agent processes of the robots
     /// they place here, one run at a time (`formation run --hosts`; docs/remote.md).
