@@ -158,6 +158,89 @@ fn a_python_tap_sees_increasing_steps_equal_to_the_log_and_changes_no_byte_of_it
     assert!(files_with_prefix(&p).is_empty());
 }
 
+#[test]
+fn a_tap_waiting_on_a_chosen_prefix_is_no_run_and_sees_the_run_it_waited_for() {
+    let tmp = temp_dir("live-wait");
+    let dir = tmp.path().join("r");
+    let (s, p) = (scenario("paper-line"), prefix("wait"));
+    // An earlier run leaves ipc.json naming the prefix; a tap started on it now joins the prefix
+    // and waits for its services.
+    assert_ok(&wait_with_watchdog(
+        start_run(&s, &dir, &p, &["--duration", "0.5"]),
+        WATCHDOG,
+    ));
+    let jsonl = tmp.path().join("tap.jsonl");
+    let tap = start_python(
+        "formation_tap.py",
+        &[
+            dir.to_str().unwrap(),
+            "--jsonl",
+            jsonl.to_str().unwrap(),
+            "--idle",
+            "5",
+        ],
+    );
+    let mut tap = formation_tests::KillOnDrop(Some(tap));
+    formation_tests::wait_until("the tap's node", Duration::from_secs(30), || {
+        !files_with_prefix(&p).is_empty()
+    });
+    let run = start_run(&s, &dir, &p, &["--duration", "4", "--overwrite"]);
+    let out = wait_with_watchdog(run, WATCHDOG);
+    assert_ok(&out);
+    let tap_out = wait_with_watchdog(tap.0.take().unwrap(), WATCHDOG);
+    assert_py_ok(&tap_out, "formation_tap.py");
+    let steps = std::fs::read_to_string(&jsonl).unwrap().lines().count();
+    assert!(steps >= 2, "the tap received {steps} steps");
+    assert!(
+        files_with_prefix(&p).is_empty(),
+        "{:?}",
+        files_with_prefix(&p)
+    );
+}
+
+#[test]
+fn a_dead_outsiders_node_under_a_chosen_prefix_is_removed_by_the_next_run_of_any_prefix() {
+    let q = prefix("late");
+    // An outside controller that came after its run had ended: a node under the run's prefix,
+    // killed with SIGKILL so it removes nothing itself.
+    let code = format!(
+        "import sys, time; sys.path.insert(0, {:?}); import formation_ipc as f\n\
+         n = f.join({{'prefix': {q:?}}}, 'external-1'); print('joined', flush=True); time.sleep(120)",
+        python_file("")
+    );
+    let mut late = formation_tests::KillOnDrop(Some(
+        Command::new(python())
+            .args(["-c", &code])
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start python"),
+    ));
+    let stdout = late.0.as_mut().and_then(|c| c.stdout.take()).unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(stdout), &mut line).unwrap();
+    assert_eq!(line.trim(), "joined");
+    drop(late);
+    assert!(!files_with_prefix(&q).is_empty(), "the node left no files");
+    // A prefix's management segment is left alone in its first second (a node may be on its way).
+    std::thread::sleep(Duration::from_millis(1100));
+    let tmp = temp_dir("live-late");
+    let out = wait_with_watchdog(
+        start_run(
+            &scenario("paper-line"),
+            &tmp.path().join("r"),
+            &prefix("late-next"),
+            &["--duration", "0.1"],
+        ),
+        WATCHDOG,
+    );
+    assert_ok(&out);
+    assert!(
+        files_with_prefix(&q).is_empty(),
+        "{:?}",
+        files_with_prefix(&q)
+    );
+}
+
 /// Runs paper-line for 20 s with robot 1 driven by `python/external_follower.py`.
 fn external_run(dir: &Path, p: &str) -> Output {
     let s = scenario("paper-line");

@@ -42,12 +42,28 @@ fn iox_dirs() -> Vec<PathBuf> {
 /// Removes every iceoryx2 file whose name starts with `prefix`, and the node folders that this
 /// leaves empty or that are empty and stale ([`EMPTY_NODE_AGE`]).
 pub fn remove_files_with_prefix(prefix: &str) -> usize {
-    remove_matching(|name| name.starts_with(prefix))
+    remove_matching(|_, name| name.starts_with(prefix))
 }
 
-/// Removes every iceoryx2 file whose name `matches`, in one walk, and the node folders that this
-/// leaves empty or that are empty and stale ([`remove_node_folder`]).
-fn remove_matching(mut matches: impl FnMut(&str) -> bool) -> usize {
+/// [`remove_files_with_prefix`] but for the files of the live nodes `keep` (decimal node ids):
+/// their folders `nodes/<id>/` and monitor tokens `nodes/<prefix><id>.node_monitor`.
+pub fn remove_files_with_prefix_but(prefix: &str, keep: &[String]) -> usize {
+    let tokens: Vec<String> = keep
+        .iter()
+        .map(|id| format!("{prefix}{id}.node_monitor"))
+        .collect();
+    remove_matching(|dir, name| {
+        let kept_folder = dir.parent().is_some_and(|p| p.ends_with("nodes"))
+            && dir
+                .file_name()
+                .is_some_and(|f| keep.iter().any(|id| f == id.as_str()));
+        name.starts_with(prefix) && !kept_folder && !tokens.iter().any(|t| t == name)
+    })
+}
+
+/// Removes every iceoryx2 file whose name `matches` (given its folder), in one walk, and the node
+/// folders that this leaves empty or that are empty and stale ([`remove_node_folder`]).
+fn remove_matching(mut matches: impl FnMut(&Path, &str) -> bool) -> usize {
     let mut removed = 0;
     for d in iox_dirs() {
         let Ok(rd) = std::fs::read_dir(&d) else {
@@ -55,7 +71,7 @@ fn remove_matching(mut matches: impl FnMut(&str) -> bool) -> usize {
         };
         let mut any = false;
         for e in rd.flatten() {
-            if matches(&e.file_name().to_string_lossy())
+            if matches(&d, &e.file_name().to_string_lossy())
                 && e.file_type().is_ok_and(|t| !t.is_dir())
                 && std::fs::remove_file(e.path()).is_ok()
             {
@@ -91,7 +107,7 @@ fn remove_node_folder(d: &Path, emptied: bool, age: Duration) -> bool {
 /// Returns how many files were removed.
 pub fn remove_stale_runs() -> usize {
     let mut alive = std::collections::HashMap::<i32, bool>::new();
-    remove_matching(|name| {
+    remove_matching(|_, name| {
         let mut parts = name.splitn(4, '_');
         if let (Some("fm"), Some(pid), Some(seq), Some(_)) =
             (parts.next(), parts.next(), parts.next(), parts.next())

@@ -131,41 +131,6 @@ pub fn parse_prefix(s: &str) -> Result<String, String> {
     Ok(p)
 }
 
-/// Takes a prefix chosen in advance for this run: refused while any iceoryx2 node with it is
-/// alive (another run, or an outside process still attached to an earlier one); otherwise the
-/// files a dead run left under it are removed.
-pub fn claim_prefix(prefix: &str) -> Result<(), RunError> {
-    use iceoryx2::node::{NodeState, NodeView};
-    use iceoryx2::prelude::*;
-    let cfg = iox::config(prefix).map_err(|e| ProcessError::from(LiveError::Config(e)))?;
-    let mut alive = Vec::new();
-    Node::<ipc::Service>::list(&cfg, |state| {
-        if let NodeState::Alive(v) = &state {
-            let name = v
-                .details()
-                .as_ref()
-                .map_or_else(|| "?".to_string(), |d| d.name().as_str().to_string());
-            alive.push(format!("{name} ({})", v.id()));
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| {
-        ProcessError::from(LiveError::ListNodes {
-            prefix: prefix.to_owned(),
-            detail: format!("{e:?}"),
-        })
-    })?;
-    if !alive.is_empty() {
-        return Err(ProcessError::from(LiveError::PrefixLive {
-            prefix: prefix.to_owned(),
-            nodes: alive,
-        })
-        .into());
-    }
-    crate::process::remove_files_with_prefix(prefix);
-    Ok(())
-}
-
 /// The controllers the orchestrator starts: every robot's but the external ones, which must be
 /// robots of the scenario, each named once.
 pub fn internal_agents(spec: &RunSpec, live: &LiveArgs) -> Result<Vec<AgentConfig>, RunError> {

@@ -8,11 +8,12 @@
 //!
 //! `hosting` decides how many processes and where (hosting, placement, wake mode), `launch`
 //! finds the binaries, starts the processes and kills them, `cleanup` owns the run's prefix and
-//! removes what dead runs left, `start` sets up the shared memory and the processes with their
-//! jobs, `supervise` watches the run to its end, `live` lets outside processes join (taps,
-//! `ipc.json`, external controllers). May import `run`, `record`, `scenario` and `spec`; never `cli`, `sweep` or
-//! `bench`.
+//! removes what dead runs left, `claim` takes a prefix chosen in advance, `start` sets up the
+//! shared memory and the processes with their jobs, `supervise` watches the run to its end,
+//! `live` lets outside processes join (taps, `ipc.json`, external controllers). May import `run`,
+//! `record`, `scenario` and `spec`; never `cli`, `sweep` or `bench`.
 
+mod claim;
 mod cleanup;
 mod hosting;
 mod launch;
@@ -137,10 +138,11 @@ pub fn run_multi_process(
         remote::handshake::preflight(r).map_err(ProcessError::from)?;
     }
     remove_stale_runs();
+    claim::remove_dead_nodes_of_chosen_prefixes();
     start::check_open_files(layout.groups.len(), raise_nofile_limit())?;
     let prefix = match &popts.live.iox_prefix {
         Some(p) => {
-            live::claim_prefix(p)?;
+            claim::claim_prefix(p)?;
             p.clone()
         }
         None => unique_prefix(),
