@@ -2,6 +2,7 @@
 //! watchdog, find a run's processes and shared-memory files.
 
 pub mod log;
+pub mod remote;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};

@@ -6,8 +6,8 @@
 //!
 //! It fails (exit 1, naming host, robots and step) when the host refuses the run, when the
 //! host's liveliness token goes (its process or machine is gone), or when the host's commands of
-//! a step do not come within the bridge's deadline (a little shorter than the run's, so that its
-//! message, which names the host, is the one reported).
+//! a step do not come within the bridge's deadline (the host hangs or the link is down; a little
+//! shorter than the run's, so that its message, which names the host, is the one reported).
 
 use super::auth::Secret;
 use super::handshake::HANDSHAKE;
@@ -182,8 +182,8 @@ impl Link {
             }
             if Instant::now() > until {
                 bail!(
-                    "host {} sent no commands for step {k} within {deadline:?}: robot(s) {} \
-                     hang there",
+                    "host {} sent no commands for step {k} within {deadline:?} (the host \
+                     hangs or the link to it is down): robot(s) {} have no controller",
                     self.name,
                     self.robots()
                 );
@@ -194,8 +194,22 @@ impl Link {
 
 /// The bridge's whole life: connect the host, join the run's iceoryx2 services, then bridge
 /// every step until the last.
+///
+/// A failed bridge does not close its zenoh session: when the link to the host is what failed,
+/// the polite close waits for a flush that cannot happen, and the run's own deadline (naming
+/// only robots) would speak before this message, which names the host. The process ends at
+/// once after the message, and the kernel closes its socket.
 pub fn run(job: &BridgeJob) -> Result<()> {
     let link = Link::open(job)?;
+    let result = bridge(&link, job);
+    if result.is_err() {
+        std::mem::forget(link);
+    }
+    result
+}
+
+/// Every step from 0 to the last, over `link`.
+fn bridge(link: &Link, job: &BridgeJob) -> Result<()> {
     let cfg = iox::config(&job.prefix)?;
     let node = iox::node(&cfg, &format!("bridge-{}", job.host.host))?;
     let sv = Services::open(&node)?;
