@@ -63,11 +63,11 @@ fn idle_connections_to_a_host_do_not_keep_runs_out() {
     let one = OneHost::new("remote-idle");
     let (net, dir) = (&one.net, &one.dir);
     let host = one.host();
-    // 300 TCP connections that never say a word, held open from the orchestrator's side
+    // 1,000 TCP connections that never say a word, held open from the orchestrator's side
     // (zenoh's defaults let 100 of them hold every place for 10 s).
     let hold = format!(
         "import socket, time\n\
-         s = [socket.create_connection(('{}', 7447)) for _ in range(300)]\n\
+         s = [socket.create_connection(('{}', 7447)) for _ in range(1000)]\n\
          print('held', flush=True)\n\
          time.sleep(600)\n",
         net.host_ip
