@@ -7,7 +7,7 @@ Connects to URL with the subprotocol `foxglove.sdk.v1`, reads the server's `serv
 u32 LE subscription id, u64 LE log time [ns], protobuf) with `foxglove-schemas-protobuf`, and
 reads until the server closes (the run ended). Then it checks every pose against RUN_DIR/log.bin
 at the same simulated time, bit for bit, and the scene's robot_1 box against the pose of the same
-time, and that the robot moved. Prints one JSON line of what it saw.
+time, and that the robot moved. Prints one JSON line of what it saw, with every advertised topic.
 
 --garbage sends junk first (text that is not JSON, an unknown op, binary junk, a subscription to
 a channel that does not exist) on one connection, which it then drops without a close
@@ -69,14 +69,20 @@ async def send_garbage(url: str) -> None:
     ws.transport.abort()  # gone without a close handshake
 
 
-async def receive(url: str, drop_after: int | None) -> tuple[list, list]:
-    """(poses, scenes): lists of (log time [ns], decoded message) until the server closes."""
+async def receive(url: str, drop_after: int | None) -> tuple[list, list, list]:
+    """(poses, scenes, topics): lists of (log time [ns], decoded message) until the server
+    closes, and every topic advertised meanwhile."""
     ws = await connect(url)
-    await subscribe(ws, await advertised(ws))
+    channels = await advertised(ws)
+    await subscribe(ws, channels)
+    topics = set(channels)
     poses, scenes = [], []
     try:
         async for msg in ws:
             if isinstance(msg, str):
+                m = json.loads(msg)
+                if m.get("op") == "advertise":
+                    topics.update(c["topic"] for c in m["channels"])
                 continue
             op, sid, t = struct.unpack_from("<BIQ", msg)
             if op != 0x01:
@@ -91,10 +97,10 @@ async def receive(url: str, drop_after: int | None) -> tuple[list, list]:
                 scenes.append((t, SceneUpdate.FromString(body)))
     except websockets.ConnectionClosed:
         pass
-    return poses, scenes
+    return poses, scenes, sorted(topics)
 
 
-def check(run: Path, poses: list, scenes: list, min_poses: int) -> dict:
+def check(run: Path, poses: list, scenes: list, topics: list, min_poses: int) -> dict:
     # Imported once the run is over: a client that starts slowly misses less of it.
     import numpy as np
 
@@ -138,6 +144,7 @@ def check(run: Path, poses: list, scenes: list, min_poses: int) -> dict:
         "last_step": steps[-1],
         "moved_px": moved,
         "scenes_matched": matched,
+        "topics": topics,
     }
 
 
@@ -151,11 +158,11 @@ async def main() -> None:
     a = ap.parse_args()
     if a.garbage:
         await send_garbage(a.url)
-    poses, scenes = await receive(a.url, a.drop_after)
+    poses, scenes, topics = await receive(a.url, a.drop_after)
     if a.drop_after is not None:
         print(json.dumps({"dropped_after": len(poses)}))
         return
-    print(json.dumps(check(a.run, poses, scenes, a.min_poses)))
+    print(json.dumps(check(a.run, poses, scenes, topics, a.min_poses)))
 
 
 if __name__ == "__main__":

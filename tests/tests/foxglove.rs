@@ -162,6 +162,7 @@ fn a_websocket_client_sees_runs_move_as_logged_and_changes_no_byte_of_the_log() 
         assert_run_ok(&out, &stderr);
         let seen = assert_client_ok(&wait_with_watchdog(watcher, WATCHDOG));
         assert!(seen["last_step"].as_u64().unwrap() > seen["first_step"].as_u64().unwrap());
+        assert_layout_reads_what_is_served(&seen["topics"]);
         if tag == "multi" {
             let ipc: serde_json::Value =
                 serde_json::from_slice(&std::fs::read(dir.join("ipc.json")).unwrap()).unwrap();
@@ -172,6 +173,57 @@ fn a_websocket_client_sees_runs_move_as_logged_and_changes_no_byte_of_the_log() 
             log_bytes(&dir) == plain,
             "{tag}: a watched run logged other bytes"
         );
+    }
+}
+
+/// Every topic that docs/foxglove-layout.json reads (its 3D panel's `topics`, its plots' and
+/// table's message paths) is one the server advertised; `/robot_<i>/...` is taken as robot 1's,
+/// since the layout shows more robots than paper-line has.
+fn assert_layout_reads_what_is_served(advertised: &serde_json::Value) {
+    let advertised: Vec<&str> = advertised
+        .as_array()
+        .expect("the client lists the advertised topics")
+        .iter()
+        .filter_map(serde_json::Value::as_str)
+        .collect();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/foxglove-layout.json");
+    let layout: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let mut read = Vec::new();
+    layout_topics(&layout, "", &mut read);
+    assert!(read.len() >= 5, "{read:?}");
+    for topic in read {
+        let as_robot_1 = match topic.strip_prefix("/robot_") {
+            Some(rest) => format!("/robot_1/{}", rest.split_once('/').map_or("", |r| r.1)),
+            None => topic.clone(),
+        };
+        assert!(
+            advertised.contains(&as_robot_1.as_str()),
+            "the layout reads {topic}, not among {advertised:?}"
+        );
+    }
+}
+
+/// The topics a Foxglove layout reads, below the object key `key`.
+fn layout_topics(v: &serde_json::Value, key: &str, out: &mut Vec<String>) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                if k == "topics"
+                    && let Some(t) = x.as_object()
+                {
+                    out.extend(t.keys().cloned());
+                }
+                layout_topics(x, k, out);
+            }
+        }
+        serde_json::Value::Array(a) => a.iter().for_each(|x| layout_topics(x, key, out)),
+        serde_json::Value::String(s)
+            if matches!(key, "value" | "topicPath") && s.starts_with('/') =>
+        {
+            out.push(s.split('.').next().unwrap_or(s).to_owned());
+        }
+        _ => {}
     }
 }
 
