@@ -243,17 +243,52 @@ fn a_dead_outsiders_node_under_a_chosen_prefix_is_removed_by_the_next_run_of_any
 
 /// Runs paper-line for 20 s with robot 1 driven by `python/external_follower.py`.
 fn external_run(dir: &Path, p: &str) -> Output {
+    external_run_with(dir, p, &[], &[])
+}
+
+/// [`external_run`] with more run options and more controller options.
+fn external_run_with(dir: &Path, p: &str, run_extra: &[&str], ctl_extra: &[&str]) -> Output {
     let s = scenario("paper-line");
-    let run = start_run(&s, dir, p, &["--duration", "20", "--external", "1"]);
-    let ctl = start_python(
-        "external_follower.py",
-        &[dir.to_str().unwrap(), "--robot", "1"],
-    );
+    let mut args = vec!["--duration", "20", "--external", "1"];
+    args.extend_from_slice(run_extra);
+    let run = start_run(&s, dir, p, &args);
+    let mut ctl_args = vec![dir.to_str().unwrap(), "--robot", "1"];
+    ctl_args.extend_from_slice(ctl_extra);
+    let ctl = start_python("external_follower.py", &ctl_args);
     let out = wait_with_watchdog(run, WATCHDOG);
     let ctl_out = wait_with_watchdog(ctl, WATCHDOG);
     assert_ok(&out);
     assert_py_ok(&ctl_out, "external_follower.py");
     out
+}
+
+#[test]
+fn events_beside_an_outside_controller_log_the_same_bytes_whatever_its_timing() {
+    // Robot 2 (an agent process) loses its link for 3 s and then moves to a new slot, while an
+    // outside controller drives robot 1: once on time, once with random sleeps before each
+    // command.
+    let events = [
+        "--event",
+        "t=5s link=2 outage=true",
+        "--event",
+        "t=8s link=2 outage=false",
+        "--event",
+        "t=10s robot=2 l_d=140",
+    ];
+    let tmp = temp_dir("live-ext-events");
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    external_run_with(&a, &prefix("exev-a"), &events, &[]);
+    external_run_with(&b, &prefix("exev-b"), &events, &["--jitter-ms", "0.3"]);
+    assert!(
+        log_bytes(&a) == log_bytes(&b),
+        "the controller's timing changed the log"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
+    let events = summary["events"]
+        .as_array()
+        .expect("events in summary.json");
+    assert_eq!(events.len(), 3, "{events:?}");
 }
 
 #[test]
