@@ -488,9 +488,9 @@ fn fence(
     got: &[u64],
 ) -> Result<()> {
     while let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
-        let from = origin(&s);
+        let who = auth.sender(origin(&s));
         if let Some(c) = s.payload().first() {
-            auth.check(k, from, c, got).map_err(anyhow::Error::msg)?;
+            auth.check(k, who, c, got).map_err(anyhow::Error::msg)?;
             bail!(
                 "a command of robot {} for step {k} came after that step was complete",
                 c.robot
@@ -536,8 +536,7 @@ fn collect(
         while drain && let Some(s) = sub.receive().map_err(iox::err("receive commands"))? {
             let who = auth.sender(origin(&s));
             for c in s.payload() {
-                auth.check_from(k, who, c, got)
-                    .map_err(anyhow::Error::msg)?;
+                auth.check(k, who, c, got).map_err(anyhow::Error::msg)?;
                 let r = c.robot as usize;
                 got[r] = k;
                 cmds[r] = *c;

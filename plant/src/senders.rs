@@ -111,16 +111,11 @@ impl Authority {
             .map_or(WhoIs::Outside(from), |&i| WhoIs::Own(i)))
     }
 
-    /// [`Authority::check_from`] with the sender looked up.
-    pub fn check(&mut self, k: u64, from: Origin, c: &Command, got: &[u64]) -> Result<(), String> {
-        let who = self.sender(from);
-        self.check_from(k, who, c, got)
-    }
-
-    /// Checks that `c`, sent by `who` ([`Authority::sender`]) while the plant collects step `k`, may be applied;
-    /// `got[r] == k` marks a robot whose command of step k is already taken. On success, an
-    /// outside robot is bound to `from` if it was not yet. The error is the whole message.
-    pub fn check_from(&mut self, k: u64, who: Who, c: &Command, got: &[u64]) -> Result<(), String> {
+    /// Checks that `c`, sent by `who` ([`Authority::sender`]) while the plant collects step
+    /// `k`, may be applied; `got[r] == k` marks a robot whose command of step k is already
+    /// taken. On success, an outside robot is bound to its sender if it was not yet. The error
+    /// is the whole message.
+    pub fn check(&mut self, k: u64, who: Who, c: &Command, got: &[u64]) -> Result<(), String> {
         let r = c.robot as usize;
         let Who(who) = who;
         let allowed = match (self.owner.get(r), &who) {
@@ -253,37 +248,37 @@ mod tests {
     fn each_sender_may_command_only_its_own_robots_at_the_current_step_once() {
         let mut a = run();
         let got = vec![u64::MAX; 4];
-        assert!(a.check(5, AGENT, &cmd(5, 0), &got).is_ok());
-        assert!(a.check(5, AGENT, &cmd(5, 2), &got).is_ok());
-        let e = a.check(5, AGENT, &cmd(5, 1), &got).unwrap_err();
+        assert!(a.check(5, a.sender(AGENT), &cmd(5, 0), &got).is_ok());
+        assert!(a.check(5, a.sender(AGENT), &cmd(5, 2), &got).is_ok());
+        let e = a.check(5, a.sender(AGENT), &cmd(5, 1), &got).unwrap_err();
         assert!(
             e.contains("agent of robots 0..=2 (pid 100) sent a command for robot 1 at step 5"),
             "{e}"
         );
         // The outside controller of robot 1 binds it, then may not take the leader or 3's robot.
-        assert!(a.check(5, OUT_A, &cmd(5, 1), &got).is_ok());
-        let e = a.check(5, OUT_A, &cmd(5, 0), &got).unwrap_err();
+        assert!(a.check(5, a.sender(OUT_A), &cmd(5, 1), &got).is_ok());
+        let e = a.check(5, a.sender(OUT_A), &cmd(5, 0), &got).unwrap_err();
         assert!(
             e.starts_with("the outside controller of robot(s) 1 (pid 200) sent a command for robot 0 at step 5; robot 0 is driven by agent of robots 0..=2 (pid 100); outside controllers may command only robot(s) 1, 3"),
             "{e}"
         );
-        let e = a.check(5, OUT_B, &cmd(5, 1), &got).unwrap_err();
+        let e = a.check(5, a.sender(OUT_B), &cmd(5, 1), &got).unwrap_err();
         assert!(
             e.contains("robot 1 is driven by another outside controller (pid 200)"),
             "{e}"
         );
-        let e = a.check(5, OUT_A, &cmd(9, 4), &got).unwrap_err();
+        let e = a.check(5, a.sender(OUT_A), &cmd(9, 4), &got).unwrap_err();
         assert!(e.contains("the run has robots 0 to 3"), "{e}");
         // Another step, early or late, and a second command of the same step.
-        let e = a.check(5, OUT_A, &cmd(6, 1), &got).unwrap_err();
+        let e = a.check(5, a.sender(OUT_A), &cmd(6, 1), &got).unwrap_err();
         assert!(e.contains("robot 1 stamped step 6 at step 5"), "{e}");
-        let e = a.check(5, AGENT, &cmd(4, 0), &got).unwrap_err();
+        let e = a.check(5, a.sender(AGENT), &cmd(4, 0), &got).unwrap_err();
         assert!(e.contains("stamped step 4 at step 5"), "{e}");
         let mut got = got;
         got[1] = 5;
-        let e = a.check(5, OUT_A, &cmd(5, 1), &got).unwrap_err();
+        let e = a.check(5, a.sender(OUT_A), &cmd(5, 1), &got).unwrap_err();
         assert!(e.contains("a second command for robot 1 at step 5"), "{e}");
         // Robot 3 is still free for a second outside controller.
-        assert!(a.check(5, OUT_B, &cmd(5, 3), &got).is_ok());
+        assert!(a.check(5, a.sender(OUT_B), &cmd(5, 3), &got).is_ok());
     }
 }

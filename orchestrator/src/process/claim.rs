@@ -3,10 +3,17 @@
 //! The prefix is refused while a node of the project's own processes is alive under it (another
 //! run). Outside nodes (taps and controllers that wait for the run, docs/protocol.md) are left
 //! alone, with their files; what dead nodes left is removed through iceoryx2's own clean-up of
-//! dead nodes, and then every other file of the prefix.
+//! dead nodes, and then every other file of the prefix. The files themselves are
+//! [`super::cleanup`]'s.
 
+use super::cleanup::{
+    NODE_DIR, SHM_DIR, automatic_prefix, management_segment_prefix, remove_management_segments,
+};
 use crate::run::{LiveError, ProcessError, RunError};
+use iceoryx2::node::{NodeState, NodeView};
+use iceoryx2::prelude::*;
 use ipc_types::iox;
+use std::path::Path;
 
 /// Whether a node named `name` is one of the project's processes: the orchestrator, the plant,
 /// an agent process (`agent-<k>`), a host bridge (`bridge-<host>`) or a host's stand-in (`host`).
@@ -28,7 +35,7 @@ struct Nodes {
 /// outsiders' are removed.
 pub fn claim_prefix(prefix: &str) -> Result<(), RunError> {
     let cfg = iox::config(prefix).map_err(|e| ProcessError::from(LiveError::Config(e)))?;
-    let nodes = list_and_clean(&cfg).map_err(|detail| {
+    let (nodes, _) = list_and_clean(&cfg).map_err(|detail| {
         ProcessError::from(LiveError::ListNodes {
             prefix: prefix.to_owned(),
             detail,
@@ -45,10 +52,9 @@ pub fn claim_prefix(prefix: &str) -> Result<(), RunError> {
     Ok(())
 }
 
-/// Lists the nodes of `cfg`'s prefix, removing the resources of the dead ones.
-fn list_and_clean(cfg: &iceoryx2::config::Config) -> Result<Nodes, String> {
-    use iceoryx2::node::{NodeState, NodeView};
-    use iceoryx2::prelude::*;
+/// Lists the nodes of `cfg`'s prefix, removing the resources of the dead ones; also returns how
+/// many of those were removed whole.
+fn list_and_clean(cfg: &iceoryx2::config::Config) -> Result<(Nodes, usize), String> {
     let mut nodes = Nodes::default();
     let mut dead = Vec::new();
     Node::<ipc::Service>::list(cfg, |state| {
@@ -73,109 +79,41 @@ fn list_and_clean(cfg: &iceoryx2::config::Config) -> Result<Nodes, String> {
         CallbackProgression::Continue
     })
     .map_err(|e| format!("{e:?}"))?;
-    for d in dead {
-        // What a failed removal leaves, the removal of the prefix's files below takes.
-        let _ = d.try_remove_stale_resources();
-    }
-    Ok(nodes)
+    // What a failed removal leaves, the removal of the prefix's files takes (when claimed).
+    let cleaned = dead
+        .into_iter()
+        .filter_map(|d| d.try_remove_stale_resources().ok())
+        .count();
+    Ok((nodes, cleaned))
 }
 
 /// Removes, through iceoryx2's clean-up of dead nodes, what dead nodes left under prefixes chosen
 /// in advance: an outside controller that came after its run had ended and was killed, say. Such
 /// a prefix may never be claimed again, so no later run would remove them otherwise. A prefix
-/// with no node left loses its management segment too (`<prefix><hash>_node.<version>.global_mgmt`
-/// in /dev/shm, which iceoryx2 leaves even after a clean exit). Automatic prefixes
+/// with no node left loses its management segment too ([`remove_management_segments`]).
+/// Automatic prefixes
 /// (`fm_<pid>_<seq>_`) are left to [`super::remove_stale_runs`]. Returns how many dead nodes were
 /// cleaned up.
 pub fn remove_dead_nodes_of_chosen_prefixes() -> usize {
     let mut cleaned = 0;
-    let dirs = [
-        std::path::Path::new(NODE_DIR),
-        std::path::Path::new(SHM_DIR),
-    ];
-    for prefix in chosen_prefixes(&dirs) {
+    for prefix in chosen_prefixes(&[Path::new(NODE_DIR), Path::new(SHM_DIR)]) {
         let Ok(cfg) = iox::config(&prefix) else {
             continue;
         };
-        let Some(dead) = dead_nodes(&cfg) else {
+        let Ok((nodes, n)) = list_and_clean(&cfg) else {
             continue;
         };
-        cleaned += dead
-            .into_iter()
-            .filter_map(|d| d.try_remove_stale_resources().ok())
-            .count();
-        if no_nodes(&cfg) {
+        cleaned += n;
+        if nodes.run.is_empty() && nodes.outside.is_empty() {
             remove_management_segments(&prefix);
         }
     }
     cleaned
 }
 
-/// The dead nodes of `cfg`'s prefix (`None` when they cannot be listed).
-fn dead_nodes(
-    cfg: &iceoryx2::config::Config,
-) -> Option<Vec<iceoryx2::node::DeadNodeView<iceoryx2::prelude::ipc::Service>>> {
-    let mut dead = Vec::new();
-    iceoryx2::node::Node::<iceoryx2::prelude::ipc::Service>::list(cfg, |s| {
-        if let iceoryx2::node::NodeState::Dead(v) = s {
-            dead.push(v);
-        }
-        iceoryx2::prelude::CallbackProgression::Continue
-    })
-    .ok()
-    .map(|()| dead)
-}
-
-/// Whether no node at all (alive, dead or unreadable) is under `cfg`'s prefix.
-fn no_nodes(cfg: &iceoryx2::config::Config) -> bool {
-    let mut any = false;
-    let listed = iceoryx2::node::Node::<iceoryx2::prelude::ipc::Service>::list(cfg, |_| {
-        any = true;
-        iceoryx2::prelude::CallbackProgression::Stop
-    });
-    listed.is_ok() && !any
-}
-
-/// Where iceoryx2 keeps the nodes' monitor tokens, `<prefix><node id>.node_monitor`.
-const NODE_DIR: &str = "/tmp/iceoryx2/nodes";
-/// Where iceoryx2 keeps shared memory, among it a prefix's management segment.
-const SHM_DIR: &str = "/dev/shm";
-
-/// Removes the management segments of `prefix` (exactly those: a longer prefix that begins
-/// with this one is another run's) that are older than a second: a process creating the first
-/// node of the prefix just now may have made its segment before its node is listed.
-fn remove_management_segments(prefix: &str) {
-    let Ok(rd) = std::fs::read_dir(SHM_DIR) else {
-        return;
-    };
-    let old = |e: &std::fs::DirEntry| {
-        e.metadata().and_then(|m| m.modified()).is_ok_and(|t| {
-            t.elapsed()
-                .is_ok_and(|a| a > std::time::Duration::from_secs(1))
-        })
-    };
-    for e in rd.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        if management_segment_prefix(&name) == Some(prefix) && old(&e) {
-            let _ = std::fs::remove_file(e.path());
-        }
-    }
-}
-
-/// The prefix of a management segment's name `<prefix><40 hex>_node.<version>.global_mgmt`.
-fn management_segment_prefix(name: &str) -> Option<&str> {
-    let stem = name.strip_suffix(".global_mgmt")?;
-    let before = &stem[..stem.rfind("_node.")?];
-    let cut = before.len().checked_sub(40)?;
-    let (prefix, hash) = before.split_at_checked(cut)?;
-    hash.chars()
-        .all(|c| c.is_ascii_hexdigit())
-        .then_some(prefix)
-}
-
 /// The prefixes, each once, of the monitor tokens and management segments in `dirs` that are not
 /// automatic ones.
-fn chosen_prefixes(dirs: &[&std::path::Path]) -> Vec<String> {
+fn chosen_prefixes(dirs: &[&Path]) -> Vec<String> {
     let mut out: Vec<String> = dirs
         .iter()
         .filter_map(|d| std::fs::read_dir(d).ok())
@@ -197,20 +135,16 @@ fn chosen_prefixes(dirs: &[&std::path::Path]) -> Vec<String> {
     out
 }
 
-/// Whether `prefix` has the form `fm_<pid>_<seq>_` of [`super::cleanup::unique_prefix`].
+/// Whether `prefix` is an automatic one, `fm_<pid>_<seq>_` ([`automatic_prefix`]).
 fn is_automatic(prefix: &str) -> bool {
-    let mut parts = prefix.split('_');
-    matches!(
-        (parts.next(), parts.next(), parts.next(), parts.next(), parts.next()),
-        (Some("fm"), Some(pid), Some(seq), Some(""), None)
-            if !pid.is_empty() && !seq.is_empty()
-                && pid.chars().chain(seq.chars()).all(|c| c.is_ascii_digit())
-    )
+    automatic_prefix(prefix).is_some_and(|(_, p)| p == prefix)
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{chosen_prefixes, is_automatic, is_run_node, management_segment_prefix};
+    use super::{
+        automatic_prefix, chosen_prefixes, is_automatic, is_run_node, management_segment_prefix,
+    };
 
     #[test]
     fn the_chosen_prefixes_are_read_off_the_monitor_tokens_and_automatic_ones_left_out() {
@@ -235,6 +169,16 @@ mod tests {
         );
         std::fs::remove_dir_all(&d).unwrap();
         assert!(is_automatic("fm_12_3_"));
+        assert_eq!(
+            automatic_prefix("fm_12_3_abc.node_monitor"),
+            Some((12, "fm_12_3_"))
+        );
+        assert_eq!(
+            automatic_prefix("fm_12_3"),
+            None,
+            "no `_` after the sequence"
+        );
+        assert_eq!(automatic_prefix("fm_x_3_a"), None);
         assert!(!is_automatic("fm_12_3_x_") && !is_automatic("fm_12__") && !is_automatic("demo_"));
         let hash = "9204dd183d1c4d8e1ff592a30766ffa6765aa8b5";
         let seg = |p: &str| format!("{p}{hash}_node.0_10_0.global_mgmt");

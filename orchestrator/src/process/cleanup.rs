@@ -22,7 +22,7 @@ pub(super) fn unique_prefix() -> String {
 /// Folders where iceoryx2 keeps the files of a run: `/dev/shm`, and `/tmp/iceoryx2` with every
 /// folder below it (node files sit in `/tmp/iceoryx2/nodes/<node id>/`).
 fn iox_dirs() -> Vec<PathBuf> {
-    let mut dirs = vec![PathBuf::from("/dev/shm")];
+    let mut dirs = vec![PathBuf::from(SHM_DIR)];
     let mut todo = vec![(PathBuf::from("/tmp/iceoryx2"), 0)];
     while let Some((d, depth)) = todo.pop() {
         if depth < 4
@@ -108,18 +108,53 @@ fn remove_node_folder(d: &Path, emptied: bool, age: Duration) -> bool {
 pub fn remove_stale_runs() -> usize {
     let mut alive = std::collections::HashMap::<i32, bool>::new();
     remove_matching(|_, name| {
-        let mut parts = name.splitn(4, '_');
-        if let (Some("fm"), Some(pid), Some(seq), Some(_)) =
-            (parts.next(), parts.next(), parts.next(), parts.next())
-            && let Ok(pid) = pid.parse::<i32>()
-            && !seq.is_empty()
-            && seq.chars().all(|c| c.is_ascii_digit())
-        {
-            !*alive.entry(pid).or_insert_with(|| pid_alive(pid))
-        } else {
-            false
-        }
+        automatic_prefix(name)
+            .is_some_and(|(pid, _)| !*alive.entry(pid).or_insert_with(|| pid_alive(pid)))
     })
+}
+
+/// The orchestrator's pid and the prefix of a name that begins with an automatic prefix
+/// `fm_<pid>_<seq>_` ([`unique_prefix`]).
+pub(super) fn automatic_prefix(name: &str) -> Option<(i32, &str)> {
+    let digits = |t: &str| !t.is_empty() && t.chars().all(|c| c.is_ascii_digit());
+    let (pid, rest) = name.strip_prefix("fm_")?.split_once('_')?;
+    let (seq, _) = rest.split_once('_')?;
+    let len = "fm_".len() + pid.len() + 1 + seq.len() + 1;
+    (digits(pid) && digits(seq)).then_some(())?;
+    Some((pid.parse().ok()?, &name[..len]))
+}
+
+/// Where iceoryx2 keeps shared memory, among it each prefix's management segment.
+pub(super) const SHM_DIR: &str = "/dev/shm";
+/// Where iceoryx2 keeps the nodes' monitor tokens, `<prefix><node id>.node_monitor`.
+pub(super) const NODE_DIR: &str = "/tmp/iceoryx2/nodes";
+
+/// Removes the management segments of `prefix` in [`SHM_DIR`] (exactly those: a longer prefix
+/// that begins with this one is another run's) that are older than a second: a process creating
+/// the first node of the prefix just now may have made its segment before its node is listed.
+pub(super) fn remove_management_segments(prefix: &str) -> usize {
+    let old = |path: PathBuf| {
+        std::fs::metadata(path)
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t.elapsed().is_ok_and(|a| a > Duration::from_secs(1)))
+    };
+    remove_matching(|dir, name| {
+        dir == Path::new(SHM_DIR)
+            && management_segment_prefix(name) == Some(prefix)
+            && old(dir.join(name))
+    })
+}
+
+/// The prefix of a management segment's name, `<prefix><40 hex>_node.<version>.global_mgmt`:
+/// iceoryx2 keeps one per prefix in [`SHM_DIR`], and leaves it even after a clean exit.
+pub(super) fn management_segment_prefix(name: &str) -> Option<&str> {
+    let stem = name.strip_suffix(".global_mgmt")?;
+    let before = &stem[..stem.rfind("_node.")?];
+    let cut = before.len().checked_sub(40)?;
+    let (prefix, hash) = before.split_at_checked(cut)?;
+    hash.chars()
+        .all(|c| c.is_ascii_hexdigit())
+        .then_some(prefix)
 }
 
 /// Raises the soft open-file limit to the hard limit; returns the new soft limit.
