@@ -202,16 +202,20 @@ impl Watch<'_> {
                 }
                 Taken::None => {}
             }
+            while let Ok(Some(s)) = self.ipc.stall_sub.receive() {
+                last_stall = Some(*s.payload());
+            }
+            // Every publisher is there, or was: the plant reports a stall of step 0 only once it
+            // has seen them all and sent step 0's states (a controller that leaves at once is
+            // gone before a count of the publishers would see it).
             if next == 0
                 && !self.all_connected
                 && !self.popts.live.external.is_empty()
-                && live::commands_publishers(&self.ipc.sv) >= self.layout.publishers
+                && (last_stall.is_some_and(|s| s.step == 0)
+                    || live::commands_publishers(&self.ipc.sv) >= self.layout.publishers)
             {
                 self.all_connected = true;
                 last_progress = Instant::now();
-            }
-            while let Ok(Some(s)) = self.ipc.stall_sub.receive() {
-                last_stall = Some(*s.payload());
             }
             if polls.is_multiple_of(8)
                 && let Some((i, status)) = self.running.failed()
