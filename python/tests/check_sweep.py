@@ -23,6 +23,7 @@ def main(d: pathlib.Path, axes: dict) -> None:
         assert KINDS[kind](pq[name].dtype), f"{name}: {pq[name].dtype}, not {kind}"
     assert pt.is_integer_dtype(pq["seed"].dtype), pq["seed"].dtype
     assert pt.is_bool_dtype(pq["within_band"].dtype), pq["within_band"].dtype
+    assert pt.is_integer_dtype(pq["contacts"].dtype), pq["contacts"].dtype
     for col in FOLLOWER:
         assert (pq[col].to_numpy() == csv[col].to_numpy()).all(), f"{col}: parquet != csv"
     runs = set()
@@ -32,6 +33,13 @@ def main(d: pathlib.Path, axes: dict) -> None:
         for col in FOLLOWER:
             assert r[col] == f[col], (r["run"], col, r[col], f[col])
         assert bool(r["within_band"]) == f["within_band"], r["run"]
+        near = s["contacts"]["robots"][int(r["follower"])]
+        assert r["contacts"] == near["contacts"], (r["run"], r["contacts"], near)
+        assert r["contact_s"] == near["contact_s"], (r["run"], r["contact_s"], near)
+        if near["min_distance_px"] is None:
+            assert pd.isna(r["min_distance_px"]), (r["run"], r["min_distance_px"])
+        else:
+            assert r["min_distance_px"] == near["min_distance_px"], (r["run"], near)
         assert r["leader_max_tracking_err"] == s["leader"]["max_tracking_err"], r["run"]
         assert r["seed"] == s["provenance"]["seed"], r["run"]
         assert r["status"] == "ok", r["run"]

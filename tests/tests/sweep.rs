@@ -313,6 +313,7 @@ fn any_field_is_an_axis_and_its_rows_are_the_runs_of_the_edited_scenario() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(String::from_utf8_lossy(&o.stdout).starts_with("8 rows of 4 runs match"));
+    sweep_plot_redraws_from_the_table(&out, &tmp.path().join("figs"));
     // The resolved experiment runs the same sweep again, bit for bit.
     let again = tmp.path().join("again");
     let o = run(
@@ -330,6 +331,56 @@ fn any_field_is_an_axis_and_its_rows_are_the_runs_of_the_edited_scenario() {
         std::fs::read(again.join("sweep.parquet")).unwrap()
             == std::fs::read(out.join("sweep.parquet")).unwrap(),
         "the resolved experiment gave another table"
+    );
+}
+
+/// `formation sweep plot` draws the figures of `out` again over other axes and another metric
+/// into `figs`, and refuses a metric the table does not have (exit 2, naming the metrics).
+fn sweep_plot_redraws_from_the_table(out: &Path, figs: &Path) {
+    let dir = out.to_str().unwrap();
+    let o = run(
+        &[
+            "sweep",
+            "plot",
+            dir,
+            "--x",
+            "latency",
+            "--y",
+            "robot.mass",
+            "--metric",
+            "rms_err_phi",
+            "--figure-size",
+            "column",
+            "--out",
+            figs.to_str().unwrap(),
+        ],
+        Duration::from_mins(2),
+    );
+    assert_ok(&o);
+    for f in ["sweep-heatmap", "sweep-lines"] {
+        for ext in ["png", "svg"] {
+            let path = figs.join(format!("{f}.{ext}"));
+            assert!(
+                path.metadata().is_ok_and(|m| m.len() > 1000),
+                "{}",
+                path.display()
+            );
+        }
+    }
+    let svg = std::fs::read_to_string(figs.join("sweep-lines.svg")).unwrap();
+    assert!(
+        svg.contains("latency [ms]") && svg.contains("robot.mass"),
+        "axis labels"
+    );
+    let o = run(
+        &["sweep", "plot", dir, "--metric", "nope"],
+        Duration::from_mins(1),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--metric nope") && err.contains("rms_err_l"),
+        "{err}"
     );
 }
 

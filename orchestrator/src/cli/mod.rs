@@ -71,7 +71,7 @@ pub enum Cmd {
     },
     /// Run a grid over any scenario field or run option (latency, loss, seeds, gains, team
     /// size, ...), resumably, and plot how the formation error grows.
-    Sweep(crate::sweep::SweepArgs),
+    Sweep(Box<crate::sweep::SweepArgs>),
     /// Measure steps/s of the multi-process lockstep beside the in-process run and the plain
     /// iceoryx2 baseline; `--scaling`: robot-steps/s and memory against team size.
     Bench(crate::bench::BenchArgs),

@@ -269,6 +269,8 @@ pub(crate) enum Swatch {
     Triangle(RGBColor),
     /// A hollow circle, for start positions.
     Circle(RGBColor),
+    /// A filled circle edged in black, for contacts.
+    Disc(RGBColor),
     /// A strip of the colour map, for robots coloured by index.
     ColourMap,
     /// A line with a marker (outline in px around 0, and whether it is filled) on it.
@@ -449,6 +451,11 @@ where
                 half,
                 c.stroke_width(st.line()),
             ))?;
+        }
+        Swatch::Disc(c) => {
+            let at = (x + len / 2, y);
+            area.draw(&Circle::new(at, half, c.mix(0.75).filled()))?;
+            area.draw(&Circle::new(at, half, BLACK.stroke_width(1)))?;
         }
         Swatch::ColourMap => {
             let n = 8;

@@ -129,6 +129,28 @@ impl Svg {
             .count()
     }
 
+    /// Every text: its anchor `(x, y)` and what it says (entities as written).
+    /// (plotters writes the body on a line of its own between the tags).
+    pub(crate) fn texts(&self) -> Vec<((f64, f64), String)> {
+        self.text
+            .split("<text")
+            .skip(1)
+            .filter_map(|e| {
+                let body = &e[e.find('>')? + 1..e.find("</text>")?];
+                Some(((num(e, "x"), num(e, "y")), body.trim().to_owned()))
+            })
+            .collect()
+    }
+
+    /// The anchors of the texts that say exactly `what`.
+    pub(crate) fn text_at(&self, what: &str) -> Vec<(f64, f64)> {
+        self.texts()
+            .into_iter()
+            .filter(|(_, t)| t == what)
+            .map(|(p, _)| p)
+            .collect()
+    }
+
     /// The font sizes of every text [SVG user units].
     pub(crate) fn font_sizes(&self) -> Vec<f64> {
         self.text

@@ -13,6 +13,7 @@
 //! [`Metrics::push`] allocates nothing; [`Metrics::finish`] gives the [`Summary`] that is written
 //! as `summary.json` and printed by [`crate::record::table::summary_table`].
 
+use super::contacts::{ContactSummary, Contacts};
 use super::recovery::Recoveries;
 use agents::plan::Plan;
 use agents::{Role, wrap};
@@ -41,6 +42,10 @@ pub struct Summary {
     /// a run without events).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub events: Vec<EventSummary>,
+    /// How close the robots came to one another and which of them touched (absent from the
+    /// summaries of older builds).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contacts: Option<ContactSummary>,
     /// How the multi-process run laid out its processes (absent for an in-process run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub processes: Option<ProcessLayout>,
@@ -418,6 +423,8 @@ pub struct Metrics {
     pushed: u64,
     /// The run's last step, which carries no command.
     steps: u64,
+    /// Closest approaches and contacts.
+    contacts: Contacts,
 }
 
 /// The pose of a log entry's state.
@@ -496,6 +503,10 @@ impl Metrics {
             last_step: 0,
             pushed: 0,
             steps: spec.steps,
+            contacts: Contacts::new(
+                spec.plant.bodies.iter().map(|b| b.half_track).collect(),
+                spec.dt,
+            ),
         }
     }
 
@@ -534,6 +545,8 @@ impl Metrics {
         for &r in &self.roots {
             self.final_poses[r] = pose_of(&entries[r]);
         }
+        self.contacts
+            .push(step, |i| (entries[i].state.x, entries[i].state.y));
         self.last_step = step;
         self.pushed += 1;
     }
@@ -615,6 +628,7 @@ impl Metrics {
                         .collect(),
                 })
                 .collect(),
+            contacts: Some(self.contacts.finish()),
             processes: None,
             realtime: None,
         }
@@ -807,6 +821,27 @@ pub(crate) mod tests {
         assert_relative_eq!(f.peak_err_l, 10.0, epsilon = 1e-9);
         assert_relative_eq!(f.rms_err_l, (200.0_f64 / 11.0).sqrt(), epsilon = 1e-9);
         assert_relative_eq!(f.final_err_l, 0.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn robots_closer_than_their_two_half_tracks_make_a_contact_in_the_summary() {
+        let spec = two_robot_spec(10, Level::Kinematic);
+        let mut m = Metrics::new(&spec);
+        for k in 0..=10 {
+            // 100 px apart, 30 px at steps 5 and 6: below 2 x 20 px half tracks.
+            let off = if (5..7).contains(&k) { 70.0 } else { 0.0 };
+            m.push(k, &entries(k, spec.dt, off));
+        }
+        let c = m.finish().contacts.expect("contacts measured");
+        assert_eq!(c.contacts.len(), 1);
+        let first = &c.contacts[0];
+        assert_eq!((first.a, first.b, first.first_step), (0, 1, 5));
+        assert_relative_eq!(first.duration_s, 2.0 * spec.dt, epsilon = 1e-12);
+        assert_relative_eq!(first.min_distance_px, 30.0, epsilon = 1e-9);
+        let closest = c.closest.expect("a closest approach");
+        assert_relative_eq!(closest.distance_px, 30.0, epsilon = 1e-9);
+        assert_eq!(c.robots[1].contacts, 1);
+        assert_eq!(c.robots[0].nearest, Some(1));
     }
 
     #[test]

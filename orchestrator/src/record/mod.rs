@@ -6,6 +6,7 @@
 //! May import `scenario` and `spec`; never `run`, `process`, `cli` or `plot`.
 
 pub mod clock;
+pub mod contacts;
 pub mod diverge;
 pub mod export;
 pub mod foxglove;

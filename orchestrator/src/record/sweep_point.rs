@@ -1,5 +1,4 @@
-//! One point of a `formation sweep` grid and what its run gave (rows of `sweep.csv`, a mark in
-//! the sweep figures).
+//! One point of a `formation sweep` grid and what its run gave (rows of `sweep.csv`).
 
 use crate::record::metrics::Summary;
 
@@ -48,11 +47,6 @@ pub struct Point {
     pub name: String,
     /// The value of every axis but the seed, in the order of the sweep's columns.
     pub axes: Vec<Cell>,
-    /// Latency of the run's first link [ms] (the figures' x axis).
-    pub latency_ms: f64,
-    /// Bernoulli loss probability of the run's first link, 0 for another loss model (the
-    /// figures' series).
-    pub loss: f64,
     /// Seed.
     pub seed: u64,
     /// The run's summary (None when the run failed).

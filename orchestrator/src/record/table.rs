@@ -32,6 +32,9 @@ pub fn summary_table(s: &Summary) -> String {
         "leader tracking error [px]: final {:.3}, max {:.3}",
         s.leader.final_tracking_err, s.leader.max_tracking_err
     );
+    if let Some(c) = &s.contacts {
+        contacts_line(&mut out, c);
+    }
     if s.followers.is_empty() {
         return out;
     }
@@ -58,6 +61,28 @@ pub fn summary_table(s: &Summary) -> String {
     overview(&mut out, &s.followers);
     events_lines(&mut out, s);
     out
+}
+
+/// The closest approach and the contacts: `closest approach 52.310 px (robots 2 and 3 at
+/// 4.20 s); contacts: none`.
+fn contacts_line(out: &mut String, c: &crate::record::contacts::ContactSummary) {
+    let _ = match c.closest {
+        Some(a) => write!(
+            out,
+            "closest approach {:.3} px (robots {} and {} at {:.2} s)",
+            a.distance_px, a.a, a.b, a.t
+        ),
+        None => write!(out, "no two robots closer than {} px", c.watch_px),
+    };
+    let total = c.contacts.len() as u64 + c.unlisted;
+    let _ = match c.contacts.first() {
+        None => writeln!(out, "; contacts: none"),
+        Some(f) => writeln!(
+            out,
+            "; contacts: {total}, the first robots {} and {} at {:.2} s for {:.2} s",
+            f.a, f.b, f.t, f.duration_s
+        ),
+    };
 }
 
 /// Follower `id`'s slowest recovery over the run's events [s], `never` if it did not recover
@@ -241,6 +266,7 @@ mod tests {
             },
             links: Vec::new(),
             events: Vec::new(),
+            contacts: None,
             processes: None,
             realtime: None,
         }

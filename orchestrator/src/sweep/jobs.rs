@@ -146,16 +146,9 @@ pub fn depths(parents: &[Option<u32>]) -> Vec<u32> {
 /// The point of `job` with no result yet: its values, no summary.
 pub fn point_of(job: &Job, status: &'static str, reason: String) -> Point {
     let spec = &job.loaded.spec;
-    let first = spec.agents.get(1).map(|a| a.link);
-    let loss = match first.map(|l| l.loss) {
-        Some(agents::link::Loss::Bernoulli { p }) => p,
-        _ => 0.0,
-    };
     Point {
         name: job.name.clone(),
         axes: job.cells.clone(),
-        latency_ms: first.map_or(0.0, |l| l.delay as f64 * spec.dt * 1e3),
-        loss,
         seed: job.seed,
         summary: None,
         status,

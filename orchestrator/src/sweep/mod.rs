@@ -9,7 +9,8 @@
 //! or an experiment, and its resolved experiment), `axes` (the axes and their grid), `jobs`
 //! (each point's scenario, run options and hash), `folder` (the sweep folder, complete-or-absent
 //! run folders, resuming), `execute` (running the jobs, stopping on a signal), `tidy` (the typed
-//! table and its CSV), `parquet` (`sweep.parquet`), `table` (the JSON and the printed table).
+//! table and its CSV), `parquet` (`sweep.parquet`), `table` (the JSON and the printed table),
+//! `replot` (`formation sweep plot`: the figures again from `sweep.parquet`).
 
 mod axes;
 mod execute;
@@ -19,18 +20,21 @@ mod folder;
 mod jobs;
 mod parquet;
 mod plan;
+mod replot;
 mod table;
-mod tidy;
+pub(crate) mod tidy;
 
 use crate::record::sweep_point::Point;
 use axes::{Axis, Grid};
-use clap::Args;
+use clap::{Args, Subcommand};
 use jobs::{Base, Job};
 use plan::{Plan, Settings};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+pub use replot::PlotArgs;
 pub use table::{sweep_csv, sweep_json, sweep_table};
+pub use tidy::{Table, Ty, Val};
 
 /// `--jobs`: a count >= 1.
 fn positive(s: &str) -> Result<usize, String> {
@@ -40,8 +44,17 @@ fn positive(s: &str) -> Result<usize, String> {
     }
 }
 
+/// What `formation sweep` does besides running a grid.
+#[derive(Debug, Subcommand)]
+pub enum SweepCmd {
+    /// Draw a sweep's figures again from its table (DIR/sweep.parquet), over any of its axes
+    /// and for any metric: `formation sweep plot DIR --x AXIS [--y AXIS] [--metric NAME]`.
+    Plot(PlotArgs),
+}
+
 /// Arguments of `formation sweep`.
 #[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 #[command(after_help = "AXES:
   --vary FIELD=V1,V2,...   any field of the scenario in the dotted form of its TOML, or a run
                            option; repeatable. Values read like the TOML: 0.5, 3, \"pi/2\", 10ms.
@@ -59,6 +72,16 @@ EXAMPLES:
   formation sweep paper-triangle --vary gains.unified.c1=0.25,0.5,1,2 --seeds 5
   formation sweep triangle-lossy --vary stale=hold,predict --vary network.loss.p=0.1,0.3 --seeds 10
   formation sweep paper-line --vary dt=0.001,0.0005 --vary duration=50,100 --zip dt,duration
+
+FIGURES:
+  OUT/sweep-heatmap, sweep-lines and sweep-chain (.png, .svg) show rms_err_l against the first
+  axis with more than one value (x; numbers on a numeric axis, text as categories), one line
+  per value of the second (y): per seed the mean over followers, the median line and min-max
+  shade over seeds; the heat map x by y; the chain figure by depth, for a tree of depth >= 3.
+  formation sweep plot OUT                                 draw them again from OUT/sweep.parquet
+  formation sweep plot OUT --x formation.followers --y stale --metric rms_err_phi
+  formation sweep plot OUT --x latency --metric settling_time_s --figure-size column
+  (formation sweep plot --help lists the options)
 
 EXPERIMENTS:
   formation sweep experiments/chain-scale.toml   a sweep in a file: a [sweep] table (scenario,
@@ -78,9 +101,13 @@ MANY MACHINES:
   formation sweep EXPERIMENT --out DIR --collect     sweep.csv of the finished runs
   DIR is a folder every machine sees (a shared file system).")]
 pub struct SweepArgs {
+    /// `plot`: the figures of a finished sweep again (see FIGURES below).
+    #[command(subcommand)]
+    pub command: Option<SweepCmd>,
     /// A shipped scenario name, a TOML scenario file, or an experiment file (a TOML file with a
     /// [sweep] table; see EXPERIMENTS below).
-    pub scenario: String,
+    #[arg(required = true)]
+    pub scenario: Option<String>,
     /// An axis: FIELD=V1,V2,... (see AXES below). Repeatable.
     #[arg(long, value_name = "FIELD=V1,V2,...")]
     pub vary: Vec<String>,
@@ -206,14 +233,15 @@ fn load_jobs(plan: &Plan, max_runs: usize) -> Result<(Vec<String>, Vec<Job>), St
 }
 
 /// Writes `sweep.csv` and `sweep.parquet` of `points` into `out`, each through a temporary
-/// file, so that a reader sees the last complete table.
-fn write_tables(out: &Path, columns: &[String], points: &[Point]) -> Result<(), String> {
+/// file, so that a reader sees the last complete table; returns the table.
+fn write_tables(out: &Path, columns: &[String], points: &[Point]) -> Result<Table, String> {
     let t = tidy::table(columns, points);
     let csv = out.join("sweep.csv");
     write_atomic(&csv, t.csv().as_bytes()).map_err(|e| format!("{}: {e}", csv.display()))?;
     let pq = out.join("sweep.parquet");
     let bytes = parquet::to_parquet(&t).map_err(|e| format!("{}: {e}", pq.display()))?;
-    write_atomic(&pq, &bytes).map_err(|e| format!("{}: {e}", pq.display()))
+    write_atomic(&pq, &bytes).map_err(|e| format!("{}: {e}", pq.display()))?;
+    Ok(t)
 }
 
 /// Writes the tables and the sweep figures, prints the table (and the JSON with `--json`).
@@ -223,8 +251,13 @@ fn write_outputs(
     columns: &[String],
     points: &[Point],
 ) -> Result<(), String> {
-    write_tables(&s.out, columns, points)?;
-    let files = crate::plot::sweep::write_sweep_plots(&s.out, points)
+    let table = write_tables(&s.out, columns, points)?;
+    let scenario = points
+        .iter()
+        .find_map(|p| p.summary.as_ref().map(|s| s.scenario.as_str()))
+        .unwrap_or("sweep");
+    let choice = crate::plot::sweep::Choice::default();
+    let files = crate::plot::sweep::write_sweep_plots(&s.out, &table, scenario, &choice)
         .map_err(|e| format!("sweep plots: {e}"))?;
     if !a.quiet {
         for f in files {
@@ -243,6 +276,9 @@ fn write_outputs(
 /// signal n stopped it (after every run in flight stopped cleanly and the table of the finished
 /// runs was written).
 pub fn main(a: &SweepArgs) -> ExitCode {
+    if let Some(SweepCmd::Plot(p)) = &a.command {
+        return replot::main(p);
+    }
     let checked = plan::plan(a).and_then(|p| {
         let (columns, jobs) = load_jobs(&p, a.max_runs)?;
         let resumed = folder::prepare(&p.settings.out, a.fresh, a.overwrite)?;

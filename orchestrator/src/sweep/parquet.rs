@@ -1,11 +1,15 @@
 //! `sweep.parquet`: the tidy [`Table`] as one row group of typed, nullable columns (int64,
-//! double, boolean, UTF-8), read by `pandas.read_parquet` with the types of the table.
+//! double, boolean, UTF-8), read by `pandas.read_parquet` with the types of the table, and
+//! back into a [`Table`] by [`from_parquet`] (`formation sweep plot`).
 
 use super::tidy::{Table, Ty, Val};
 use parquet::basic::{LogicalType, Repetition, Type as Physical};
 use parquet::data_type::{BoolType, ByteArray, ByteArrayType, DoubleType, Int64Type};
+use parquet::errors::ParquetError;
 use parquet::file::properties::WriterProperties;
+use parquet::file::reader::{FileReader, SerializedFileReader};
 use parquet::file::writer::SerializedFileWriter;
+use parquet::record::Field;
 use parquet::schema::types::Type;
 use std::sync::Arc;
 
@@ -87,10 +91,50 @@ pub fn to_parquet(t: &Table) -> parquet::errors::Result<Vec<u8>> {
     Ok(buf)
 }
 
+/// The table of a Parquet file of int64, double, boolean and UTF-8 columns, as [`to_parquet`]
+/// writes them; another column type is an error naming it.
+pub fn from_parquet(file: std::fs::File) -> parquet::errors::Result<Table> {
+    let r = SerializedFileReader::new(file)?;
+    let mut names = Vec::new();
+    let mut types = Vec::new();
+    for c in r.metadata().file_metadata().schema_descr().columns() {
+        types.push(match c.physical_type() {
+            Physical::INT64 => Ty::I64,
+            Physical::DOUBLE => Ty::F64,
+            Physical::BOOLEAN => Ty::Bool,
+            Physical::BYTE_ARRAY => Ty::Text,
+            other => {
+                let why = format!(
+                    "column {}: {other} is no column type of a sweep table",
+                    c.name()
+                );
+                return Err(ParquetError::General(why));
+            }
+        });
+        names.push(c.name().to_owned());
+    }
+    let rows = r
+        .get_row_iter(None)?
+        .map(|row| row?.get_column_iter().map(|(_, f)| val(f)).collect())
+        .collect::<parquet::errors::Result<_>>()?;
+    Ok(Table { names, types, rows })
+}
+
+/// A cell read back.
+fn val(f: &Field) -> parquet::errors::Result<Val> {
+    Ok(match f {
+        Field::Null => Val::Null,
+        Field::Long(n) => Val::I(*n),
+        Field::Double(x) => Val::F(*x),
+        Field::Bool(b) => Val::B(*b),
+        Field::Str(s) => Val::S(s.clone()),
+        other => return Err(ParquetError::General(format!("a cell {other}"))),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use parquet::file::reader::{FileReader, SerializedFileReader};
 
     #[test]
     fn the_table_reads_back_with_its_types_and_nulls() {
@@ -125,5 +169,35 @@ mod tests {
             rows[1],
             "{gains.unified.c1: null, seed: 4, ok: null, status: \"failed\"}"
         );
+    }
+
+    #[test]
+    fn a_table_written_reads_back_the_same() {
+        let t = Table {
+            names: vec![
+                "stale".into(),
+                "seed".into(),
+                "rms_err_l".into(),
+                "ok".into(),
+            ],
+            types: vec![Ty::Text, Ty::I64, Ty::F64, Ty::Bool],
+            rows: vec![
+                vec![Val::S("hold".into()), Val::I(0), Val::F(1.5), Val::B(true)],
+                vec![Val::S("predict".into()), Val::I(1), Val::Null, Val::Null],
+                vec![
+                    Val::S("x, \"y\"".into()),
+                    Val::I(-2),
+                    Val::F(f64::NAN),
+                    Val::B(false),
+                ],
+            ],
+        };
+        let file = tempfile::tempfile().unwrap();
+        std::io::Write::write_all(&mut &file, &to_parquet(&t).unwrap()).unwrap();
+        let back = from_parquet(file).unwrap();
+        assert_eq!((&back.names, &back.types), (&t.names, &t.types));
+        assert_eq!(back.rows[..2], t.rows[..2]);
+        assert!(matches!(back.rows[2][2], Val::F(x) if x.is_nan()));
+        assert_eq!(back.rows[2][0], t.rows[2][0]);
     }
 }

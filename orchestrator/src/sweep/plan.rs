@@ -40,8 +40,10 @@ pub struct Plan {
 
 /// The plan of the command line, or of the experiment file it names.
 pub fn plan(a: &SweepArgs) -> Result<Plan, String> {
-    if super::experiment::is_experiment(&a.scenario) {
-        return from_experiment(a, Path::new(&a.scenario));
+    // Required by clap unless `plot` is given, which never plans.
+    let scenario = a.scenario.as_deref().unwrap_or_default();
+    if super::experiment::is_experiment(scenario) {
+        return from_experiment(a, Path::new(scenario));
     }
     let mut axes = Vec::new();
     let legacy = a.vary.is_empty();
@@ -65,7 +67,7 @@ pub fn plan(a: &SweepArgs) -> Result<Plan, String> {
     conflicts(&axes, &ov, a.seeds)?;
     add_seeds(&mut axes, a.seeds.unwrap_or(if legacy { 3 } else { 1 }))?;
     Ok(Plan {
-        src: source(&a.scenario).map_err(|e| e.to_string())?,
+        src: source(scenario).map_err(|e| e.to_string())?,
         axes,
         zips: a
             .zip

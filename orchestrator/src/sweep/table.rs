@@ -81,8 +81,6 @@ mod tests {
         let p = Point {
             name: "x".into(),
             axes: vec![Cell::Float(20.0), Cell::Float(0.1)],
-            latency_ms: 20.0,
-            loss: 0.1,
             seed: 3,
             summary: None,
             status: "failed",
@@ -113,8 +111,6 @@ mod tests {
         let p = Point {
             name: "x".into(),
             axes: vec![Cell::Text("[1, 2]".into()), Cell::Text("hold".into())],
-            latency_ms: 0.0,
-            loss: 0.0,
             seed: 0,
             summary: None,
             status: "failed",

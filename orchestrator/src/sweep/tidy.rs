@@ -34,7 +34,7 @@ pub enum Ty {
 }
 
 /// The columns of every follower row after the axes and the seed, and their types.
-const FOLLOWER_COLUMNS: [(&str, Ty); 19] = [
+const FOLLOWER_COLUMNS: [(&str, Ty); 22] = [
     ("follower", Ty::I64),
     ("depth", Ty::I64),
     ("rms_err_l", Ty::F64),
@@ -49,6 +49,9 @@ const FOLLOWER_COLUMNS: [(&str, Ty); 19] = [
     ("mean_delay_ms", Ty::F64),
     ("max_delay_ms", Ty::F64),
     ("longest_outage_s", Ty::F64),
+    ("min_distance_px", Ty::F64),
+    ("contacts", Ty::I64),
+    ("contact_s", Ty::F64),
     ("leader_final_tracking_err", Ty::F64),
     ("leader_max_tracking_err", Ty::F64),
     ("status", Ty::Text),
@@ -116,6 +119,10 @@ pub fn table(columns: &[String], points: &[Point]) -> Table {
         let opt = |v: Option<f64>| v.map_or(Val::Null, Val::F);
         for (f, depth) in sum.followers.iter().zip(&p.depth) {
             let link = sum.links.iter().find(|l| l.follower == f.id);
+            let near = sum
+                .contacts
+                .as_ref()
+                .and_then(|c| c.robots.get(f.id as usize));
             let mut row = head.clone();
             row.extend([
                 Val::I(i64::from(f.id)),
@@ -132,6 +139,9 @@ pub fn table(columns: &[String], points: &[Point]) -> Table {
                 opt(link.map(|l| l.mean_delay_s * 1e3)),
                 opt(link.map(|l| l.max_delay_s * 1e3)),
                 opt(link.map(|l| l.longest_outage_s)),
+                opt(near.and_then(|c| c.min_distance_px)),
+                near.map_or(Val::Null, |c| Val::I(c.contacts as i64)),
+                opt(near.map(|c| c.contact_s)),
                 Val::F(sum.leader.final_tracking_err),
                 Val::F(sum.leader.max_tracking_err),
             ]);

@@ -261,7 +261,13 @@ struct Figure {
     min_l_d: Option<f64>,
     /// The run's planned events: `(t [s], what)`, marked on the errors figure.
     events: Vec<(f64, String)>,
+    /// Where each contact of the run began [px] (at most [`CONTACT_MARKS`]) and how many
+    /// contacts there were: marked on the trajectories figure.
+    contacts: (Vec<[f64; 2]>, u64),
 }
+
+/// Most contacts marked on the trajectories figure (the first ones).
+const CONTACT_MARKS: usize = 200;
 
 impl Figure {
     fn new(
@@ -319,6 +325,13 @@ impl Figure {
                 None => traces.settling_time(j, header.dt),
             })
             .collect();
+        let contacts = from_summary
+            .and_then(|s| s.contacts.as_ref())
+            .map(|c| {
+                let at = c.contacts.iter().take(CONTACT_MARKS).map(|c| c.at);
+                (at.collect(), c.contacts.len() as u64 + c.unlisted)
+            })
+            .unwrap_or_default();
         let min_l_d = traces
             .followers
             .iter()
@@ -341,6 +354,7 @@ impl Figure {
                 .iter()
                 .map(|e| (e.t, short_numbers(&e.what)))
                 .collect(),
+            contacts,
         }
     }
 

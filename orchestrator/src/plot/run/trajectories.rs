@@ -7,6 +7,8 @@ use crate::plot::style::{DARK, GREY, MID, Pen, Stroke};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+/// The colour of contact marks (the palette's red).
+const CONTACT: RGBColor = RGBColor(214, 39, 40);
 /// Most instants at which the poses are drawn as triangles (first and last step included).
 const POSE_INSTANTS: usize = 6;
 
@@ -49,7 +51,11 @@ impl Figure {
     fn trajectory_legend_len(&self) -> usize {
         let n = self.traces.robots;
         let robots = if n <= LEGEND_ROBOTS { n } else { 2 };
-        robots + 2 + usize::from(!self.reference.is_empty())
+        robots
+            + 2
+            + usize::from(!self.reference.is_empty())
+            + usize::from(!self.traces.failures.is_empty())
+            + usize::from(!self.contacts.0.is_empty())
     }
 
     /// The samples nearest to round times from the first to the last sample, leaving out those
@@ -180,7 +186,23 @@ impl Figure {
             )
         }))?;
         self.poses(&chart, &instants, size)?;
-        self.failure_marks(&chart, size)
+        self.failure_marks(&chart, size)?;
+        self.contact_marks(&chart)
+    }
+
+    /// A red disc edged in black where each contact between two robots began.
+    fn contact_marks<DB: DrawingBackend>(&self, chart: &Chart<'_, DB>) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let r = self.st.ipx(4.0);
+        let area = chart.plotting_area();
+        for p in &self.contacts.0 {
+            let at = (p[0], p[1]);
+            area.draw(&Circle::new(at, r, CONTACT.mix(0.75).filled()))?;
+            area.draw(&Circle::new(at, r, DARK.stroke_width(1)))?;
+        }
+        Ok(())
     }
 
     /// A cross in the robot's colour, edged in black, where each planned failure happened.
@@ -272,6 +294,11 @@ impl Figure {
                 .join(", ");
             let pen = Pen::new(DARK, 0, Stroke::Solid);
             entries.push((format!("failure: {text}"), Swatch::Marker(pen, mark, true)));
+        }
+        if let (Some(&[x, y]), n) = (self.contacts.0.first(), self.contacts.1) {
+            let what = if n == 1 { "contact" } else { "contacts" };
+            let text = format!("{n} {what} (bodies overlap), first at ({x:.0}, {y:.0})");
+            entries.push((text, Swatch::Disc(CONTACT)));
         }
         Legend { entries }
     }

@@ -1,6 +1,8 @@
-//! The heat map of a sweep: latency by loss, one panel per quantity, each with a colour bar.
+//! The heat map of a sweep: x by y, one panel per quantity, each with a colour bar.
 
-use super::{Cell, STRIPS, Scale, Sweep, number};
+use super::grid::Cell;
+use super::names::{axis_label, short_name};
+use super::{STRIPS, Scale, Sweep};
 use crate::plot::axes::Axis;
 use crate::plot::draw::{Chart, DrawResult};
 use crate::plot::style::{DARK, FONT, LIGHT, colour_map};
@@ -23,7 +25,7 @@ fn text_on(c: RGBColor) -> RGBColor {
 /// One panel of the heat map.
 struct HeatPanel {
     caption: String,
-    /// Per cell (`loss * lat + lat`): the colour position in [0, 1] and two lines of text.
+    /// Per cell (`y * nx + x`): the colour position in [0, 1] and two lines of text.
     cells: Vec<Option<(f64, String, String)>>,
     /// Colour of a position in [0, 1].
     colour: fn(f64) -> RGBColor,
@@ -39,53 +41,56 @@ impl Sweep {
     where
         DB::ErrorType: 'static,
     {
-        let per = if self.followers > 0 {
-            format!(" × {} followers", self.followers)
-        } else {
-            String::new()
-        };
+        let g = &self.g;
+        let per = self
+            .followers_text()
+            .map_or_else(String::new, |n| format!(" × {n} followers"));
+        let y = g.y.as_ref().map_or("", |y| short_name(&y.column));
         let title = format!(
-            "latency × loss, over {}{per}{}",
+            "{} × {y}, over {}{per}{}",
+            short_name(&g.x.column),
             self.seeds_text(),
             self.left_out()
         );
         let area = self.titled(root, &title)?;
         let note = |c: &Cell| {
-            if c.failed > 0 {
-                format!("{}/{} runs failed", c.failed, c.runs)
+            if c.left_out() > 0 {
+                c.left_note()
             } else if c.diverged > 0 {
                 format!("{} diverged, left out", c.diverged)
+            } else if c.missing > 0 {
+                format!("{} without a value", c.missing)
             } else {
                 String::new()
             }
         };
         // From 0, so that a few percent between cells does not look like the whole range.
-        let rms = Scale::fit(self.cells.iter().filter_map(Cell::mean_l), false, 1.0);
+        let rms = Scale::fit(g.cells().iter().filter_map(|c| c.total.get()), false, 1.0);
         let (ticks, _) = rms.ticks(6);
         let rms_panel = HeatPanel {
             caption: if rms.log {
-                "mean RMS |l − l_d| [px], log colour scale".to_owned()
+                format!("mean {}, log colour scale", g.metric.label)
             } else {
-                "mean RMS |l − l_d| [px]".to_owned()
+                format!("mean {}", g.metric.label)
             },
-            cells: self
-                .cells
+            cells: g
+                .cells()
                 .iter()
-                .map(|c| c.mean_l().map(|v| (rms.u(v), cell_text(v), note(c))))
+                .map(|c| c.total.get().map(|v| (rms.u(v), cell_text(v), note(c))))
                 .collect(),
             colour: colour_map,
             bar_ticks: ticks.into_iter().map(|(v, s)| (rms.u(v), s)).collect(),
         };
         let band_panel = HeatPanel {
             caption: "within the formation band [% of seed × follower]".to_owned(),
-            cells: self
-                .cells
+            cells: g
+                .cells()
                 .iter()
                 .map(|c| {
                     c.band_fraction().map(|f| {
                         // A diverged follower counts here (it left the band), so no note on it.
-                        let note = if c.failed > 0 {
-                            format!("{}/{} runs failed", c.failed, c.runs)
+                        let note = if c.left_out() > 0 {
+                            c.left_note()
                         } else {
                             format!("{} of {}", c.in_band, c.pairs)
                         };
@@ -98,7 +103,7 @@ impl Sweep {
                 .map(|k| (f64::from(k) / 4.0, format!("{}", 25 * k)))
                 .collect(),
         };
-        let panels = area.split_evenly(self.panels());
+        let panels = area.split_evenly(self.panels(2));
         self.heat_panel(&panels[0], &rms_panel)?;
         self.heat_panel(&panels[1], &band_panel)?;
         Ok(())
@@ -112,7 +117,12 @@ impl Sweep {
     where
         DB::ErrorType: 'static,
     {
-        let (nx, ny) = (self.lat.len(), self.loss.len());
+        let g = &self.g;
+        let (nx, ny) = (g.x.len(), g.ny());
+        let y_levels = g.y.as_ref().map_or_else(Vec::new, |y| y.texts.clone());
+        let y_desc =
+            g.y.as_ref()
+                .map_or_else(String::new, |y| axis_label(&y.column));
         let st = &self.st;
         let area = panel.titled(&hp.caption, (FONT, st.label()))?;
         let (w, _) = area.dim_in_pixel();
@@ -130,16 +140,19 @@ impl Sweep {
                 Axis::with_ticks(-0.5, nx as f64 - 0.5, keys(nx)),
                 Axis::with_ticks(-0.5, ny as f64 - 0.5, keys(ny)),
             )?;
-        let lat_label = |v: &f64| number(self.lat[v.round().clamp(0.0, (nx - 1) as f64) as usize]);
-        let loss_label =
-            |v: &f64| number(self.loss[v.round().clamp(0.0, (ny - 1) as f64) as usize]);
+        let at = |texts: &[String], v: f64| {
+            let k = v.round().clamp(0.0, texts.len().saturating_sub(1) as f64) as usize;
+            texts.get(k).cloned().unwrap_or_default()
+        };
+        let x_label = |v: &f64| at(&g.x.texts, *v);
+        let y_label = |v: &f64| at(&y_levels, *v);
         chart
             .configure_mesh()
             .disable_mesh()
-            .x_desc("latency [ms]")
-            .y_desc("Bernoulli loss probability")
-            .x_label_formatter(&lat_label)
-            .y_label_formatter(&loss_label)
+            .x_desc(axis_label(&g.x.column))
+            .y_desc(y_desc)
+            .x_label_formatter(&x_label)
+            .y_label_formatter(&y_label)
             .label_style((FONT, st.text()))
             .axis_desc_style((FONT, st.label()))
             .draw()?;
@@ -189,11 +202,11 @@ impl Sweep {
         let (main_text, note) = if let Some((_, v, n)) = cell {
             (v.clone(), n.clone())
         } else {
-            let c = self.cell(i, j);
+            let c = self.g.cell(i, j);
             let why = if c.runs == 0 {
                 "no run".to_owned()
-            } else if c.failed == c.runs {
-                format!("{}/{} runs failed", c.failed, c.runs)
+            } else if c.left_out() == c.runs {
+                c.left_note()
             } else {
                 "no finite value".to_owned()
             };

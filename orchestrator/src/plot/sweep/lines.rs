@@ -1,6 +1,8 @@
-//! Line figures of a sweep: error against latency, and error along the chain.
+//! The line panels of a sweep's figures, and `sweep-lines`: the metric against the x axis.
 
-use super::{Run, Scale, Stat, Sweep, number};
+use super::grid::{Seed, Stat};
+use super::names::{short_name, value_label};
+use super::{Scale, Sweep};
 use crate::plot::axes::Axis;
 use crate::plot::draw::{Chart, DrawResult, Legend, Swatch, marker, panel, trace};
 use crate::plot::style::{DARK, FONT, MID, Pen, Stroke};
@@ -16,14 +18,16 @@ pub(super) struct Series {
 }
 
 /// A panel of lines against a numeric x with ticks at the given values.
-struct LinePanel {
-    caption: String,
-    x_desc: String,
-    y_desc: String,
-    x_ticks: Vec<(f64, String)>,
-    series: Vec<Series>,
+pub(super) struct LinePanel {
+    pub(super) caption: String,
+    pub(super) x_desc: String,
+    pub(super) y_desc: String,
+    pub(super) x_ticks: Vec<(f64, String)>,
+    /// The x ticks are categories at 0, 1, ...: half a category of room on either side.
+    pub(super) categorical: bool,
+    pub(super) series: Vec<Series>,
     /// Draw the min-max band and name it so in the legend.
-    band: Option<String>,
+    pub(super) band: Option<String>,
 }
 
 impl Sweep {
@@ -35,96 +39,72 @@ impl Sweep {
     where
         DB::ErrorType: 'static,
     {
-        let per = if self.followers > 1 {
-            format!(" of the mean over {} followers", self.followers)
+        let g = &self.g;
+        let per = match self.followers_text() {
+            Some(n) if g.followers.1 > 1 => format!(" of the mean over {n} followers"),
+            _ => String::new(),
+        };
+        let what = if g.companion.is_some() {
+            "error"
         } else {
-            String::new()
+            &g.metric.caption
         };
         let title = format!(
-            "error against latency, {}{per}{}",
+            "{what} against {}, {}{per}{}",
+            short_name(&g.x.column),
             self.over_seeds(),
             self.left_out()
         );
         let area = self.titled(root, &title)?;
-        let x_ticks: Vec<(f64, String)> = self.lat.iter().map(|l| (*l, number(*l))).collect();
-        let band = (self.seeds > 1).then(|| format!("min–max over {}", self.seeds_text()));
-        let panels = area.split_evenly(self.panels());
-        let make = |caption: &str, y_desc: &str, value: fn(&Run) -> Option<f64>| LinePanel {
-            caption: caption.to_owned(),
-            x_desc: "latency [ms]".to_owned(),
-            y_desc: y_desc.to_owned(),
-            x_ticks: x_ticks.clone(),
-            series: self.lines_by_loss(value),
-            band: band.clone(),
-        };
-        self.line_panel(
-            &panels[0],
-            &make("separation error", "RMS |l − l_d| [px]", |r| r.rms_l),
-            joined,
-        )?;
-        self.line_panel(
-            &panels[1],
-            &make("bearing error", "RMS |φ − φ_d| [rad]", |r| r.rms_phi),
-            joined,
-        )?;
+        let band = (g.seeds > 1).then(|| format!("min–max over {}", self.seeds_text()));
+        let mut shown = vec![(&g.metric, false)];
+        shown.extend(g.companion.iter().map(|c| (c, true)));
+        let panels = area.split_evenly(self.panels(shown.len()));
+        for (area, (name, second)) in panels.iter().zip(shown) {
+            let value = move |s: &Seed| if second { s.companion } else { s.metric }.get();
+            let lp = LinePanel {
+                caption: name.caption.clone(),
+                x_desc: super::names::axis_label(&g.x.column),
+                y_desc: name.label.clone(),
+                x_ticks: self.x_ticks(),
+                categorical: g.x.values.is_none(),
+                series: self.lines_by_y(value),
+                band: band.clone(),
+            };
+            self.line_panel(area, &lp, joined)?;
+        }
         Ok(())
     }
 
-    pub(super) fn draw_chain<DB: DrawingBackend>(
-        &self,
-        root: &DrawingArea<DB, Shift>,
-        joined: bool,
-    ) -> DrawResult
-    where
-        DB::ErrorType: 'static,
-    {
-        let title = format!(
-            "RMS separation error along the chain, {}{}",
-            self.over_seeds(),
-            self.left_out()
-        );
-        let area = self.titled(root, &title)?;
-        let x_ticks: Vec<(f64, String)> = (1..=self.max_depth)
-            .map(|d| (f64::from(d), d.to_string()))
-            .collect();
-        let (nx, ny) = (self.lat.len(), self.loss.len());
-        let by_latency = LinePanel {
-            caption: format!("loss {}, one line per latency", number(self.loss[0])),
-            x_desc: "depth in the formation tree (1 = follows the leader)".to_owned(),
-            y_desc: "RMS |l − l_d| [px]".to_owned(),
-            x_ticks: x_ticks.clone(),
-            series: (0..nx)
-                .map(|i| Series {
-                    label: format!("{} ms", number(self.lat[i])),
-                    colour: Self::line_colour(i, nx),
-                    points: self.chain_points(i, 0),
-                })
-                .collect(),
-            band: None,
-        };
-        let by_loss = LinePanel {
-            caption: format!("latency {} ms, one line per loss", number(self.lat[nx - 1])),
-            x_desc: by_latency.x_desc.clone(),
-            y_desc: by_latency.y_desc.clone(),
-            x_ticks,
-            series: (0..ny)
-                .map(|j| Series {
-                    label: format!("loss {}", number(self.loss[j])),
-                    colour: Self::line_colour(j, ny),
-                    points: self.chain_points(nx - 1, j),
-                })
-                .collect(),
-            band: None,
-        };
-        let panels = area.split_evenly(self.panels());
-        self.line_panel(&panels[0], &by_latency, joined)?;
-        self.line_panel(&panels[1], &by_loss, joined)?;
-        Ok(())
+    /// The x axis's ticks: each value at its position.
+    fn x_ticks(&self) -> Vec<(f64, String)> {
+        let x = &self.g.x;
+        (0..x.len())
+            .map(|i| (x.position(i), x.texts[i].clone()))
+            .collect()
+    }
+
+    /// `value` against x, one series per y value (one series without a y axis).
+    fn lines_by_y(&self, value: impl Fn(&Seed) -> Option<f64> + Copy) -> Vec<Series> {
+        let g = &self.g;
+        let ny = g.ny();
+        (0..ny)
+            .map(|j| Series {
+                label: g.y.as_ref().map_or_else(
+                    || format!("mean over followers, {}", self.over_seeds()),
+                    |y| value_label(&y.column, &y.texts[j]),
+                ),
+                colour: Self::line_colour(j, ny),
+                points: (0..g.x.len())
+                    .map(|i| (g.x.position(i), g.cell(i, j).over_seeds(value)))
+                    .collect(),
+            })
+            .collect()
     }
 
     /// Draws `lp` on `area`: its legend above, then the lines, with a log y axis when the
     /// values span more than two decades.
-    fn line_panel<DB: DrawingBackend>(
+    pub(super) fn line_panel<DB: DrawingBackend>(
         &self,
         area: &DrawingArea<DB, Shift>,
         lp: &LinePanel,
@@ -147,6 +127,7 @@ impl Sweep {
         let scale = Scale::fit(values, true, 0.5);
         let xs: Vec<f64> = lp.x_ticks.iter().map(|t| t.0).collect();
         let (x0, x1) = match (xs.first(), xs.last()) {
+            (Some(a), Some(b)) if lp.categorical => (a - 0.5, b + 0.5),
             (Some(a), Some(b)) if b > a => (a - 0.05 * (b - a), b + 0.05 * (b - a)),
             (Some(a), _) => (a - a.abs().max(1.0), a + a.abs().max(1.0)),
             _ => (0.0, 1.0),
@@ -245,7 +226,10 @@ where
     for (k, s) in lp.series.iter().enumerate() {
         let (shape, filled) = marker(k, st.px(2.6));
         let pen = series_pen(k, s, st);
-        for (x, stat) in s.points.iter().filter_map(|(x, st)| st.map(|st| (*x, st))) {
+        // At most about 15 markers a line: enough to tell the lines apart.
+        let every = s.points.len().div_ceil(15).max(1);
+        let shown = s.points.iter().step_by(every);
+        for (x, stat) in shown.filter_map(|(x, st)| st.map(|st| (*x, st))) {
             let c = chart.backend_coord(&(x, scale.clamp(stat.median)));
             let pts: Vec<(i32, i32)> = shape
                 .iter()

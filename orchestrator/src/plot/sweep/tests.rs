@@ -1,8 +1,10 @@
 use super::*;
 use crate::record::metrics::{FollowerSummary, LeaderSummary, LinkSummary, Summary};
+use crate::record::sweep_point::{Cell, Point};
 use approx::assert_relative_eq;
+use grid::spread;
 
-fn temp_dir(name: &str) -> PathBuf {
+pub(super) fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!(
         "formation-sweep-plots-{name}-{}",
         std::process::id()
@@ -13,7 +15,7 @@ fn temp_dir(name: &str) -> PathBuf {
 
 /// A summary of `n` followers in a chain whose RMS errors grow with latency (over more
 /// than two decades at 100 ms), loss and depth, and a little with the seed.
-fn summary(lat: f64, loss: f64, seed: u64, n: u32) -> Summary {
+pub(super) fn summary(lat: f64, loss: f64, seed: u64, n: u32) -> Summary {
     let followers = (1..=n)
         .map(|id| {
             let e = (1.0 + lat) * (1.0 + 3.0 * loss) * f64::from(id) + 0.1 * seed as f64;
@@ -57,21 +59,21 @@ fn summary(lat: f64, loss: f64, seed: u64, n: u32) -> Summary {
         },
         links,
         events: Vec::new(),
+        contacts: None,
         processes: None,
         realtime: None,
     }
 }
 
-fn grid(lat: &[f64], loss: &[f64], seeds: u64, n: u32) -> Vec<Point> {
+/// The points of a latency x loss x seed grid of `n`-follower chains.
+fn points(lat: &[f64], loss: &[f64], seeds: u64, n: u32) -> Vec<Point> {
     let mut v = Vec::new();
     for &l in lat {
         for &p in loss {
             for seed in 0..seeds {
                 v.push(Point {
-                    name: String::new(),
-                    axes: Vec::new(),
-                    latency_ms: l,
-                    loss: p,
+                    name: format!("{}-latency_ms={l}-loss={p}-seed={seed}", v.len()),
+                    axes: vec![Cell::Float(l), Cell::Float(p)],
                     seed,
                     summary: Some(summary(l, p, seed, n)),
                     status: "ok",
@@ -84,7 +86,28 @@ fn grid(lat: &[f64], loss: &[f64], seeds: u64, n: u32) -> Vec<Point> {
     v
 }
 
-fn assert_figures(files: &[PathBuf], stems: &[&str]) {
+/// The table of `points`, as `formation sweep` writes it.
+fn table_of(points: &[Point]) -> Table {
+    crate::sweep::tidy::table(&["latency_ms".into(), "loss".into()], points)
+}
+
+/// The table of a latency x loss x seed grid of `n`-follower chains.
+fn grid(lat: &[f64], loss: &[f64], seeds: u64, n: u32) -> Table {
+    table_of(&points(lat, loss, seeds, n))
+}
+
+/// The figures of `t` into `dir` at the defaults.
+fn draw(dir: &Path, t: &Table) -> Vec<PathBuf> {
+    write_sweep_plots(dir, t, "synthetic", &Choice::default()).unwrap()
+}
+
+/// Marks every point's run as failed, as a run without a summary is.
+fn fail(p: &mut Point) {
+    p.summary = None;
+    p.status = "failed";
+}
+
+pub(super) fn assert_figures(files: &[PathBuf], stems: &[&str]) {
     assert_eq!(files.len(), 2 * stems.len(), "{files:?}");
     for stem in stems {
         let find = |ext: &str| {
@@ -104,43 +127,50 @@ fn assert_figures(files: &[PathBuf], stems: &[&str]) {
 #[test]
 fn a_three_by_three_grid_of_a_chain_gets_all_three_figures() {
     let dir = temp_dir("3x3");
-    let points = grid(&[0.0, 20.0, 100.0], &[0.0, 0.1, 0.3], 2, 4);
-    let files = write_sweep_plots(&dir, &points).unwrap();
+    let files = draw(&dir, &grid(&[0.0, 20.0, 100.0], &[0.0, 0.1, 0.3], 2, 4));
     assert_figures(&files, &["sweep-heatmap", "sweep-lines", "sweep-chain"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
-fn a_single_point_without_a_chain_gets_a_heatmap_and_lines_only() {
+fn a_single_point_draws_nothing_unless_an_axis_is_named() {
     let dir = temp_dir("1x1");
-    let points = grid(&[50.0], &[0.2], 1, 2);
-    let files = write_sweep_plots(&dir, &points).unwrap();
-    assert_figures(&files, &["sweep-heatmap", "sweep-lines"]);
+    let t = grid(&[50.0], &[0.2], 3, 2);
+    assert!(draw(&dir, &t).is_empty());
+    assert!(!dir.exists(), "a folder for no figure");
+    let choice = Choice {
+        x: Some("latency".into()),
+        ..Choice::default()
+    };
+    let files = write_sweep_plots(&dir, &t, "synthetic", &choice).unwrap();
+    assert_figures(&files, &["sweep-lines"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn failed_and_diverged_runs_are_left_out_and_counted() {
     let dir = temp_dir("failed");
-    let mut points = grid(&[0.0, 10.0], &[0.0, 0.5], 2, 3);
+    let mut points = points(&[0.0, 10.0], &[0.0, 0.5], 2, 3);
     // Every run of one cell fails, one run of another blows up.
     for p in &mut points {
-        if p.latency_ms == 10.0 && p.loss == 0.5 {
-            p.summary = None;
+        if p.axes == [Cell::Float(10.0), Cell::Float(0.5)] {
+            fail(p);
         }
     }
     points[0].summary.as_mut().unwrap().followers[2].rms_err_l = f64::NAN;
-    let sweep = Sweep::new(&points, FigureSize::Screen.style());
-    assert_eq!((sweep.failed, sweep.diverged, sweep.runs), (2, 1, 8));
-    assert!(sweep.cell(1, 1).mean_l().is_none());
+    let t = table_of(&points);
+    let g = Grid::new(&t, &Choice::default()).unwrap().unwrap();
+    assert_eq!((g.left["failed"], g.diverged, g.runs), (2, 1, 8));
+    assert!(g.cell(1, 1).total.get().is_none());
+    assert_eq!(g.cell(1, 1).left_note(), "2/2 runs failed");
     // Cell (0 ms, loss 0): seeds 0 and 1, followers 1..3 (one of seed 0 NaN).
-    let c = sweep.cell(0, 0);
+    let c = g.cell(0, 0);
     assert_relative_eq!(
-        c.mean_l().unwrap(),
+        c.total.get().unwrap(),
         (1.0 + 2.0 + 1.1 + 2.1 + 3.1) / 5.0,
         epsilon = 1e-12
     );
-    let files = write_sweep_plots(&dir, &points).unwrap();
+    let files = draw(&dir, &t);
     assert_figures(&files, &["sweep-heatmap", "sweep-lines", "sweep-chain"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -148,22 +178,16 @@ fn failed_and_diverged_runs_are_left_out_and_counted() {
 #[test]
 fn a_sweep_whose_every_run_failed_still_draws_its_grid() {
     let dir = temp_dir("all-failed");
-    let mut points = grid(&[0.0, 10.0], &[0.1], 1, 1);
-    for p in &mut points {
-        p.summary = None;
-    }
-    let files = write_sweep_plots(&dir, &points).unwrap();
+    let mut points = points(&[0.0, 10.0], &[0.1, 0.2], 1, 1);
+    points.iter_mut().for_each(fail);
+    let files = draw(&dir, &table_of(&points));
     assert_figures(&files, &["sweep-heatmap", "sweep-lines"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn no_point_no_figure() {
-    assert!(
-        write_sweep_plots(&temp_dir("empty"), &[])
-            .unwrap()
-            .is_empty()
-    );
+    assert!(draw(&temp_dir("empty"), &table_of(&[])).is_empty());
 }
 
 #[test]
@@ -191,9 +215,13 @@ fn values_spanning_more_than_two_decades_get_a_log_scale() {
 fn sweep_lines_keep_their_legends_off_the_axes_and_differ_by_dash() {
     use crate::plot::svg_check::Svg;
     let dir = temp_dir("svg");
-    let points = grid(&[0.0, 20.0, 100.0], &[0.0, 0.1, 0.3], 2, 4);
+    let t = grid(&[0.0, 20.0, 100.0], &[0.0, 0.1, 0.3], 2, 4);
     for size in [FigureSize::Screen, FigureSize::Column] {
-        write_sweep_plots_sized(&dir, &points, size).unwrap();
+        let choice = Choice {
+            size,
+            ..Choice::default()
+        };
+        write_sweep_plots(&dir, &t, "synthetic", &choice).unwrap();
         for stem in ["sweep-lines", "sweep-chain"] {
             let svg = Svg::read(&dir.join(format!("{stem}.svg")));
             let (frames, legends) = (svg.frames(), svg.legends());
