@@ -8,18 +8,33 @@
 //! d_ij = |p_i - p_j|            [px]
 //! contact(i, j)  <=>  d_ij < L_i + L_j
 //! ```
-//! The grid's cells are `h = 2 max_ij (L_i + L_j)` wide, and every pair in the same or
-//! neighbouring cells is measured, so every pair closer than `h` (the **watch distance**) is
-//! found; a robot with no other robot that close has no closest approach. A pair in contact over
+//! Every pair closer than the **watch distance** `h = 2 max_ij (L_i + L_j)` is measured at every
+//! step; a robot with no other robot that close has no closest approach. A pair in contact over
 //! consecutive steps is one contact; a pair that parts and touches again is a second one.
 //!
-//! [`Contacts::push`] allocates nothing but the record of a new contact, which is rare and
-//! bounded by [`MAX_CONTACTS`].
+//! The pairs come from a Verlet neighbour list: a spatial hash grid ([`grid`]) lists every pair
+//! closer than `h + s` (the skin `s = h / 2`), and the list holds, exactly, until some robot has
+//! moved more than `s / 2` since it was made, since two robots that each moved at most `s / 2`
+//! came at most `s` closer. So a step costs one pass over the robots and one over the listed
+//! pairs, and the grid is rebuilt only every `s / (2 v dt)` steps at speed `v`. Were the list to
+//! pass [`CROWDED`] pairs per robot (robots piled up), the grid is searched afresh every step
+//! instead. Ties go to the earliest step, then the lowest ids.
+//!
+//! [`Contacts::push`] allocates nothing but the record of a new contact (rare, bounded by
+//! [`MAX_CONTACTS`]) and, when the list is rebuilt, a longer list than any before.
 
+mod grid;
+
+use grid::PairGrid;
 use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
 
 /// Most contacts recorded one by one; any more are only counted.
 pub const MAX_CONTACTS: usize = 1000;
+
+/// Listed pairs per robot past which the neighbour list is given up for a fresh grid search
+/// every step.
+pub const CROWDED: usize = 32;
 
 /// What the run's robots came closest to and which of them touched.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -84,53 +99,47 @@ pub struct Contact {
     pub at: [f64; 2],
 }
 
-/// An ongoing contact: its index in `contacts` (or `usize::MAX` past the cap) and the last step
-/// it was seen at.
+/// An ongoing contact of a pair: its index in the list (or `usize::MAX` past the cap) and the
+/// last step it was seen at.
 #[derive(Debug, Clone, Copy)]
 struct Ongoing {
-    a: u32,
-    b: u32,
     index: usize,
     last: u64,
 }
 
-/// The per-step grid and the running results.
+/// The running results.
 #[derive(Debug, Clone)]
-pub struct Contacts {
-    /// Sum of half tracks of each robot [px]: `L_i`.
+struct Tally {
+    /// Half track of each robot [px]: `L_i`.
     half_track: Vec<f64>,
-    /// Cell width [px].
-    h: f64,
-    /// Bucket mask (`buckets - 1`, a power of two).
-    mask: u64,
-    /// Each robot's cell.
-    cell: Vec<(i64, i64)>,
-    /// Start of each bucket in `order` (`buckets + 1` entries).
-    start: Vec<u32>,
-    /// Robot ids sorted by bucket.
-    order: Vec<u32>,
-    /// Each robot's bucket.
-    bucket: Vec<u32>,
     dt: f64,
     closest: Option<Approach>,
     robots: Vec<RobotContacts>,
     listed: Vec<Contact>,
     unlisted: u64,
-    ongoing: Vec<Ongoing>,
+    /// The contacts seen at the last step, by pair (a map: piled-up robots touch in thousands).
+    ongoing: HashMap<(u32, u32), Ongoing>,
     /// Steps each listed contact lasted.
     steps: Vec<u64>,
 }
 
-/// The neighbouring cells visited from a robot's cell: one of each opposite pair, so that the
-/// robots of two neighbouring cells are measured once.
-const HALF_NEIGHBOURS: [(i64, i64); 4] = [(1, -1), (1, 0), (1, 1), (0, 1)];
-
-/// A cell's bucket.
-#[inline]
-fn hash(c: (i64, i64), mask: u64) -> usize {
-    let h = (c.0 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ (c.1 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
-    ((h ^ (h >> 29)) & mask) as usize
+/// Closest approaches and contacts of a run, step by step.
+#[derive(Debug, Clone)]
+pub struct Contacts {
+    /// The watch distance `h` [px].
+    h: f64,
+    /// The skin `s` [px].
+    skin: f64,
+    grid: PairGrid,
+    /// This step's positions [px].
+    now: Vec<(f64, f64)>,
+    /// The positions the pair list was made at [px].
+    anchor: Vec<(f64, f64)>,
+    /// Pairs `(i, j)`, `i < j`, closer than `h + s` at `anchor`, sorted.
+    pairs: Vec<(u32, u32)>,
+    /// No list yet, or too crowded for one.
+    stale: bool,
+    tally: Tally,
 }
 
 impl Contacts {
@@ -138,121 +147,126 @@ impl Contacts {
     pub fn new(half_track: Vec<f64>, dt: f64) -> Self {
         let n = half_track.len();
         let widest = half_track.iter().copied().fold(0.0, f64::max);
-        let buckets = (2 * n).next_power_of_two().max(2);
+        let h = 4.0 * widest.max(f64::MIN_POSITIVE);
+        let free = RobotContacts {
+            min_distance_px: None,
+            nearest: None,
+            contacts: 0,
+            contact_s: 0.0,
+        };
         Self {
-            h: 4.0 * widest.max(f64::MIN_POSITIVE),
-            mask: buckets as u64 - 1,
-            cell: vec![(0, 0); n],
-            start: vec![0; buckets + 1],
-            order: vec![0; n],
-            bucket: vec![0; n],
-            dt,
-            closest: None,
-            robots: vec![
-                RobotContacts {
-                    min_distance_px: None,
-                    nearest: None,
-                    contacts: 0,
-                    contact_s: 0.0,
-                };
-                n
-            ],
-            listed: Vec::new(),
-            unlisted: 0,
-            ongoing: Vec::new(),
-            steps: Vec::new(),
-            half_track,
+            h,
+            skin: 0.5 * h,
+            grid: PairGrid::new(n),
+            now: vec![(f64::NAN, f64::NAN); n],
+            anchor: vec![(f64::NAN, f64::NAN); n],
+            pairs: Vec::new(),
+            stale: true,
+            tally: Tally {
+                half_track,
+                dt,
+                closest: None,
+                robots: vec![free; n],
+                listed: Vec::new(),
+                unlisted: 0,
+                ongoing: HashMap::new(),
+                steps: Vec::new(),
+            },
         }
     }
 
     /// Adds step `step`, whose robot `i` is at `xy(i)` [px]. A robot at a non-finite position is
     /// left out.
     pub fn push(&mut self, step: u64, xy: impl Fn(usize) -> (f64, f64)) {
-        self.fill(&xy);
-        for i in 0..self.cell.len() {
-            let (x, y) = xy(i);
-            if !(x.is_finite() && y.is_finite()) {
-                continue;
-            }
-            let (cx, cy) = self.cell[i];
-            // Its own cell (higher ids only) and half of the neighbours: each pair once.
-            self.visit(step, i, (x, y), (cx, cy), true, &xy);
-            for (dx, dy) in HALF_NEIGHBOURS {
-                self.visit(step, i, (x, y), (cx + dx, cy + dy), false, &xy);
+        for (i, p) in self.now.iter_mut().enumerate() {
+            *p = xy(i);
+        }
+        if self.stale || self.moved() {
+            self.rebuild();
+        }
+        let (h, now, tally) = (self.h, &self.now, &mut self.tally);
+        if self.stale {
+            // Crowded: search the grid afresh.
+            self.grid.each_pair(now, h, |i, j, d| {
+                let (a, b) = if i < j { (i, j) } else { (j, i) };
+                tally.near(step, a, b, d, (now[a], now[b]));
+            });
+        } else {
+            for &(i, j) in &self.pairs {
+                let (p, q) = (now[i as usize], now[j as usize]);
+                let d = grid::distance(p, q);
+                if d < h {
+                    tally.near(step, i as usize, j as usize, d, (p, q));
+                }
             }
         }
-        self.ongoing.retain(|o| o.last == step);
+        tally.ongoing.retain(|_, o| o.last == step);
     }
 
-    /// Sorts the robots into buckets (a counting sort).
-    fn fill(&mut self, xy: &impl Fn(usize) -> (f64, f64)) {
-        self.start.fill(0);
-        for i in 0..self.cell.len() {
-            let (x, y) = xy(i);
-            // Saturating casts: a far or non-finite robot lands in a corner cell.
-            let c = ((x / self.h).floor() as i64, (y / self.h).floor() as i64);
-            let b = hash(c, self.mask);
-            self.cell[i] = c;
-            self.bucket[i] = b as u32;
-            self.start[b + 1] += 1;
-        }
-        for b in 1..self.start.len() {
-            self.start[b] += self.start[b - 1];
-        }
-        for i in 0..self.cell.len() {
-            let b = self.bucket[i] as usize;
-            self.order[self.start[b] as usize] = i as u32;
-            self.start[b] += 1;
-        }
-        // `start[b]` now ends bucket b: shift back by one bucket.
-        for b in (1..self.start.len()).rev() {
-            self.start[b] = self.start[b - 1];
-        }
-        self.start[0] = 0;
+    /// Whether some robot moved more than half the skin since the list was made, or became
+    /// finite or non-finite.
+    fn moved(&self) -> bool {
+        let limit = (0.5 * self.skin).powi(2);
+        let finite = |q: &(f64, f64)| q.0.is_finite() && q.1.is_finite();
+        self.now
+            .iter()
+            .zip(&self.anchor)
+            .any(|(p, a)| match (finite(p), finite(a)) {
+                (true, true) => (p.0 - a.0).powi(2) + (p.1 - a.1).powi(2) > limit,
+                (false, false) => false,
+                _ => true,
+            })
     }
 
-    /// Measures robot `i` at `p` against every robot of cell `c` (only the higher ids when `c`
-    /// is its own cell).
-    #[inline]
-    fn visit(
-        &mut self,
-        step: u64,
-        i: usize,
-        p: (f64, f64),
-        c: (i64, i64),
-        own: bool,
-        xy: &impl Fn(usize) -> (f64, f64),
-    ) {
-        let b = hash(c, self.mask);
-        for k in self.start[b]..self.start[b + 1] {
-            let j = self.order[k as usize] as usize;
-            if (own && j <= i) || self.cell[j] != c {
-                continue;
-            }
-            let q = xy(j);
-            let d = (p.0 - q.0).hypot(p.1 - q.1);
-            if d < self.h {
-                let (lo, hi) = if i < j {
-                    ((i, p), (j, q))
-                } else {
-                    ((j, q), (i, p))
-                };
-                self.near(step, lo.0, hi.0, d, (lo.1, hi.1));
-            }
+    /// Lists the pairs closer than `h + s` now; too many, and the list is left stale.
+    fn rebuild(&mut self) {
+        self.anchor.copy_from_slice(&self.now);
+        let cap = CROWDED * self.now.len().max(1);
+        let pairs = &mut self.pairs;
+        pairs.clear();
+        self.grid
+            .each_pair(&self.now, self.h + self.skin, |i, j, _| {
+                if pairs.len() <= cap {
+                    pairs.push((i.min(j) as u32, i.max(j) as u32));
+                }
+            });
+        self.stale = pairs.len() > cap;
+        if self.stale {
+            pairs.clear();
         }
+        pairs.sort_unstable();
     }
 
+    /// The results of every step pushed so far.
+    pub fn finish(self) -> ContactSummary {
+        self.tally.finish(self.h)
+    }
+}
+
+impl Tally {
     /// Records robots `i < j` at distance `d` < h, at positions `pq`.
     #[inline]
     fn near(&mut self, step: u64, i: usize, j: usize, d: f64, pq: ((f64, f64), (f64, f64))) {
+        // Each keeps the smallest (distance, other id), the run the smallest (distance, step,
+        // ids): whatever order the pairs of a step come in.
         for (r, other) in [(i, j), (j, i)] {
             let rc = &mut self.robots[r];
-            if rc.min_distance_px.is_none_or(|m| d < m) {
+            let closer = match (rc.min_distance_px, rc.nearest) {
+                (Some(m), Some(o)) => d.total_cmp(&m).then(other.cmp(&(o as usize))).is_lt(),
+                _ => true,
+            };
+            if closer {
                 rc.min_distance_px = Some(d);
                 rc.nearest = Some(other as u32);
             }
         }
-        if self.closest.is_none_or(|c| d < c.distance_px) {
+        let better = |c: &Approach| {
+            let was = (c.step, c.a as usize, c.b);
+            d.total_cmp(&c.distance_px)
+                .then((step, i, j as u32).cmp(&was))
+                .is_lt()
+        };
+        if self.closest.as_ref().is_none_or(better) {
             self.closest = Some(Approach {
                 a: i as u32,
                 b: j as u32,
@@ -273,7 +287,7 @@ impl Contacts {
         for r in [i, j] {
             self.robots[r].contact_s += self.dt;
         }
-        if let Some(o) = self.ongoing.iter_mut().find(|o| o.a == a && o.b == b) {
+        if let Some(o) = self.ongoing.get_mut(&(a, b)) {
             o.last = step;
             if let Some(c) = self.listed.get_mut(o.index) {
                 c.min_distance_px = c.min_distance_px.min(d);
@@ -300,21 +314,16 @@ impl Contacts {
             self.unlisted += 1;
             usize::MAX
         };
-        self.ongoing.push(Ongoing {
-            a,
-            b,
-            index,
-            last: step,
-        });
+        self.ongoing.insert((a, b), Ongoing { index, last: step });
     }
 
-    /// The results of every step pushed so far.
-    pub fn finish(mut self) -> ContactSummary {
+    /// The summary, `h` being the watch distance [px].
+    fn finish(mut self, h: f64) -> ContactSummary {
         for (c, &s) in self.listed.iter_mut().zip(&self.steps) {
             c.duration_s = s as f64 * self.dt;
         }
         ContactSummary {
-            watch_px: self.h,
+            watch_px: h,
             closest: self.closest,
             robots: self.robots,
             contacts: self.listed,
@@ -324,5 +333,4 @@ impl Contacts {
 }
 
 #[cfg(test)]
-#[path = "contacts_tests.rs"]
 mod tests;

@@ -24,7 +24,7 @@ fn brute(p: &[(f64, f64)], h: f64) -> Nearest {
     let mut each = vec![None; p.len()];
     for i in 0..p.len() {
         for j in i + 1..p.len() {
-            let d = (p[i].0 - p[j].0).hypot(p[i].1 - p[j].1);
+            let d = ((p[i].0 - p[j].0).powi(2) + (p[i].1 - p[j].1).powi(2)).sqrt();
             if d >= h {
                 continue;
             }
@@ -153,4 +153,71 @@ fn a_robot_at_a_non_finite_position_is_left_out() {
     assert_eq!((s.contacts[0].a, s.contacts[0].b), (0, 3));
     assert!(s.robots[1].min_distance_px.is_none());
     assert!(s.robots[2].min_distance_px.is_none());
+}
+
+/// `n` robots on random walks of `speed` px a step for `steps` steps, from `positions`.
+fn walks(n: usize, steps: usize, span: f64, speed: f64) -> Vec<Vec<(f64, f64)>> {
+    let mut p = positions(n, 7, span);
+    let kicks = positions(n * steps, 9, 2.0 * speed);
+    (0..steps)
+        .map(|k| {
+            for (i, q) in p.iter_mut().enumerate() {
+                let d = kicks[k * n + i];
+                *q = (q.0 + d.0, q.1 + d.1);
+            }
+            p.clone()
+        })
+        .collect()
+}
+
+/// The tracker over `frames` against every pair of every frame: the closest approach (earliest
+/// step at the smallest distance) and each robot's smallest distance.
+fn matches_every_pair(frames: &[Vec<(f64, f64)>]) {
+    let n = frames[0].len();
+    let mut c = Contacts::new(vec![20.0; n], 0.01);
+    let mut best: Option<(f64, u64, u32, u32)> = None;
+    let mut each: Vec<Option<f64>> = vec![None; n];
+    for (k, p) in frames.iter().enumerate() {
+        c.push(k as u64, |i| p[i]);
+        let (b, e) = brute(p, 80.0);
+        if let Some((a, bb, d)) = b
+            && best.is_none_or(|x| d < x.0)
+        {
+            best = Some((d, k as u64, a, bb));
+        }
+        for (m, v) in each.iter_mut().zip(e) {
+            if let Some(v) = v
+                && m.is_none_or(|m| v < m)
+            {
+                *m = Some(v);
+            }
+        }
+    }
+    let s = c.finish();
+    let got = s.closest.map(|a| (a.distance_px, a.step, a.a, a.b));
+    assert_eq!(got, best);
+    let mins: Vec<Option<f64>> = s.robots.iter().map(|r| r.min_distance_px).collect();
+    assert_eq!(mins, each);
+}
+
+#[test]
+fn the_neighbour_list_finds_every_close_pair_of_robots_on_the_move() {
+    // Slow walkers (the list lasts many steps) and fast ones (rebuilt at every step).
+    matches_every_pair(&walks(200, 300, 1500.0, 1.0));
+    matches_every_pair(&walks(60, 40, 600.0, 30.0));
+}
+
+#[test]
+fn robots_piled_up_are_searched_afresh_every_step_and_give_the_same() {
+    // 100 robots within 30 px: 4,950 pairs, more than CROWDED per robot.
+    let frames = walks(100, 20, 30.0, 0.5);
+    matches_every_pair(&frames);
+    let mut c = Contacts::new(vec![20.0; 100], 0.01);
+    c.push(0, |i| frames[0][i]);
+    assert!(c.stale, "a pile of robots keeps no list");
+    let s = c.finish();
+    assert_eq!(
+        (s.contacts.len(), s.unlisted),
+        (MAX_CONTACTS, 4950 - MAX_CONTACTS as u64)
+    );
 }
