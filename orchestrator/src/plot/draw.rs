@@ -28,6 +28,15 @@ where
     DB::ErrorType: 'static,
 {
     let (xa, ya) = (x.clone(), y.clone());
+    // Long tick labels (0.00020) get the room they need beside the y description.
+    let longest = y
+        .ticks
+        .iter()
+        .map(|t| t.1.chars().count())
+        .max()
+        .unwrap_or(0);
+    let need = 1.6 * st.label() + 0.62 * st.text() * longest as f64 + f64::from(st.ipx(6.0));
+    let y_area = st.y_label_area().max(need.ceil() as u32);
     let mut chart = ChartBuilder::on(area)
         .margin(st.margin())
         .margin_right(st.margin() + st.ipx(6.0))
@@ -36,7 +45,7 @@ where
         } else {
             st.ipx(6.0)
         })
-        .y_label_area_size(st.y_label_area())
+        .y_label_area_size(y_area)
         .build_cartesian_2d(x, y)?;
     let fx = |v: &f64| xa.label(*v);
     let fy = |v: &f64| ya.label(*v);

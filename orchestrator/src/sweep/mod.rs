@@ -54,7 +54,11 @@ pub enum SweepCmd {
 
 /// Arguments of `formation sweep`.
 #[derive(Debug, Args)]
-#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+#[command(
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true,
+    disable_help_subcommand = true
+)]
 #[command(after_help = "AXES:
   --vary FIELD=V1,V2,...   any field of the scenario in the dotted form of its TOML, or a run
                            option; repeatable. Values read like the TOML: 0.5, 3, \"pi/2\", 10ms.

@@ -19,7 +19,8 @@ Examples:
 
 The axes are the table's columns before `seed` (the sweep's --vary axes; `latency` names
 latency_ms). A metric is any numeric follower column: rms_err_l, rms_err_phi, peak_err_l,
-max_err_phi, final_err_l, final_err_phi, settling_time_s, loss_seen, mean_delay_ms, ...
+max_err_phi, final_err_l, final_err_phi, settling_time_s, loss_seen, mean_delay_ms,
+min_distance_px, contacts, ...
 An unknown axis or metric is refused with the list of the table's own (exit 2).")]
 pub struct PlotArgs {
     /// The sweep folder (the --out of `formation sweep`, holding sweep.parquet).

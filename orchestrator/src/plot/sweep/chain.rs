@@ -35,6 +35,7 @@ impl Sweep {
             y_desc: g.metric.label.clone(),
             x_ticks: x_ticks.clone(),
             categorical: false,
+            x_span: Some((1.0, f64::from(g.max_depth))),
             series,
             band: None,
         };

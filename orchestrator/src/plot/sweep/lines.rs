@@ -25,6 +25,9 @@ pub(super) struct LinePanel {
     pub(super) x_ticks: Vec<(f64, String)>,
     /// The x ticks are categories at 0, 1, ...: half a category of room on either side.
     pub(super) categorical: bool,
+    /// A linear x range of its own, for values that reach past the ticks (the depth along a
+    /// chain); `None`: the ticks' range, logarithmic when wide (see [`x_axis`]).
+    pub(super) x_span: Option<(f64, f64)>,
     pub(super) series: Vec<Series>,
     /// Draw the min-max band and name it so in the legend.
     pub(super) band: Option<String>,
@@ -68,6 +71,7 @@ impl Sweep {
                 y_desc: name.label.clone(),
                 x_ticks: self.x_ticks(),
                 categorical: g.x.values.is_none(),
+                x_span: None,
                 series: self.lines_by_y(value),
                 band: band.clone(),
             };
@@ -125,25 +129,22 @@ impl Sweep {
             .flat_map(|s| s.points.iter().filter_map(|p| p.1));
         let values = stats.flat_map(|s| [s.median, s.min, s.max]);
         let scale = Scale::fit(values, true, 0.5);
-        let xs: Vec<f64> = lp.x_ticks.iter().map(|t| t.0).collect();
-        let (x0, x1) = match (xs.first(), xs.last()) {
-            (Some(a), Some(b)) if lp.categorical => (a - 0.5, b + 0.5),
-            (Some(a), Some(b)) if b > a => (a - 0.05 * (b - a), b + 0.05 * (b - a)),
-            (Some(a), _) => (a - a.abs().max(1.0), a + a.abs().max(1.0)),
-            _ => (0.0, 1.0),
+        let x = x_axis(lp);
+        let logged = |desc: &str, log: bool| {
+            if log {
+                format!("{desc} (log)")
+            } else {
+                desc.to_owned()
+            }
         };
-        let y_desc = if scale.log {
-            format!("{} (log)", lp.y_desc)
-        } else {
-            lp.y_desc.clone()
-        };
-        let x = Axis::with_ticks(x0, x1, lp.x_ticks.clone());
+        let (x0, x1) = (x.scale.lo, x.scale.hi);
+        let x_log = x.scale.log;
         let chart = panel(
             &body,
             x,
             Axis::auto(scale, 6),
-            Some(&lp.x_desc),
-            &y_desc,
+            Some(&logged(&lp.x_desc, x_log)),
+            &logged(&lp.y_desc, scale.log),
             st,
         )?;
         let clamp = |v: f64| scale.clamp(v);
@@ -182,14 +183,46 @@ impl Sweep {
             } else {
                 0.5 * (scale.lo + scale.hi)
             };
+            let centre = if x_log {
+                (x0 * x1).sqrt()
+            } else {
+                0.5 * (x0 + x1)
+            };
             chart.plotting_area().draw(&Text::new(
                 "no successful run",
-                (0.5 * (x0 + x1), mid),
+                (centre, mid),
                 (FONT, st.label()).into_font().color(&DARK).pos(centred),
             ))?;
         }
         Ok(())
     }
+}
+
+/// Numbers on x spanning more than this ratio (all positive) get a log x axis: burst lengths
+/// 2, 8, 32; chains of 10 to 1,000 robots.
+const X_LOG_RATIO: f64 = 10.0;
+
+/// The x axis of `lp`: its ticks over the values with a margin, logarithmic for positive
+/// numbers spanning more than [`X_LOG_RATIO`], half a category of room for categories.
+fn x_axis(lp: &LinePanel) -> Axis {
+    let xs: Vec<f64> = lp.x_ticks.iter().map(|t| t.0).collect();
+    let span = match (xs.first(), xs.last()) {
+        (Some(&a), Some(&b)) => Some(lp.x_span.unwrap_or((a, b))),
+        _ => None,
+    };
+    let (x0, x1) = match span {
+        Some((a, b)) if lp.categorical => (a - 0.5, b + 0.5),
+        Some((a, b)) if lp.x_span.is_none() && a > 0.0 && b / a > X_LOG_RATIO => {
+            let f = (b / a).powf(0.05);
+            let mut axis = Axis::with_ticks(a / f, b * f, lp.x_ticks.clone());
+            axis.scale.log = true;
+            return axis;
+        }
+        Some((a, b)) if b > a => (a - 0.05 * (b - a), b + 0.05 * (b - a)),
+        Some((a, _)) => (a - a.abs().max(1.0), a + a.abs().max(1.0)),
+        None => (0.0, 1.0),
+    };
+    Axis::with_ticks(x0, x1, lp.x_ticks.clone())
 }
 
 /// The min-max band of every series, first, so that no line hides under another's band.

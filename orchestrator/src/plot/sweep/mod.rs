@@ -199,7 +199,12 @@ impl Sweep {
     {
         if self.st.titled() {
             let title = format!("{}: {what}", self.scenario);
-            Ok(root.titled(&title, (super::style::FONT, self.st.title()))?)
+            // A long title is set smaller rather than cut at the edges (DejaVu Sans: about
+            // 0.56 em a character).
+            let width = f64::from(root.dim_in_pixel().0);
+            let fits = 0.95 * width / (0.56 * title.chars().count() as f64);
+            let size = self.st.title().min(fits);
+            Ok(root.titled(&title, (super::style::FONT, size))?)
         } else {
             Ok(root.clone())
         }
