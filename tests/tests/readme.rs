@@ -79,6 +79,17 @@ fn every_shell_block_of_the_readme_runs_as_printed() {
         );
     }
     let dir = temp_dir("readme");
+    // The README's commands run from a checkout's root: its experiment files are there.
+    let experiments = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments");
+    std::fs::create_dir(dir.path().join("experiments")).expect("experiments folder");
+    for f in std::fs::read_dir(&experiments).expect("experiments/") {
+        let f = f.expect("experiments/").path();
+        let to = dir
+            .path()
+            .join("experiments")
+            .join(f.file_name().expect("a file"));
+        std::fs::copy(&f, to).expect("copy an experiment");
+    }
     let path = format!(
         "{}:{}",
         bin_dir().display(),
