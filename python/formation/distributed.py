@@ -1,5 +1,5 @@
-"""A sweep fanned out over many machines with Dask: every grid point of `formation sweep` is one
-Dask task, run on whichever worker is free; no file system is shared.
+"""A sweep fanned out over many machines with Dask: the grid points of `formation sweep` go out
+as Dask tasks of a few points each, run on whichever worker is free; no file system is shared.
 
     python -m formation.distributed experiments/chain-scale.toml --scheduler tcp://10.0.0.1:8786 \
         --out runs/chain-scale
@@ -14,9 +14,9 @@ or from Python:
 
 Here (the client) `formation sweep SWEEP --out OUT --plan` resolves the experiment into
 `OUT/experiment.toml` (self-contained: the scenario inline) and lists its runs. Each task gets
-that text and a run's index, runs `python -m formation sweep experiment.toml --only I` in a
-temporary folder of its worker (the `formation` package installed there) and returns the run's
-folder as bytes; the client writes it to `OUT/runs/.partial/` and renames it into `OUT/runs/`,
+that text and some runs' indices, runs `python -m formation sweep experiment.toml --only I,J,..`
+in a temporary folder of its worker (the `formation` package installed there; one process start
+for the task, about 0.1 s, more than a short run) and returns the runs' folders as bytes; the client writes it to `OUT/runs/.partial/` and renames it into `OUT/runs/`,
 so every run folder is complete or absent. A task whose worker dies is run again on another one
 (Dask's own retry; `retries` covers failures of the run itself); a run already in `OUT/runs/`
 with the same hash is never run again, so calling `sweep` again after a kill resumes. At the end
@@ -81,6 +81,39 @@ def run_point(experiment: str, index: int) -> dict[str, Any]:
         return {"index": index, "name": folder.name, "files": files, "worker": _worker()}
 
 
+def run_points(experiment: str, points: Sequence[tuple[int, str]]) -> list[dict[str, Any]]:
+    """One task of several grid points, on a worker: the `(index, name)` pairs of `points` of
+    the resolved experiment text `experiment`, run by one `formation sweep --only I,J,...` in a
+    temporary folder (one process start for them all). Returns a result like `run_point`'s per
+    point; raises RuntimeError when a run failed, so Dask retries the task."""
+    with tempfile.TemporaryDirectory(prefix="formation-task-") as d:
+        exp = Path(d) / "experiment.toml"
+        exp.write_text(experiment)
+        out = Path(d) / "sweep"
+        only = ",".join(str(i) for i, _ in points)
+        r = subprocess.run(_formation("sweep", str(exp), "--out", str(out), "--only", only, "-q"),
+                           capture_output=True, text=True, check=False)
+        if r.returncode != 0:
+            raise RuntimeError(f"grid points {only} failed (exit {r.returncode}): "
+                               f"{r.stderr.strip()}")
+        worker = _worker()
+        results = []
+        for index, name in points:
+            folder = out / "runs" / name
+            files = {str(f.relative_to(folder)): f.read_bytes()
+                     for f in sorted(folder.rglob("*")) if f.is_file()}
+            results.append({"index": index, "name": name, "files": files, "worker": worker})
+        return results
+
+
+def _batch(todo: int, workers: int, batch: int | None) -> int:
+    """Grid points a task: `batch`, or about four tasks a worker (one process start is about
+    0.1 s, more than a short run), at most 64."""
+    if batch is not None:
+        return max(1, batch)
+    return max(1, min(64, -(-todo // (4 * max(1, workers)))))
+
+
 def _worker() -> str | None:
     """The address of the Dask worker running this task, if one is."""
     try:
@@ -119,32 +152,40 @@ def collect(sweep_arg: str | os.PathLike, out: str | os.PathLike, args: Sequence
 
 def sweep(sweep_arg: str, *, client: Any, out: str | os.PathLike,
           args: Sequence[str] = (), retries: int = 2, progress: bool = False,
-          on_stored: Callable[[dict[str, Any]], None] | None = None) -> Path:
+          on_stored: Callable[[dict[str, Any]], None] | None = None,
+          batch: int | None = None) -> Path:
     """Runs every unfinished grid point of `sweep_arg` (an experiment file, or a scenario with
-    `args` such as `["--vary", "latency=0,20ms"]`) as a Dask task on `client`'s cluster, writes
-    each finished run into `out` as it arrives (then calls `on_stored` with the task's result:
-    index, name, worker), then the tables; returns the sweep folder. Raises RuntimeError naming
-    the points that failed after `retries` retries."""
+    `args` such as `["--vary", "latency=0,20ms"]`) as Dask tasks on `client`'s cluster, `batch`
+    points a task (default: about four tasks a worker), writes each finished run into `out` as
+    its task returns (then calls `on_stored` with the run's result: index, name, worker), then
+    the tables; returns the sweep folder. Raises RuntimeError naming the points that failed
+    after `retries` retries."""
     from distributed import as_completed
 
     out_p = Path(out).resolve()
-    todo = [p["index"] for p in plan(sweep_arg, out_p, args) if not p["done"]]
+    todo = [(p["index"], p["name"]) for p in plan(sweep_arg, out_p, args) if not p["done"]]
     experiment = (out_p / "experiment.toml").read_text()
-    futures = client.map(run_point, [experiment] * len(todo), todo, retries=retries, pure=False)
-    failed = []
-    for n, f in enumerate(as_completed(futures), 1):
+    size = _batch(len(todo), len(client.scheduler_info().get("workers", {})), batch)
+    chunks = [todo[i:i + size] for i in range(0, len(todo), size)]
+    futures = client.map(run_points, [experiment] * len(chunks), chunks, retries=retries,
+                         pure=False)
+    points = {f.key: len(c) for f, c in zip(futures, chunks)}
+    failed, lost, n = [], 0, 0
+    for f in as_completed(futures):
         if f.status == "error":
             failed.append(str(f.exception()))
+            lost += points[f.key]
             continue
-        result = f.result()
-        store(out_p, result)
-        if on_stored is not None:
-            on_stored({k: v for k, v in result.items() if k != "files"})
+        for result in f.result():
+            store(out_p, result)
+            if on_stored is not None:
+                on_stored({k: v for k, v in result.items() if k != "files"})
+            n += 1
         if progress:
             print(f"{n}/{len(todo)} runs", file=sys.stderr, flush=True)
     collect(out_p / "experiment.toml", out_p)
     if failed:
-        raise RuntimeError(f"{len(failed)} of {len(todo)} runs failed: " + "; ".join(failed))
+        raise RuntimeError(f"{lost} of {len(todo)} runs failed: " + "; ".join(failed))
     return out_p
 
 
@@ -159,6 +200,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                        help="start a local cluster of N single-threaded worker processes")
     ap.add_argument("--out", required=True, help="the sweep folder (seen by every worker)")
     ap.add_argument("--retries", type=int, default=2)
+    ap.add_argument("--batch", type=int, metavar="K",
+                    help="grid points a task (default: about four tasks a worker, at most 64)")
     ap.add_argument("args", nargs="*", help="more `formation sweep` options (after --)")
     a = ap.parse_args(argv)
     from distributed import Client, LocalCluster
@@ -171,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         cluster, client = None, Client(a.scheduler)
     try:
         folder = sweep(a.sweep, client=client, out=a.out, args=a.args, retries=a.retries,
-                       progress=True)
+                       progress=True, batch=a.batch)
     finally:
         client.close()
         if cluster is not None:
