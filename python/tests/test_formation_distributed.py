@@ -145,3 +145,23 @@ def test_workers_apart_and_one_killed_mid_sweep_still_give_the_whole_table(tmp_p
     finally:
         for p in reversed(procs):
             stop(p)
+
+
+def test_a_task_of_several_points_returns_each_run_folder_whole(tmp_path: Path):
+    out = tmp_path / "batched"
+    points = [(p["index"], p["name"]) for p in fd.plan("paper-line", out, SWEEP)]
+    results = fd.run_points((out / "experiment.toml").read_text(), points[1:4])
+    assert [r["index"] for r in results] == [1, 2, 3]
+    for r in results:
+        assert {"log.bin", "summary.json", "scenario.toml"} <= set(r["files"]), r["name"]
+        fd.store(out, r)
+    done = [p["index"] for p in fd.plan("paper-line", out, SWEEP) if p["done"]]
+    assert done == [1, 2, 3]
+
+
+def test_tasks_hold_about_four_a_worker_or_the_batch_asked_for():
+    assert fd._batch(120, 2, None) == 15
+    assert fd._batch(3, 8, None) == 1
+    assert fd._batch(100_000, 2, None) == 64
+    assert fd._batch(120, 2, 7) == 7
+    assert fd._batch(120, 0, None) == 30
