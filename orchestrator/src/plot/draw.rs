@@ -14,6 +14,26 @@ pub(crate) type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
 /// Every chart: x and y over an [`Axis`].
 pub(crate) type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<Axis, Axis>>;
 
+/// `root` less a title `scenario: what` (when the size carries one). A long title is set
+/// smaller rather than cut at the edges (DejaVu Sans: about 0.56 em a character).
+pub(crate) fn titled<DB: DrawingBackend>(
+    st: &Style,
+    root: &DrawingArea<DB, Shift>,
+    scenario: &str,
+    what: &str,
+) -> Result<DrawingArea<DB, Shift>, Box<dyn Error + Send + Sync>>
+where
+    DB::ErrorType: 'static,
+{
+    if !st.titled() {
+        return Ok(root.clone());
+    }
+    let title = format!("{scenario}: {what}");
+    let width = f64::from(root.dim_in_pixel().0);
+    let fits = 0.95 * width / (0.56 * title.chars().count() as f64);
+    Ok(root.titled(&title, (super::style::FONT, st.title().min(fits)))?)
+}
+
 /// A framed panel on `area` with `x` and `y`, tick labels, light mesh lines and the axis
 /// descriptions (`x_desc` `None`: no x labels, for a panel above another on the same time axis).
 pub(crate) fn panel<'a, DB: DrawingBackend>(

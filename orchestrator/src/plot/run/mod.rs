@@ -442,7 +442,7 @@ impl Figure {
         }
     }
 
-    /// `root` less a title (when the size carries one).
+    /// `root` less a title (when the size carries one): [`crate::plot::draw::titled`].
     fn titled<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
@@ -451,12 +451,7 @@ impl Figure {
     where
         DB::ErrorType: 'static,
     {
-        if self.st.titled() {
-            let title = format!("{}: {what}", self.scenario);
-            Ok(root.titled(&title, (super::style::FONT, self.st.title()))?)
-        } else {
-            Ok(root.clone())
-        }
+        crate::plot::draw::titled(&self.st, root, &self.scenario, what)
     }
 }
 

@@ -188,7 +188,7 @@ struct Sweep {
 }
 
 impl Sweep {
-    /// `root` less a title (when the size carries one).
+    /// `root` less a title (when the size carries one): [`crate::plot::draw::titled`].
     fn titled<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
@@ -197,17 +197,7 @@ impl Sweep {
     where
         DB::ErrorType: 'static,
     {
-        if self.st.titled() {
-            let title = format!("{}: {what}", self.scenario);
-            // A long title is set smaller rather than cut at the edges (DejaVu Sans: about
-            // 0.56 em a character).
-            let width = f64::from(root.dim_in_pixel().0);
-            let fits = 0.95 * width / (0.56 * title.chars().count() as f64);
-            let size = self.st.title().min(fits);
-            Ok(root.titled(&title, (super::style::FONT, size))?)
-        } else {
-            Ok(root.clone())
-        }
+        crate::plot::draw::titled(&self.st, root, &self.scenario, what)
     }
 
     /// How `n` panels sit: side by side, or stacked in a column.
@@ -241,12 +231,13 @@ impl Sweep {
     /// How the seeds were reduced, for a title: `median over 3 seeds`, `1 seed`.
     fn over_seeds(&self) -> String {
         if self.g.seeds == 1 {
-            "1 seed".to_owned()
+            self.seeds_text()
         } else {
-            format!("median over {} seeds", self.g.seeds)
+            format!("median over {}", self.seeds_text())
         }
     }
 
+    /// `1 seed`, `3 seeds`.
     fn seeds_text(&self) -> String {
         if self.g.seeds == 1 {
             "1 seed".to_owned()
