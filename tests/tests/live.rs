@@ -92,6 +92,23 @@ fn log_poses(bytes: &[u8]) -> Vec<(u64, Vec<[u64; 3]>)> {
         .collect()
 }
 
+/// Starts `formation_tap.py DIR ARGS` already attached to prefix `p`: a 0.5 s run first leaves
+/// DIR/ipc.json naming `p`, and this returns once the tap's node exists, so the run started next
+/// cannot end before the tap has joined however slowly Python starts.
+fn start_attached_tap(s: &str, dir: &Path, p: &str, args: &[&str]) -> formation_tests::KillOnDrop {
+    assert_ok(&wait_with_watchdog(
+        start_run(s, dir, p, &["--duration", "0.5"]),
+        WATCHDOG,
+    ));
+    let mut all = vec![dir.to_str().unwrap()];
+    all.extend_from_slice(args);
+    let tap = formation_tests::KillOnDrop(Some(start_python("formation_tap.py", &all)));
+    formation_tests::wait_until("the tap's node", Duration::from_mins(1), || {
+        !files_with_prefix(p).is_empty()
+    });
+    tap
+}
+
 #[test]
 fn a_python_tap_sees_increasing_steps_equal_to_the_log_and_changes_no_byte_of_it() {
     let tmp = temp_dir("live-tap");
@@ -99,24 +116,13 @@ fn a_python_tap_sees_increasing_steps_equal_to_the_log_and_changes_no_byte_of_it
     let jsonl = tmp.path().join("tap.jsonl");
     let s = scenario("paper-line");
     let p = prefix("tap");
-    // The tap first: it waits for ipc.json and the services, then stays attached while the run
-    // goes on.
-    let tap = start_python(
-        "formation_tap.py",
-        &[
-            tapped.to_str().unwrap(),
-            "--jsonl",
-            jsonl.to_str().unwrap(),
-            "--every",
-            "1000",
-            "--idle",
-            "20",
-        ],
-    );
-    let run = start_run(&s, &tapped, &p, &["--duration", "8"]);
+    let j = jsonl.to_str().unwrap();
+    let args = ["--jsonl", j, "--every", "1000", "--idle", "20"];
+    let mut tap = start_attached_tap(&s, &tapped, &p, &args);
+    let run = start_run(&s, &tapped, &p, &["--duration", "8", "--overwrite"]);
     let out = wait_with_watchdog(run, WATCHDOG);
     assert_ok(&out);
-    let tap_out = wait_with_watchdog(tap, WATCHDOG);
+    let tap_out = wait_with_watchdog(tap.0.take().unwrap(), WATCHDOG);
     assert_py_ok(&tap_out, "formation_tap.py");
 
     let log = log_poses(&log_bytes(&tapped));
@@ -165,25 +171,13 @@ fn a_tap_waiting_on_a_chosen_prefix_is_no_run_and_sees_the_run_it_waited_for() {
     let (s, p) = (scenario("paper-line"), prefix("wait"));
     // An earlier run leaves ipc.json naming the prefix; a tap started on it now joins the prefix
     // and waits for its services.
-    assert_ok(&wait_with_watchdog(
-        start_run(&s, &dir, &p, &["--duration", "0.5"]),
-        WATCHDOG,
-    ));
     let jsonl = tmp.path().join("tap.jsonl");
-    let tap = start_python(
-        "formation_tap.py",
-        &[
-            dir.to_str().unwrap(),
-            "--jsonl",
-            jsonl.to_str().unwrap(),
-            "--idle",
-            "5",
-        ],
+    let mut tap = start_attached_tap(
+        &s,
+        &dir,
+        &p,
+        &["--jsonl", jsonl.to_str().unwrap(), "--idle", "5"],
     );
-    let mut tap = formation_tests::KillOnDrop(Some(tap));
-    formation_tests::wait_until("the tap's node", Duration::from_secs(30), || {
-        !files_with_prefix(&p).is_empty()
-    });
     let run = start_run(&s, &dir, &p, &["--duration", "4", "--overwrite"]);
     let out = wait_with_watchdog(run, WATCHDOG);
     assert_ok(&out);
