@@ -707,6 +707,27 @@ fn the_running_processes_are_pinned_where_the_spread_placement_says() {
     assert_eq!(agents, want, "the agent processes' CPUs, robot by robot");
 }
 
+/// Every thread of the plant process of run `orch` (none before it runs): its name and CPUs.
+fn plant_threads(orch: u32) -> Vec<(String, Vec<usize>)> {
+    let Some(&plant) = processes_of(orch, Role::Plant).first() else {
+        return Vec::new();
+    };
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{plant}/task")) else {
+        return Vec::new();
+    };
+    tasks
+        .flatten()
+        .filter_map(|t| {
+            let comm = std::fs::read_to_string(t.path().join("comm")).ok()?;
+            let tid = t.file_name().to_string_lossy().into_owned();
+            Some((
+                comm.trim().to_owned(),
+                cpus_allowed_of(&format!("{plant}/task/{tid}"))?,
+            ))
+        })
+        .collect()
+}
+
 /// A run of 300 robots (from 256 up) steps the plant on two threads: the live plant process has a
 /// thread `plant-worker`, pinned to the second allowed CPU (the main thread to the first); with
 /// one CPU it has none.
@@ -734,23 +755,19 @@ fn the_plant_of_a_large_run_has_a_second_thread_on_the_second_cpu() {
     );
     let orch = child.id();
     let mut guard = KillOnDrop(Some(child));
-    wait_until("the start of the run", Duration::from_mins(1), || {
-        processes_of(orch, Role::Plant).len() == 1
-            && out.join("log.bin").metadata().is_ok_and(|m| m.len() > 1000)
+    // Until the worker is pinned (with one CPU: until steps are logged), however slowly a busy
+    // machine runs the steps.
+    let mut threads = Vec::new();
+    wait_until("the plant's threads", Duration::from_mins(3), || {
+        threads = plant_threads(orch);
+        if cpus.len() < 2 {
+            out.join("log.bin").metadata().is_ok_and(|m| m.len() > 1000)
+        } else {
+            threads
+                .iter()
+                .any(|(c, a)| c == "plant-worker" && a.len() == 1)
+        }
     });
-    let plant = processes_of(orch, Role::Plant)[0];
-    let threads: Vec<(String, Vec<usize>)> = std::fs::read_dir(format!("/proc/{plant}/task"))
-        .unwrap()
-        .flatten()
-        .filter_map(|t| {
-            let comm = std::fs::read_to_string(t.path().join("comm")).ok()?;
-            let tid = t.file_name().to_string_lossy().into_owned();
-            Some((
-                comm.trim().to_owned(),
-                cpus_allowed_of(&format!("{plant}/task/{tid}"))?,
-            ))
-        })
-        .collect();
     let seen = Seen::now(orch);
     signal(orch, "-INT");
     let o = wait_with_watchdog(guard.0.take().unwrap(), Duration::from_mins(1));
