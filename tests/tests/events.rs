@@ -137,6 +137,7 @@ fn check_recovery(d: &Path) {
         (Some(40_000), Some(50_000))
     );
     let records = poses(&log, n);
+    let fates = link_fates(&log, n);
     assert_eq!(
         records.len() as u64,
         h["steps"].as_u64().unwrap() + 1,
@@ -197,10 +198,65 @@ fn check_recovery(d: &Path) {
                 (gp - peak_phi).abs() <= 1e-9,
                 "F{id}: peak e_phi {gp} vs {peak_phi}"
             );
+            check_phase_link(r, start, phase_end(events, start, &h), &fates, id);
         }
     }
     // Robot 3 lost its parent for 5 s: it left the band and came back, and so did some behind it.
     let f3 = &events[0]["recovery"][2];
     assert!(f3["peak_err_l"].as_f64().unwrap() > 0.6, "{f3}");
+    // Its link's phase of the outage lost everything, the phase after it nothing.
+    assert_eq!(f3["link"]["loss_rate"].as_f64(), Some(1.0), "{f3}");
+    assert_eq!(f3["link"]["longest_outage_s"].as_f64(), Some(5.0), "{f3}");
+    assert_eq!(
+        events[1]["recovery"][2]["link"]["dropped"].as_u64(),
+        Some(0)
+    );
     assert!(recovered_late >= 2, "{events:?}");
+}
+
+/// Every record's `link_fate` of every robot (docs/log-format.md: offset 144 of an entry).
+fn link_fates(log: &[u8], robots: usize) -> Vec<Vec<u64>> {
+    let rec = 8 + robots * 152;
+    log[data_offset(log)..]
+        .chunks_exact(rec)
+        .map(|r| {
+            (0..robots)
+                .map(|i| {
+                    let at = 8 + i * 152 + 144;
+                    u64::from_le_bytes(r[at..at + 8].try_into().unwrap())
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The first step after the phase of the event at `start`: the next later event's, or the
+/// run's last step (which carries no command).
+fn phase_end(events: &[serde_json::Value], start: usize, h: &serde_json::Value) -> usize {
+    events
+        .iter()
+        .map(|e| e["step"].as_u64().unwrap() as usize)
+        .find(|&s| s > start)
+        .unwrap_or(h["steps"].as_u64().unwrap() as usize)
+}
+
+/// The recovery's `link` is what follower `id`'s commands of steps `start..end` say.
+fn check_phase_link(
+    r: &serde_json::Value,
+    start: usize,
+    end: usize,
+    fates: &[Vec<u64>],
+    id: usize,
+) {
+    let dropped = fates[start..end]
+        .iter()
+        .filter(|f| f[id] == u64::MAX)
+        .count() as u64;
+    let link = &r["link"];
+    assert_eq!(
+        link["sent"].as_u64(),
+        Some((end - start) as u64),
+        "F{id}: {link}"
+    );
+    assert_eq!(link["dropped"].as_u64(), Some(dropped), "F{id}: {link}");
 }

@@ -14,6 +14,7 @@
 //! as `summary.json` and printed by [`crate::record::table::summary_table`].
 
 use super::contacts::{ContactSummary, Contacts};
+use super::link_stats::LinkAcc;
 use super::recovery::Recoveries;
 use agents::plan::Plan;
 use agents::{Role, wrap};
@@ -209,6 +210,11 @@ pub struct Recovery {
     pub peak_err_l: f64,
     /// Largest |wrap(phi - phi_d)| over the same steps [rad].
     pub peak_err_phi: f64,
+    /// What its link delivered from the event until the next event at a later step (or the end
+    /// of the run, or the follower's failure): the link's statistics of that phase (absent from
+    /// the summaries of older builds).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<LinkSummary>,
 }
 
 /// How well the leader tracked its reference path.
@@ -247,6 +253,9 @@ struct FollowerAcc {
     fband_left: bool,
     fband_steps: u64,
     link: LinkAcc,
+    /// The link from each event step on, until the next (absent for a run without events): the
+    /// parent then and the statistics.
+    phases: Vec<(u32, LinkAcc)>,
     /// The step of the next event's recovery to start (`u64::MAX` when none is left).
     next_event_step: u64,
     /// `(settle_l_frac, band_l_frac)`: the bands as fractions of l_d, for a new slot.
@@ -255,62 +264,6 @@ struct FollowerAcc {
     rec: Recoveries,
     /// The step its controller stopped at (a planned failure): nothing is counted from then.
     stopped: Option<u64>,
-}
-
-/// Link statistics from the commands' `link_fate` and `parent_age`.
-#[derive(Debug, Clone, Default)]
-struct LinkAcc {
-    sent: u64,
-    dropped: u64,
-    delay_sum: u64,
-    delay_max: u64,
-    last_sent_held: Option<u64>,
-    since_delivery: u64,
-    longest_gap: u64,
-}
-
-impl LinkAcc {
-    #[inline]
-    fn push(&mut self, step: u64, cmd: &ipc_types::agents_to_plant::Command) {
-        self.sent += 1;
-        if cmd.link_fate == agents::link::DROPPED {
-            self.dropped += 1;
-        } else {
-            let d = cmd.link_fate.saturating_sub(step);
-            self.delay_sum += d;
-            self.delay_max = self.delay_max.max(d);
-        }
-        let held = step - cmd.parent_age.min(step);
-        if self.last_sent_held == Some(held) {
-            self.since_delivery += 1;
-            self.longest_gap = self.longest_gap.max(self.since_delivery);
-        } else {
-            self.last_sent_held = Some(held);
-            self.since_delivery = 0;
-        }
-    }
-
-    fn finish(&self, id: u32, parent: u32, dt: f64) -> LinkSummary {
-        let delivered = self.sent - self.dropped;
-        LinkSummary {
-            follower: id,
-            parent,
-            sent: self.sent,
-            dropped: self.dropped,
-            loss_rate: if self.sent == 0 {
-                0.0
-            } else {
-                self.dropped as f64 / self.sent as f64
-            },
-            mean_delay_s: if delivered == 0 {
-                0.0
-            } else {
-                self.delay_sum as f64 / delivered as f64 * dt
-            },
-            max_delay_s: self.delay_max as f64 * dt,
-            longest_outage_s: self.longest_gap as f64 * dt,
-        }
-    }
 }
 
 /// The largest of `m` and `x`, where a NaN `x` sticks: a run that blew up must not report a
@@ -334,8 +287,13 @@ impl FollowerAcc {
     /// Starts the recoveries of the events due at `step`.
     #[cold]
     fn events_at(&mut self, step: u64) {
+        let before = self.rec.started();
         self.rec.start_due(step);
         self.next_event_step = self.rec.next_start();
+        if self.rec.started() > before {
+            self.phases
+                .push((self.parent as u32, self.link.next_phase()));
+        }
     }
 
     #[inline]
@@ -479,6 +437,7 @@ impl Metrics {
                     fband_left: false,
                     fband_steps: 0,
                     link: LinkAcc::default(),
+                    phases: Vec::new(),
                     next_event_step: 0,
                     fracs: (spec.settle_l_frac, spec.band_l_frac),
                     rec: Recoveries::new(spec.events.iter().map(|e| e.step).collect()),
@@ -532,7 +491,11 @@ impl Metrics {
             }
             f.push(step, &entries[f.id as usize], &entries[f.parent]);
             if step < self.steps {
-                f.link.push(step, &entries[f.id as usize].cmd);
+                let cmd = &entries[f.id as usize].cmd;
+                f.link.push(step, cmd);
+                if let Some((_, phase)) = f.phases.last_mut() {
+                    phase.push(step, cmd);
+                }
             }
         }
         if let Some((i, path)) = &self.leader {
@@ -580,6 +543,18 @@ impl Metrics {
     /// The summary of everything pushed so far.
     pub fn finish(self) -> Summary {
         let n = self.pushed;
+        // Event i's link phase: one phase for every distinct event step, in step order.
+        let phase_of: Vec<usize> = self
+            .events
+            .iter()
+            .scan((0usize, None), |(k, last), e| {
+                if last.is_some_and(|l| l != e.step) {
+                    *k += 1;
+                }
+                *last = Some(e.step);
+                Some(*k)
+            })
+            .collect();
         let parents = self.final_parents();
         Summary {
             scenario: self.scenario,
@@ -624,7 +599,14 @@ impl Metrics {
                         .iter()
                         .filter(|f| f.stopped.is_none_or(|k| k > e.step))
                         .filter(|f| i < f.rec.started())
-                        .map(|f| f.rec.finish(i, f.id, f.in_band_since, self.dt))
+                        .map(|f| {
+                            let mut r = f.rec.finish(i, f.id, f.in_band_since, self.dt);
+                            r.link = f
+                                .phases
+                                .get(phase_of[i])
+                                .map(|(parent, acc)| acc.finish(f.id, *parent, self.dt));
+                            r
+                        })
                         .collect(),
                 })
                 .collect(),

@@ -10,6 +10,7 @@ pub mod contacts;
 pub mod diverge;
 pub mod export;
 pub mod foxglove;
+mod link_stats;
 pub mod log;
 pub mod metrics;
 mod recovery;

@@ -112,6 +112,7 @@ impl Recoveries {
             recovery_s: back.map(|b| (b - s) as f64 * dt),
             peak_err_l: peak.0,
             peak_err_phi: peak.1,
+            link: None,
         }
     }
 
