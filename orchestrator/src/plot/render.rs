@@ -27,12 +27,14 @@ pub(crate) fn render_png_svg(
     files: &mut Vec<PathBuf>,
 ) -> Result<(), (PathBuf, String)> {
     let png = dir.join(format!("{stem}.png"));
+    let mut rgb = vec![0u8; px.0 as usize * px.1 as usize * 3];
     {
-        let root = BitMapBackend::new(&png, px).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut rgb, px).into_drawing_area();
         pic.paint(&root, false)
             .and_then(|()| root.present().map_err(Into::into))
             .map_err(|e| (png.clone(), e.to_string()))?;
     }
+    write_png(&png, px, &rgb).map_err(|e| (png.clone(), e.to_string()))?;
     files.push(png);
     let svg = dir.join(format!("{stem}.svg"));
     let mut text = String::new();
@@ -45,6 +47,21 @@ pub(crate) fn render_png_svg(
     std::fs::write(&svg, finish_svg(&text, px, size)).map_err(|e| (svg.clone(), e.to_string()))?;
     files.push(svg);
     Ok(())
+}
+
+/// Writes 8-bit RGB pixels `rgb` of a `w` x `h` picture as the PNG `path`, compressed with
+/// `fdeflate` (png's `Compression::Fast`): a figure of flat colours and thin lines comes out
+/// about as small as at the default level, in a fraction of the time, which is most of a short
+/// run's time after its last step.
+fn write_png(path: &Path, (w, h): (u32, u32), rgb: &[u8]) -> Result<(), png::EncodingError> {
+    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut enc = png::Encoder::new(file, w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Fast);
+    let mut out = enc.write_header()?;
+    out.write_image_data(rgb)?;
+    out.finish()
 }
 
 /// The SVG of plotters with its size in inches and tagged polylines dashed.
