@@ -161,7 +161,13 @@ pub fn run(job: &AgentJob) -> Result<()> {
             live.at(h.step);
             if live.robots.is_empty() {
                 // Every robot of this process has failed (planned): it sends nothing more and
-                // waits for the orchestrator's SIGKILL (or, failing that, the last step).
+                // waits for the orchestrator's SIGKILL (or, failing that, the last step). On a
+                // `formation host`, which kills no process and counts every one on its doorbell
+                // (a run on one machine rings none here: its processes with departures wake
+                // with iceoryx2 events), it still says it is done with each step.
+                if let Some(b) = &bell {
+                    b.commands_done(processes);
+                }
                 next = h.step + 1;
                 continue;
             }

@@ -129,19 +129,6 @@ fn events_that_change_the_tree_are_refused_where_the_run_cannot_do_them() {
         err.contains("--external 5: robot 5 fails at step 60000"),
         "{err}"
     );
-    // The hosts are not contacted: the refusal comes first.
-    let secret = tmp.path().join("secret");
-    std::fs::write(&secret, "a-secret-of-the-test-0123456789\n").unwrap();
-    let hosts = [
-        "--hosts",
-        "tcp/127.0.0.1:9",
-        "--secret-file",
-        secret.to_str().unwrap(),
-    ];
-    let out = short_run(&scen, &d, &hosts);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("a run with --hosts does not do yet"), "{err}");
     let out = short_run(&scen, &d, &["--event", "t=1s fail=0"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");

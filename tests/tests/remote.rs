@@ -85,6 +85,66 @@ fn followers_on_other_hosts_log_the_same_bytes_as_the_in_process_run() {
     drop(host2);
 }
 
+/// Planned failures and re-parenting with robots on a host: the host is sent every parent its
+/// robots have over the run and runs their failures itself, so the log is the in-process one.
+#[test]
+fn failures_and_re_parenting_on_a_host_log_the_same_bytes_as_the_in_process_run() {
+    let one = OneHost::new("remote-fail");
+    let host = one.host();
+    let dir = one.dir.path();
+    // Robot 5 fails (6 then follows 4); robot 8 takes robot 2 as its parent where it is.
+    let events = [
+        "--event",
+        "t=0.5s fail=5",
+        "--event",
+        "t=1s robot=8 parent=2",
+        "--duration",
+        "2",
+    ];
+    let want = in_process("chain-10", &dir.join("in"), &events);
+    // Robot 5 alone on the host (the bridge departs at the failure, as an agent process would);
+    // 5 and 9 (the host's agent process of robot 5 runs on with none); 5-9 (the new parents 4
+    // and 2 are on this machine).
+    let cases = [
+        ("host1=5", vec![5]),
+        ("host1=5,9", vec![5, 9]),
+        ("host1=5-9", vec![5, 6, 7, 8, 9]),
+    ];
+    for (i, (place, robots)) in cases.into_iter().enumerate() {
+        let out = dir.join(format!("remote{i}"));
+        let sec = one.secret.to_str().unwrap();
+        let mut args = vec![
+            "--secret-file",
+            sec,
+            "--hosts",
+            &one.endpoint,
+            "--place",
+            place,
+        ];
+        args.extend_from_slice(&events);
+        let tag = format!("fail{i}");
+        let o = wait_with_watchdog(start_run(&one.net, "chain-10", &out, &tag, &args), WATCHDOG);
+        assert_ok(&o);
+        assert!(
+            log_bytes(&out) == want,
+            "{place}: the log differs from --in-process"
+        );
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            s["processes"]["hosts"][0]["robots"],
+            serde_json::json!(robots)
+        );
+        assert_eq!(s["followers"][4]["failed_s"].as_f64(), Some(0.5), "{place}");
+        assert_eq!(s["followers"][7]["parent"], 2, "{place}");
+        let killed = s["processes"]["killed"].as_array().map_or(0, Vec::len);
+        assert_eq!(killed, usize::from(i == 0), "{place}: {}", s["processes"]);
+        assert!(files_with_prefix(&prefix(&tag)).is_empty());
+    }
+    drop(host);
+}
+
 #[test]
 fn a_killed_orchestrator_a_hung_host_and_a_killed_host_are_handled() {
     let one = OneHost::new("remote-sup");

@@ -3,7 +3,7 @@
 
 use super::launch::{Launcher, Running, spawn};
 use super::{CpuPlan, ProcessOptions, Wake};
-use crate::run::{LiveError, ProcessError, RunError, RunOptions};
+use crate::run::{ProcessError, RunError, RunOptions};
 use crate::spec::RunSpec;
 use agents::AgentConfig;
 use agents::process::AgentJob;
@@ -31,7 +31,8 @@ pub(super) struct Layout {
     pub wake: Wake,
     /// The agent processes a planned failure ends, `(step, group)` in step order: every robot
     /// of group `group` has failed by `step`, and the orchestrator kills the process (SIGKILL)
-    /// once step `step - 1` is complete.
+    /// once step `step - 1` is complete. A `group` from `groups.len()` on is the bridge to host
+    /// `group - groups.len()` (the bridges are started after the agent processes).
     pub departures: Vec<(u64, usize)>,
 }
 
@@ -44,15 +45,22 @@ impl Layout {
         internal.retain(|a| !remote.is_some_and(|r| r.is_remote(a.robot)));
         let groups: Vec<Vec<AgentConfig>> =
             internal.chunks(per_process).map(<[_]>::to_vec).collect();
-        let bridges = remote.map_or(0, |r| r.hosts.len());
-        if bridges > 0
-            && let Some(a) = spec.agents.iter().find(|a| changes_tree(&a.events))
-        {
-            return Err(
-                ProcessError::from(LiveError::TreeChangeWithHosts { robot: a.robot }).into(),
-            );
-        }
-        let departures = departures(&groups);
+        // A host is sent every parent its robots have over the run and runs their failures
+        // itself (`remote::job::needs`, `remote::stand_in`); the bridge of a host whose robots
+        // have all failed departs like an agent process (the plant no longer waits for it).
+        let hosted: Vec<Vec<AgentConfig>> = remote.map_or_else(Vec::new, |r| {
+            r.hosts
+                .iter()
+                .map(|h| {
+                    h.robots
+                        .iter()
+                        .map(|&i| spec.agents[i as usize].clone())
+                        .collect()
+                })
+                .collect()
+        });
+        let bridges = hosted.len();
+        let departures = departures(groups.iter().chain(&hosted));
         Ok(Self {
             // One per agent process, one per external robot and one per bridge to a host.
             publishers: groups.len() + popts.live.external.len() + bridges,
@@ -70,19 +78,10 @@ impl Layout {
     }
 }
 
-/// True when `events` re-parent the robot or stop it.
-fn changes_tree(events: &[agents::schedule::AgentEvent]) -> bool {
-    use agents::schedule::Change;
-    events
-        .iter()
-        .any(|e| matches!(e.change, Change::Fail | Change::Parent { .. }))
-}
-
-/// The agent processes whose robots all fail during the run: `(step of the last failure,
-/// group)`, in step order.
-fn departures(groups: &[Vec<AgentConfig>]) -> Vec<(u64, usize)> {
+/// The processes (agent processes, then bridges) whose robots all fail during the run: `(step
+/// of the last failure, index)`, in step order.
+fn departures<'a>(groups: impl Iterator<Item = &'a Vec<AgentConfig>>) -> Vec<(u64, usize)> {
     let mut out: Vec<(u64, usize)> = groups
-        .iter()
         .enumerate()
         .filter_map(|(i, g)| {
             g.iter()

@@ -121,7 +121,7 @@ impl Watch<'_> {
         while let Some(&(step, group)) = self.layout.departures.get(self.killed.len())
             && step <= next
         {
-            // procs[0] is the plant, then one process per group.
+            // procs[0] is the plant, then one process per group, then one bridge per host.
             let exit = self.running.kill_planned(1 + group);
             self.killed.push(KilledProcess {
                 process: self.running.procs[1 + group].what.clone(),

@@ -52,6 +52,9 @@ struct Link {
     commands: Subscriber<FifoChannelHandler<Sample>>,
     host_alive: Subscriber<FifoChannelHandler<Sample>>,
     robots: Vec<u32>,
+    /// Each robot's planned failure step (`u64::MAX`: none): from it the host sends no command
+    /// for the robot (the plant applies the stopped command itself).
+    fails: Vec<u64>,
     name: String,
     _token: zenoh::liveliness::LivelinessToken,
     _session: Session,
@@ -98,6 +101,12 @@ impl Link {
             commands,
             host_alive,
             robots: job.host.robots.iter().map(|a| a.robot).collect(),
+            fails: job
+                .host
+                .robots
+                .iter()
+                .map(|a| agents::schedule::fail_step(&a.events).unwrap_or(u64::MAX))
+                .collect(),
             name: format!("{} ({})", job.host.host, job.endpoint),
             _token: token,
             _session: session,
@@ -131,6 +140,15 @@ impl Link {
         )
     }
 
+    /// The robots whose controllers still run at step `k`, ascending.
+    fn running_at(&self, k: u64) -> impl Iterator<Item = u32> + '_ {
+        self.robots
+            .iter()
+            .zip(&self.fails)
+            .filter(move |&(_, &f)| f > k)
+            .map(|(&r, _)| r)
+    }
+
     fn robots(&self) -> String {
         self.robots
             .iter()
@@ -154,7 +172,7 @@ impl Link {
                 }
                 let m = CommandsMsg::decode(&bytes)?;
                 let ids: Vec<u32> = m.commands.iter().map(|c| c.robot).collect();
-                if m.step != k || ids != self.robots {
+                if m.step != k || !ids.iter().copied().eq(self.running_at(k)) {
                     bail!(
                         "{} answered step {k} with commands of step {} for robots {ids:?}",
                         self.name,

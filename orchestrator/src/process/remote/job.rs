@@ -10,8 +10,9 @@
 use agents::{Agent, AgentConfig, Role};
 use serde::{Deserialize, Serialize};
 
-/// Version of the bridge-host protocol; a host refuses any other.
-pub const PROTOCOL: u32 = 2;
+/// Version of the bridge-host protocol; a host refuses any other. 3: hosts run planned failures
+/// and re-parenting (a host of version 2 would wait for a failed robot's command).
+pub const PROTOCOL: u32 = 3;
 
 /// Most robots a run may have, and a host may run.
 pub const MAX_ROBOTS: usize = 1_000_000;
@@ -33,7 +34,8 @@ pub struct HostJob {
     pub n_robots: usize,
     /// The controllers of the robots placed on the host, ascending by robot id.
     pub robots: Vec<AgentConfig>,
-    /// The robots whose states the host receives every step: its own and their parents.
+    /// The robots whose states the host receives every step: its own and every parent they have
+    /// over the run ([`needs`]).
     pub needs: Vec<u32>,
     /// A step that takes longer is a hang [ms]; the host gives up after much longer silence.
     pub step_deadline_ms: u64,
@@ -69,11 +71,24 @@ pub fn parent_of(a: &AgentConfig) -> Option<u32> {
     }
 }
 
-/// The robots whose states `robots` read: themselves and their parents, ascending.
+/// Every parent a robot's controller reads over the run: its first and those its events give it
+/// (re-parenting, and the orphans' new parents after a failure).
+pub fn parents_of(a: &AgentConfig) -> impl Iterator<Item = u32> + '_ {
+    parent_of(a)
+        .into_iter()
+        .chain(a.events.iter().filter_map(|e| match e.change {
+            agents::schedule::Change::Parent { parent, .. } => Some(parent),
+            _ => None,
+        }))
+}
+
+/// The robots whose states `robots` read at some step: themselves and every parent they have
+/// over the run ([`parents_of`]), ascending. The tree's changes are planned, so the set is
+/// known before step 0 and the host is sent the same robots' states every step.
 pub fn needs(robots: &[AgentConfig]) -> Vec<u32> {
     let mut v: Vec<u32> = robots
         .iter()
-        .flat_map(|a| std::iter::once(a.robot).chain(parent_of(a)))
+        .flat_map(|a| std::iter::once(a.robot).chain(parents_of(a)))
         .collect();
     v.sort_unstable();
     v.dedup();
@@ -105,7 +120,7 @@ impl HostJob {
         }
         for (i, a) in self.robots.iter().enumerate() {
             if a.robot as usize >= self.n_robots
-                || parent_of(a).is_some_and(|p| p as usize >= self.n_robots || p == a.robot)
+                || parents_of(a).any(|p| p as usize >= self.n_robots || p == a.robot)
             {
                 return bad(format!(
                     "robot {} or its parent is not in 0..{}",
@@ -166,6 +181,31 @@ mod tests {
         let j = job();
         assert_eq!(j.needs, vec![0, 1, 2]);
         assert_eq!(j.validate().unwrap().len(), 2);
+    }
+
+    #[test]
+    fn a_host_is_sent_every_parent_its_robots_have_over_the_run() {
+        use agents::schedule::{AgentEvent, Change};
+        let mut j = job();
+        // Robot 2 (of parent 0 in paper-line), placed alone, re-parents to robot 1 at step 10:
+        // the host needs its own state, its first parent's and its second's.
+        j.robots = vec![j.robots[1].clone()];
+        j.robots[0].events = vec![AgentEvent {
+            step: 10,
+            change: Change::Parent {
+                parent: 1,
+                slot: None,
+            },
+        }];
+        assert_eq!(needs(&j.robots), vec![0, 1, 2]);
+        j.needs = needs(&j.robots);
+        assert!(j.validate().is_ok());
+        j.robots[0].events[0].change = Change::Parent {
+            parent: 7,
+            slot: None,
+        };
+        j.needs = needs(&j.robots);
+        assert!(matches!(j.validate(), Err(JobError::Robots(_))));
     }
 
     #[test]

@@ -57,6 +57,11 @@ pub struct LocalRun {
     cmds: Vec<Command>,
     /// The step of the command in each slot of `cmds`.
     got: Vec<u64>,
+    /// The planned failure step of the robot in each slot (`u64::MAX`: none): from it the
+    /// robot's agent process sends no command for it, and the host none to the bridge.
+    fails: Vec<u64>,
+    /// The commands of the robots still running, once some have failed.
+    still: Vec<Command>,
     /// Slot in `cmds` of each robot of the run (`usize::MAX`: not placed here).
     slot: Vec<usize>,
     /// The run's agent processes.
@@ -107,7 +112,8 @@ impl LocalRun {
             per_process,
             publishers: m,
             wake: Wake::Futex,
-            // The orchestrator refuses events that stop a robot in a run with hosts.
+            // No process is killed here: one whose robots have all failed rings on, with no
+            // command (`agents::process`).
             departures: Vec::new(),
         };
         let common = AgentCommon {
@@ -143,6 +149,12 @@ impl LocalRun {
                 .map(|a| Command::idle(0, a.robot))
                 .collect(),
             got: vec![u64::MAX; job.robots.len()],
+            fails: job
+                .robots
+                .iter()
+                .map(|a| agents::schedule::fail_step(&a.events).unwrap_or(u64::MAX))
+                .collect(),
+            still: Vec::with_capacity(job.robots.len()),
             slot,
             processes: m as u32,
         };
@@ -219,7 +231,19 @@ impl LocalRun {
             return Ok(&[]);
         }
         self.collect(k, deadline)?;
-        Ok(&self.cmds)
+        if self.fails.iter().all(|&f| f > k) {
+            return Ok(&self.cmds);
+        }
+        self.still.clear();
+        let fails = &self.fails;
+        self.still.extend(
+            self.cmds
+                .iter()
+                .zip(fails)
+                .filter(|&(_, &f)| f > k)
+                .map(|(c, _)| *c),
+        );
+        Ok(&self.still)
     }
 
     /// Waits until every agent process is done with step `k`, then takes their commands.
@@ -277,8 +301,9 @@ impl LocalRun {
             .cmds
             .iter()
             .zip(&self.got)
-            .filter(|(_, g)| **g != k)
-            .map(|(c, _)| c.robot.to_string())
+            .zip(&self.fails)
+            .filter(|&((_, &g), &f)| g != k && f > k)
+            .map(|((c, _), _)| c.robot.to_string())
             .collect())
     }
 

@@ -49,7 +49,7 @@ pub enum HostProblem {
     Close(String),
 }
 
-/// Bad `--iox-prefix` or `--external` use (or a run `--hosts` cannot carry), found before
+/// Bad `--iox-prefix` or `--external` use, found before
 /// anything started.
 #[derive(Debug, thiserror::Error)]
 pub enum LiveError {
@@ -100,16 +100,6 @@ pub enum LiveError {
         robot: u32,
         /// The step of its `fail` event.
         step: u64,
-    },
-    /// A robot's events change the tree, which a run with `--hosts` cannot carry yet.
-    #[error(
-        "robot {robot}'s events change the formation's tree (a `fail` or a new `parent`), which \
-         a run with --hosts does not do yet: the hosts are sent the states of the parents known \
-         at the start; run it on this machine"
-    )]
-    TreeChangeWithHosts {
-        /// The first such robot.
-        robot: u32,
     },
 }
 
