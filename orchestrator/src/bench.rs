@@ -308,6 +308,7 @@ fn measure(
         plots: false,
         realtime: None,
         view: None,
+        priority: "normal",
     };
     let per_process = a.agents_per_process.per_process(n);
     let (mut multi, mut p50, mut p99, mut inproc, mut baseline) =

@@ -74,6 +74,7 @@ fn run_loaded(tag: &str, loaded: Loaded) -> Run {
             plots: false,
             realtime: None,
             view: None,
+            priority: "normal",
         },
         &|| false,
     )
@@ -436,6 +437,7 @@ fn a_multi_process_run_without_the_plant_and_agent_binaries_says_how_to_build_th
             plots: false,
             realtime: None,
             view: None,
+            priority: "normal",
         },
         &ProcessOptions {
             bin_dir: Some(empty.path().to_path_buf()),

@@ -78,6 +78,7 @@ fn log_hash(name: &str) -> String {
         plots: false,
         realtime: None,
         view: None,
+        priority: "normal",
     };
     run_in_process(&loaded, &opts, &|| false).unwrap();
     sha256_hex(&std::fs::read(opts.out.join("log.bin")).unwrap())

@@ -593,6 +593,7 @@ fn run_project(name: &str, level: Level, dt: f64) -> ProjectRun {
             plots: false,
             realtime: None,
             view: None,
+            priority: "normal",
         },
         &|| false,
     )

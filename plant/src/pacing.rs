@@ -42,6 +42,10 @@ pub struct Pacing {
     pub wall_s: f64,
     /// The factor achieved: simulated time of the paced steps over `wall_s`.
     pub achieved_factor: f64,
+    /// The CPU priority of the run's processes (`normal`, `nice -10`, `fifo 10`; `formation run
+    /// --priority`), filled in by the orchestrator.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub priority: String,
 }
 
 impl Pacer {
@@ -107,6 +111,7 @@ impl Pacer {
             } else {
                 0.0
             },
+            priority: String::new(),
         }
     }
 }

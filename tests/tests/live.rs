@@ -489,3 +489,87 @@ fn realtime_with_a_factor_paces_the_in_process_run_too() {
     assert_paced(&summary, 4.0, 2.0);
     assert!(wall >= Duration::from_millis(500), "{wall:?}");
 }
+
+/// True when this test runs as root (CI does), which may raise a priority.
+fn is_root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .unwrap()
+        .lines()
+        .find_map(|l| l.strip_prefix("Uid:"))
+        .is_some_and(|u| u.split_whitespace().nth(1) == Some("0"))
+}
+
+/// The scheduling policy of process `pid` (field 41 of /proc/PID/stat: 0 normal, 1 FIFO).
+fn policy_of(pid: u32) -> Option<u32> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The fields after the command name, which is in parentheses: field 3 is the first.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    rest.split_whitespace().nth(41 - 3)?.parse().ok()
+}
+
+#[test]
+fn a_paced_run_gets_a_higher_priority_and_fifo_only_when_paced() {
+    let tmp = temp_dir("priority");
+    let root = is_root();
+    let (_, auto) = paced_run(&tmp.path().join("auto"), "4", &[]);
+    let want = if root { "nice -10" } else { "normal" };
+    assert_eq!(auto["realtime"]["priority"], want, "{}", auto["realtime"]);
+    // Under SCHED_FIFO every process of the run is FIFO, and the log is the same bytes.
+    let fifo = tmp.path().join("fifo");
+    let child = formation()
+        .args(["run", &scenario("paper-line"), "--quiet", "--no-plots"])
+        .args([
+            "--duration",
+            "2",
+            "--realtime",
+            "2",
+            "--priority",
+            "fifo",
+            "--out",
+        ])
+        .arg(&fifo)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start formation");
+    let orch = child.id();
+    let mut policies = Vec::new();
+    formation_tests::wait_until("the plant", Duration::from_mins(1), || {
+        policies = formation_tests::processes_of(orch, formation_tests::Role::Plant)
+            .into_iter()
+            .chain(formation_tests::processes_of(
+                orch,
+                formation_tests::Role::Agent,
+            ))
+            .filter_map(policy_of)
+            .collect();
+        policies.len() == 4 || !root
+    });
+    let out = wait_with_watchdog(child, WATCHDOG);
+    if !root {
+        assert_eq!(out.status.code(), Some(2), "{out:?}");
+        return;
+    }
+    assert_ok(&out);
+    assert_eq!(policies, vec![1; 4], "the plant's and agents' policies");
+    assert!(log_bytes(&fifo) == log_bytes(&tmp.path().join("auto")));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fifo.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["realtime"]["priority"], "fifo 10");
+    // Not without --realtime: exit 2, nothing started.
+    let none = tmp.path().join("none");
+    let out = formation_tests::run(
+        &[
+            "run",
+            &scenario("paper-line"),
+            "--priority",
+            "fifo",
+            "--out",
+            none.to_str().unwrap(),
+        ],
+        WATCHDOG,
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("only for a paced run"));
+    assert!(!none.exists(), "a refused run wrote its folder");
+}

@@ -163,6 +163,12 @@ pub struct RunArgs {
     #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1",
           allow_negative_numbers = true, value_parser = positive_factor)]
     pub realtime: Option<f64>,
+    /// CPU priority of the run's processes: `auto` (a paced run at nice -10 where allowed, root
+    /// or CAP_SYS_NICE; an unpaced run unchanged), `normal`, or `fifo` (a paced run under
+    /// SCHED_FIFO, ahead of all other work: its steps are late least when the CPUs are shared).
+    /// summary.json `realtime.priority` says what was set.
+    #[arg(long, value_enum, default_value_t)]
+    pub priority: crate::run::priority::Priority,
     /// A step that takes longer than this is a hang [ms].
     #[arg(long, default_value_t = 1000, allow_negative_numbers = true, value_parser = whole::<u64>(1))]
     pub step_deadline_ms: u64,

@@ -140,6 +140,7 @@ pub fn prepare(a: &RunArgs, text: Option<&str>) -> Result<Prepared, Failure> {
         plots: !a.no_plots,
         realtime: a.realtime,
         view: None,
+        priority: "normal",
     };
     let n = loaded.spec.robots();
     let remote = crate::process::remote::plan(&a.remote, n, &a.live.external)
@@ -187,13 +188,25 @@ pub fn execute(
 
 /// `formation run`: prepare, say what runs, execute, report.
 pub(super) fn run(a: &RunArgs) -> ExitCode {
-    let p = match prepare(a, None) {
+    let mut p = match prepare(a, None) {
         Ok(p) => p,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(2);
         }
     };
+    match crate::run::priority::apply(a.priority, a.realtime.is_some()) {
+        Ok((what, warning)) => {
+            if let Some(w) = warning {
+                eprintln!("warning: {w}");
+            }
+            p.opts.priority = what;
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    }
     if let Err(e) = crate::run::signals::install() {
         eprintln!("warning: signal handlers not installed: {e}");
     }

@@ -279,7 +279,10 @@ fn finish(
     } = ran;
     let mut summary = done.summary;
     if opts.realtime.is_some() {
-        summary.realtime = Some(read_pacing(&opts.out)?);
+        summary.realtime = Some(plant::pacing::Pacing {
+            priority: opts.priority.into(),
+            ..read_pacing(&opts.out)?
+        });
     }
     summary.processes = Some(ProcessLayout {
         agent_processes: layout.groups.len(),

@@ -43,7 +43,10 @@ pub fn run_in_process(
     progress.finish();
     let wall = start.elapsed();
     let mut done = stepper.finish()?;
-    done.summary.realtime = pacer.map(|p| p.report(wall));
+    done.summary.realtime = pacer.map(|p| plant::pacing::Pacing {
+        priority: opts.priority.into(),
+        ..p.report(wall)
+    });
     if let Some(step) = interrupted {
         return Err(RunError::Interrupted {
             step,

@@ -11,6 +11,7 @@
 mod folder;
 mod in_process;
 pub mod limits;
+pub mod priority;
 mod process_error;
 mod progress;
 pub mod signals;
@@ -49,6 +50,9 @@ pub struct RunOptions {
     pub realtime: Option<f64>,
     /// A live viewer's mailbox (`--foxglove`): the log writer offers it the records it writes.
     pub view: Option<std::sync::Arc<crate::record::snapshot::Snapshot>>,
+    /// The CPU priority the run's processes were given ([`priority::apply`]), reported in a paced
+    /// run's summary.json `realtime`.
+    pub priority: &'static str,
 }
 
 /// What a finished run reports.

@@ -29,6 +29,7 @@ fn run_job(a: &Settings, job: &Job, bar: &ProgressBar) -> Option<Point> {
         plots: false,
         realtime: None,
         view: None,
+        priority: "normal",
     };
     let r = if a.in_process {
         run_in_process(&job.loaded, &opts, &stopping)
