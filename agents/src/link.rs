@@ -306,8 +306,26 @@ impl LinkReceiver {
 
     /// Sends the parent's state of step `k` and returns the state the follower holds at step
     /// `k`, its age in steps, and the fate of the message just sent.
+    ///
+    /// While the model is ideal (no delay, jitter or loss), no outage is on and nothing sent
+    /// before is due later than `k`, the message arrives at once and is the newest: the
+    /// follower holds it at age 0, exactly as the ring would say, without the ring. Messages
+    /// still in the ring are then due at earlier steps and are never delivered, as in the ring's
+    /// own path, where the newer message of the same step replaces them. So a link that only
+    /// events make non-ideal costs its ring only while it is.
     #[inline]
     pub fn step(&mut self, k: u64, parent: &RobotState) -> (RobotState, u64, u64) {
+        if self.model.is_ideal() && !self.outage && self.last_deliver <= k {
+            self.held = Some((k, *parent));
+            self.last_deliver = k;
+            return (*parent, 0, k);
+        }
+        self.step_ring(k, parent)
+    }
+
+    /// [`LinkReceiver::step`] through the receive ring, for any model.
+    #[inline]
+    fn step_ring(&mut self, k: u64, parent: &RobotState) -> (RobotState, u64, u64) {
         if self.held.is_none() {
             // Before anything arrives the follower knows its parent's initial state.
             self.held = Some((k, *parent));
@@ -466,6 +484,44 @@ mod tests {
         };
         assert_eq!(LinkReceiver::ring_slots(&huge), u64::MAX);
         assert!(LinkReceiver::try_new(huge, 1, 1).is_err());
+    }
+
+    #[test]
+    fn the_ideal_shortcut_gives_what_the_ring_gives_whatever_the_models_before_and_after() {
+        let delayed = LinkModel {
+            delay: 7,
+            max_delay: 20,
+            jitter: Jitter::Uniform { max: 9.0 },
+            loss: Loss::Bernoulli { p: 0.2 },
+            ..LinkModel::default()
+        };
+        for reorder in [false, true] {
+            let delayed = LinkModel { reorder, ..delayed };
+            let slots = LinkReceiver::ring_slots(&delayed);
+            let mut fast = LinkReceiver::try_with_slots(LinkModel::default(), slots, 3, 2).unwrap();
+            let mut ring = fast.clone();
+            for k in 0..3_000u64 {
+                // Ideal, delayed, an outage and ideal again, in phases of uneven length.
+                let phase = (k / 137) % 4;
+                for r in [&mut fast, &mut ring] {
+                    r.set_model(if phase == 1 {
+                        delayed
+                    } else {
+                        LinkModel::default()
+                    });
+                    r.set_outage(phase == 2);
+                }
+                let parent = RobotState {
+                    x: k as f64,
+                    ..RobotState::default()
+                };
+                assert_eq!(
+                    fast.step(k, &parent),
+                    ring.step_ring(k, &parent),
+                    "step {k}, reorder {reorder}"
+                );
+            }
+        }
     }
 
     fn run(model: LinkModel, seed: u64, n: u64) -> Vec<u64> {
