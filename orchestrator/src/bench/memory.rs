@@ -60,8 +60,8 @@ pub struct Watched {
 
 /// Waits for `child` until `deadline`, sampling its process tree's memory: every millisecond at
 /// first, so that a command of a few ms is seen at work, then less often (a twentieth of the time
-/// elapsed), up to every `every`; and never spending more than a tenth of the time sampling, so
-/// that the command measured keeps its CPUs. The tree is looked up again at most every 20 ms
+/// elapsed), up to every `every`; and, after the first 50 ms, never spending more than a tenth
+/// of the time sampling, so that the command measured keeps its CPUs. The tree is looked up again at most every 20 ms
 /// (reading `/proc/*/stat` takes about a millisecond here); each sample reads every known
 /// process's `smaps_rollup`.
 pub fn watch(child: &mut Child, deadline: Duration, every: Duration) -> Watched {
@@ -90,7 +90,15 @@ pub fn watch(child: &mut Child, deadline: Duration, every: Duration) -> Watched 
                 Duration::from_millis(1),
                 every.max(Duration::from_millis(1)),
             );
-            next = Instant::now() + gap.max(10 * cost);
+            // In the first 50 ms every millisecond whatever a read costs: a command of a few ms
+            // whose one early read was slow (the CPUs busy with it) was otherwise seen only
+            // before its exec, at a few hundred KiB.
+            let gap = if start.elapsed() < Duration::from_millis(50) {
+                gap
+            } else {
+                gap.max(10 * cost)
+            };
+            next = Instant::now() + gap;
         }
         std::thread::sleep(Duration::from_micros(500));
     }
