@@ -56,11 +56,7 @@ struct Live {
 
 impl Live {
     fn new(job: &AgentJob) -> Self {
-        let fails: Vec<u64> = job
-            .robots
-            .iter()
-            .map(|a| crate::schedule::fail_step(&a.events).unwrap_or(u64::MAX))
-            .collect();
+        let fails = crate::schedule::fail_steps(&job.robots);
         let mut live = Self {
             robots: (0..fails.len()).collect(),
             next_fail: 0,

@@ -83,6 +83,14 @@ pub fn fail_step(events: &[AgentEvent]) -> Option<u64> {
         .min()
 }
 
+/// Each controller's planned failure step ([`fail_step`]), `u64::MAX` for none, in order.
+pub fn fail_steps<'a>(robots: impl IntoIterator<Item = &'a crate::AgentConfig>) -> Vec<u64> {
+    robots
+        .into_iter()
+        .map(|a| fail_step(&a.events).unwrap_or(u64::MAX))
+        .collect()
+}
+
 /// A schedule being played: the events of one robot in step order and the next one's step.
 #[derive(Debug, Clone, Default)]
 pub struct Cursor {

@@ -101,12 +101,7 @@ impl Link {
             commands,
             host_alive,
             robots: job.host.robots.iter().map(|a| a.robot).collect(),
-            fails: job
-                .host
-                .robots
-                .iter()
-                .map(|a| agents::schedule::fail_step(&a.events).unwrap_or(u64::MAX))
-                .collect(),
+            fails: agents::schedule::fail_steps(&job.host.robots),
             name: format!("{} ({})", job.host.host, job.endpoint),
             _token: token,
             _session: session,

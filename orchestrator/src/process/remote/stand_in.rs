@@ -149,11 +149,7 @@ impl LocalRun {
                 .map(|a| Command::idle(0, a.robot))
                 .collect(),
             got: vec![u64::MAX; job.robots.len()],
-            fails: job
-                .robots
-                .iter()
-                .map(|a| agents::schedule::fail_step(&a.events).unwrap_or(u64::MAX))
-                .collect(),
+            fails: agents::schedule::fail_steps(&job.robots),
             still: Vec::with_capacity(job.robots.len()),
             slot,
             processes: m as u32,
